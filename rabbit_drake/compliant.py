@@ -43,7 +43,9 @@ from pydrake.systems.framework import (
 
 from .model import NQ, NU, B, R, RabbitModel, build_rabbit_plant, coordinate_map
 from .params import RabbitParams
-from .plant import StepRecord, WalkerPorts, WalkStatus, _positive, _vector, set_walk_limits
+from .walking import StepRecord, WalkerPorts, WalkLimits, WalkStatus
+from .walking import positive as _positive
+from .walking import vector as _vector
 
 # Legs of the floating plant: leg 0 is the plant's "stance" chain (its foot is the floating base),
 # leg 1 the "swing" chain. Which of them is the current stance leg is the estimator's business.
@@ -455,7 +457,11 @@ class StanceEstimator(LeafSystem):
             raise ValueError(f"switch must be one of {self.SWITCH_MODES}, got {switch!r}")
         self.switch = switch
         self.load_hysteresis = _positive("load_hysteresis", load_hysteresis)
-        set_walk_limits(self, p, min_step_length, min_hip_height, max_torso_tilt, max_step_time)
+        self.limits = WalkLimits(min_step_length, min_hip_height, max_torso_tilt, max_step_time)
+        self.min_step_length = self.limits.min_step_length
+        self.min_hip_height = self.limits.hip_height_floor(p)
+        self.max_torso_tilt = self.limits.max_torso_tilt
+        self.max_step_time = self.limits.max_step_time
         self.rest_speed = _positive("rest_speed", rest_speed)
         self.rest_time = _positive("rest_time", rest_time)
         self.rest_tilt = _positive("rest_tilt", rest_tilt)

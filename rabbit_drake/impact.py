@@ -2,11 +2,44 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from pydrake.math import inv
 
 from .autodiff import is_autodiff, value
-from .model import NQ, ImpactResult, R, RabbitModel
+from .model import NQ, R, RabbitModel
+
+
+class ImpactResult(NamedTuple):
+    """Rigid heel strike (reference notes, section 3).
+
+    q_plus, v_plus: relabelled post-impact state; impulse: (F_T, F_N) on the
+    new stance foot (N s); valid: F_N > 0, inside the friction cone, and the
+    old stance foot lifts off (liftoff_velocity, its vertical velocity after
+    the impact, > 0).
+    """
+
+    q_plus: np.ndarray
+    v_plus: np.ndarray
+    impulse: np.ndarray
+    valid: bool
+    liftoff_velocity: float
+
+    def violations(self, friction_coefficient: float) -> list[str]:
+        """Which of the conditions of a valid impact fail, in words (empty when valid)."""
+        F_T, F_N = (float(value(f)) for f in self.impulse)
+        lo = float(value(self.liftoff_velocity))
+        mu = friction_coefficient
+        return [
+            text
+            for bad, text in (
+                (F_N <= 0, "the ground would have to pull (F_N <= 0)"),
+                (F_N > 0 and abs(F_T) > mu * F_N, f"|F_T| / F_N = {abs(F_T) / max(F_N, 1e-12):.3f} > mu = {mu:g}"),
+                (lo <= 0, "the old stance foot does not lift off"),
+            )
+            if bad
+        ]
 
 
 def impact_velocity_map(model: RabbitModel, q_minus):

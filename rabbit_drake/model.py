@@ -192,21 +192,6 @@ def coordinate_map(plant: MultibodyPlant) -> np.ndarray:
     return T
 
 
-class ImpactResult(NamedTuple):
-    """Rigid heel strike (reference notes, section 3).
-
-    q_plus, v_plus: relabelled post-impact state; impulse: (F_T, F_N) on the
-    new stance foot (N s); valid: F_N > 0, inside the friction cone, and the
-    old stance foot lifts off.
-    """
-
-    q_plus: np.ndarray
-    v_plus: np.ndarray
-    impulse: np.ndarray
-    valid: bool
-    liftoff_velocity: float
-
-
 class SupportTerms(NamedTuple):
     """Everything single support needs at one state, from one plant update."""
 
@@ -230,11 +215,25 @@ class _Scalar:
         self.swing_tibia = plant.GetBodyByName("swing_tibia").body_frame()
 
 
+class _Table:
+    """`model._pinned[float]` / `[object]`: the model's scratch of one kind, by scalar type."""
+
+    def __init__(self, model, kind: str):
+        self._model, self._kind = model, kind
+
+    def __getitem__(self, scalar) -> _Scalar:
+        return self._model.scratch(self._kind, scalar)
+
+
 class RabbitModel:
     """Single-support dynamics D q'' + C q' + G = B u (+ J_hip' F) and kinematics of RABBIT.
 
     Wraps a pinned single-support MultibodyPlant and the floating 7-DOF plant
-    used for the impact, each in float and AutoDiffXd.
+    used for the impact, each in float and AutoDiffXd. The plants are built
+    once and never change; each RabbitModel keeps its own scratch contexts, so
+    one RabbitModel must not be used from two threads at once: `fork()` gives
+    another with fresh contexts and the same plants (what each Drake Context of
+    a simulated system holds, in a cache entry).
     """
 
     def __init__(self, params: RabbitParams | None = None):
@@ -243,12 +242,42 @@ class RabbitModel:
             raise ValueError(f"params must be a RabbitParams, got {type(self.params).__name__}")
         pinned = build_rabbit_plant(self.params, floating=False)
         floating = build_rabbit_plant(self.params, floating=True)
+        self._plants = {"pinned": {float: pinned}, "floating": {float: floating}}
         self.T = coordinate_map(pinned)
         self.T_floating = coordinate_map(floating)
         self._T2 = np.kron(np.eye(2), self.T)  # (q, q') -> plant positions and velocities
-        self._pinned = {float: _Scalar(pinned), object: _Scalar(pinned.ToAutoDiffXd())}
-        self._floating = {float: _Scalar(floating), object: _Scalar(floating.ToAutoDiffXd())}
+        self._T_inv = np.linalg.inv(self.T)
+        self._T_inv_T_B = self._T_inv.T @ B  # joint torques as plant generalized forces
         self._foot = np.array([0.0, 0.0, -self.params.tibia_length])
+        self._scratch = {}
+
+    def fork(self) -> RabbitModel:
+        """A RabbitModel on the same (immutable) plants with its own scratch contexts."""
+        other = object.__new__(RabbitModel)
+        other.__dict__.update(self.__dict__)
+        other._scratch = {}
+        return other
+
+    def _plant(self, kind: str, scalar) -> MultibodyPlant:
+        plants = self._plants[kind]
+        if scalar not in plants:
+            plants[scalar] = plants[float].ToAutoDiffXd()
+        return plants[scalar]
+
+    @property
+    def _pinned(self):
+        return _Table(self, "pinned")
+
+    @property
+    def _floating(self):
+        return _Table(self, "floating")
+
+    def scratch(self, kind: str, scalar=float) -> _Scalar:
+        """This model's own plant and context of one kind ("pinned" or "floating") and scalar type."""
+        key = (kind, scalar)
+        if key not in self._scratch:
+            self._scratch[key] = _Scalar(self._plant(kind, scalar))
+        return self._scratch[key]
 
     # ----------------------------------------------------------------- helpers
     def _set(self, table, T, q, v=None) -> _Scalar:
@@ -308,22 +337,29 @@ class RabbitModel:
         return -matmul(self.T.T, s.plant.CalcGravityGeneralizedForces(s.context))
 
     def dynamics_terms(self, q, v) -> tuple[np.ndarray, np.ndarray]:
-        """D(q) and C(q, q') q' + G(q) from one plant update (the hot path)."""
-        T = self.T
-        if q.dtype == float and v.dtype == float and q.shape == v.shape == (NQ,):
-            # The simulation's hot path: no validation beyond the shape.
-            s = self._pinned[float]
-            plant, ctx = s.plant, s.context
-            plant.SetPositionsAndVelocities(ctx, self._T2 @ np.concatenate((q, v)))
-            return (
-                T.T @ plant.CalcMassMatrix(ctx) @ T,
-                T.T @ (plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx)),
-            )
+        """D(q) and C(q, q') q' + G(q) from one plant update."""
         s = self._pin(q, v)
         plant, ctx = s.plant, s.context
-        D = _congruence(T, plant.CalcMassMatrix(ctx))
-        h = matmul(T.T, plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx))
+        D = _congruence(self.T, plant.CalcMassMatrix(ctx))
+        h = matmul(self.T.T, plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx))
         return D, h
+
+    def support_solve(self, x: np.ndarray, hip_force: bool = False) -> np.ndarray:
+        """D^-1 [B, C q' + G] (5 x 5) at the float state x = (q, q'), and D^-1 J_hip' (5 x 2) if asked.
+
+        The simulation's hot path: one plant update and one Cholesky solve in the
+        plant's own coordinates (D = T' M T, so D^-1 T' = T^-1 M^-1), no validation.
+        """
+        s = self.scratch("pinned")
+        plant, ctx = s.plant, s.context
+        plant.SetPositionsAndVelocities(ctx, self._T2 @ x)
+        columns = [self._T_inv_T_B, (plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx))[:, None]]
+        if hip_force:
+            J = plant.CalcJacobianTranslationalVelocity(
+                ctx, JacobianWrtVariable.kV, s.torso, np.zeros(3), s.world, s.world
+            )
+            columns.append(J[[0, 2], :].T)
+        return self._T_inv @ solve_spd(plant.CalcMassMatrix(ctx), np.hstack(columns))
 
     def support_terms(self, q, v) -> SupportTerms:
         """D, C q', G, the CoM Jacobian and bias acceleration, and the swing-foot position."""
@@ -367,6 +403,14 @@ class RabbitModel:
     def swing_foot_jacobian(self, q) -> np.ndarray:
         s = self._pin(q)
         return self._jacobian(s, s.swing_tibia, self._foot, self.T)
+
+    def swing_foot_bias_acceleration(self, q, v) -> np.ndarray:
+        """J2'(q, q') q', so that the swing foot's acceleration is J2 q'' + this."""
+        s = self._pin(q, v)
+        a = s.plant.CalcBiasTranslationalAcceleration(
+            s.context, JacobianWrtVariable.kV, s.swing_tibia, self._foot, s.world, s.world
+        )
+        return a[[0, 2], 0]
 
     def com_position(self, q) -> np.ndarray:
         s = self._pin(q)
@@ -421,9 +465,3 @@ class RabbitModel:
         """Positions of the floating plant (for visualisation) with the stance foot at `stance_foot`."""
         qe = np.concatenate([np.asarray(q, dtype=float), np.asarray(stance_foot, dtype=float)])
         return self.T_floating @ qe
-
-    def impact(self, q, v, friction_coefficient: float = 0.6) -> ImpactResult:
-        """Rigid heel strike with relabelling; see `rabbit_drake.impact`."""
-        from .impact import rigid_impact
-
-        return rigid_impact(self, q, v, friction_coefficient)

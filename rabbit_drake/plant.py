@@ -2,90 +2,45 @@
 
 from __future__ import annotations
 
-import enum
-
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (
     BasicVector,
     EventStatus,
     LeafSystem,
     PublishEvent,
     UnrestrictedUpdateEvent,
+    ValueProducer,
     WitnessFunctionDirection,
 )
 
-from .model import NQ, NU, R, RabbitModel, solve_spd
+from .impact import rigid_impact
+from .model import NQ, NU, R, RabbitModel
 from .params import RabbitParams
+from .walking import StepRecord, WalkerPorts, WalkLimits, WalkStatus, positive, terminate, vector
+
+__all__ = ["RabbitPlant", "SupportSolve", "StepRecord", "WalkStatus", "WalkerPorts", "WalkLimits"]
 
 
-class WalkStatus(str, enum.Enum):
-    """How a run ended. Termination reasons start with the status value and a colon."""
+class SupportSolve:
+    """D^-1 [B, C q' + G (, J_hip')] at one state x = (q, q') of a pinned model: what both the plant's
+    dynamics and the computed-torque controller need, from one plant update (the ``dynamics`` port).
 
-    WALKING = "walking"  # the requested number of steps or time was reached
-    FELL = "fell"
-    STOPPED = "stopped"
-    INVALID_IMPACT = "invalid_impact"
-    TIMEOUT = "timeout"
-
-    @classmethod
-    def from_reason(cls, reason: str) -> WalkStatus:
-        head = reason.split(":", 1)[0].strip()
-        try:
-            return cls(head)
-        except ValueError:
-            return cls.FELL
-
-
-class StepRecord:
-    """Layout of the plant's discrete state (the step record output)."""
-
-    FOOT_X, FOOT_Z, STEP_COUNT, T_IMPACT, STEP_LENGTH, STEP_TIME, IMPULSE_T, IMPULSE_N, GUARD = range(9)
-    PRE_IMPACT_STATE = slice(9, 9 + 2 * NQ)  # (q-, q'-) of the last impact
-    SIZE = 9 + 2 * NQ
-    NAMES = (
-        (
-            "foot_x",
-            "foot_z",
-            "step_count",
-            "t_impact",
-            "step_length",
-            "step_time",
-            "impulse_t",
-            "impulse_n",
-            "guard_at_impact",
-        )
-        + tuple(f"pre_impact_{n}" for n in ("q31", "q32", "q41", "q42", "q1"))
-        + tuple(f"pre_impact_d{n}" for n in ("q31", "q32", "q41", "q42", "q1"))
-    )
-
-
-class WalkerPorts:
-    """The ports every simulated robot offers the closed loop, by name (RabbitPlant, CompliantRabbit).
-
-    Inputs ``u`` and ``hip_force``; outputs ``state``, ``guard``, ``step_record``,
-    ``stance_force`` and ``floating_positions``.
+    With ``X = solve``: q'' = X[:, :4] u - X[:, 4] (+ X[:, 5:7] F_hip when the hip force is applied).
     """
 
-    def get_u_input_port(self):
-        return self.GetInputPort("u")
+    __slots__ = ("x", "solve", "has_hip_jacobian")
 
-    def get_hip_force_input_port(self):
-        return self.GetInputPort("hip_force")
+    def __init__(self):
+        self.x = np.zeros(2 * NQ)
+        self.solve = np.zeros((NQ, NU + 1))
+        self.has_hip_jacobian = False
 
-    def get_state_output_port(self):
-        return self.GetOutputPort("state")
 
-    def get_guard_output_port(self):
-        return self.GetOutputPort("guard")
+class _Kinematics:
+    """Swing foot, hip and their rates at one state (cache value of RabbitPlant)."""
 
-    def get_step_record_output_port(self):
-        return self.GetOutputPort("step_record")
-
-    def get_stance_force_output_port(self):
-        return self.GetOutputPort("stance_force")
-
-    def get_floating_positions_output_port(self):
-        return self.GetOutputPort("floating_positions")
+    __slots__ = ("swing_foot", "swing_foot_rate", "hip", "hip_velocity")
 
 
 class RabbitPlant(WalkerPorts, LeafSystem):
@@ -104,60 +59,122 @@ class RabbitPlant(WalkerPorts, LeafSystem):
 
     Output ports:
       - ``state`` (10): (q, q').
+      - ``dynamics`` (abstract `SupportSolve`): D^-1 [B, C q' + G] at the current state, for a
+        controller whose model is this plant's (it then needs no plant update of its own).
       - ``guard`` (1): max(p2v, min_step_length - p2h), the heel-strike witness value.
       - ``step_record`` (19): the discrete state.
-      - ``stance_force`` (2): ground reaction (F_T, F_N) on the stance foot, N.
+      - ``stance_force`` (2): ground reaction (F_T, F_N) on the stance foot, N, from the
+        constrained dynamics (Newton's law for the whole robot with the current q'').
       - ``floating_positions`` (7): positions of the floating plant with the
         legs kept in physical order (for visualisation).
+      - ``time_to_impact`` (1): predicted time until the swing foot reaches the ground
+        (a quadratic in time through p2v and its first two derivatives); infinity while
+        heel strike is not armed or the foot is not coming down. Simulation code uses it
+        to approach the impact in few integrator steps (`simulation.advance`).
 
     Heel strike: p2v crosses zero from above while the swing foot is at least
-    `min_step_length` ahead; the impact map is applied as an unrestricted
-    update. A fall ends the simulation through a witness, with a reason
-    starting with a `WalkStatus` value: the hip below `min_hip_height`, the
-    torso tilted beyond `max_torso_tilt`, the hip moving backwards
-    (stopped), an invalid impact, or no heel strike within `max_step_time`.
-    `fall_detection=False` keeps only the heel-strike witness (for studying
-    the passive dynamics).
+    `limits.min_step_length` ahead; the impact map is applied as an unrestricted
+    update, and an impact outside the friction cone, with F_N <= 0 or without
+    lift-off of the old stance foot ends the run (``invalid_impact``). During single
+    support a witness watches the stance foot (with `stance_checks`): F_N > 0 and
+    |F_T| <= mu F_N, ending the run with ``foot_lifted`` or ``foot_slipped`` at the time
+    of the violation; the same is checked at the start of every step. A fall ends the
+    simulation through a witness, with a reason starting with a `WalkStatus` value:
+    the hip below the height floor, the torso tilted too far, the hip moving
+    backwards (stopped) or no heel strike within `limits.max_step_time`.
+    `fall_detection=False` keeps only the heel-strike witness (for studying the
+    passive dynamics).
+
+    Every cache entry and output port that depends on the continuous state lists the
+    time among its prerequisites: after a rejected integrator step Drake restores the
+    state without notifying state-only dependents, but it does reset the time.
     """
 
     def __init__(
         self,
         params: RabbitParams | None = None,
         *,
-        min_step_length: float = 0.05,
-        min_hip_height: float | None = None,
-        max_torso_tilt: float = 1.2,
-        max_step_time: float = 3.0,
+        limits: WalkLimits | None = None,
         friction_coefficient: float = 0.6,
         fall_detection: bool = True,
+        stance_checks: bool = True,
+        **limit_options,
     ):
         super().__init__()
         self.model = RabbitModel(params)
+        if limits is not None and limit_options:
+            raise ValueError("give either limits=WalkLimits(...) or its fields as keywords, not both")
+        self.limits = limits if limits is not None else WalkLimits(**limit_options)
+        if not isinstance(self.limits, WalkLimits):
+            raise ValueError(f"limits must be a WalkLimits, got {type(self.limits).__name__}")
+        self.friction_coefficient = positive("friction_coefficient", friction_coefficient)
         p = self.model.params
-        set_walk_limits(self, p, min_step_length, min_hip_height, max_torso_tilt, max_step_time)
-        self.friction_coefficient = _positive("friction_coefficient", friction_coefficient)
+        self.weight = p.total_mass * p.gravity
+        self.min_hip_height = self.limits.hip_height_floor(p)
 
         self._x = self.DeclareContinuousState(NQ, NQ, 0)
         self._record = self.DeclareDiscreteState(StepRecord.SIZE)
         self._u = self.DeclareVectorInputPort("u", NU)
         self._hip_force = self.DeclareVectorInputPort("hip_force", 2)
-        self.DeclareStateOutputPort("state", self._x)
-        self._guard_port = self.DeclareVectorOutputPort(
-            "guard", 1, self._calc_guard_output, prerequisites_of_calc={self.xc_ticket()}
+
+        state = {self.time_ticket(), self.xc_ticket()}
+        dynamic = state | {self._u.ticket(), self._hip_force.ticket()}
+        self._workspace = self.DeclareCacheEntry(
+            "workspace (per-context scratch model)",
+            ValueProducer(allocate=lambda: AbstractValue.Make(self.model.fork()), calc=lambda c, v: None),
+            prerequisites_of_calc={self.nothing_ticket()},
+        )
+        self._support = self.DeclareCacheEntry(
+            "support solve",
+            ValueProducer(allocate=lambda: AbstractValue.Make(SupportSolve()), calc=self._calc_support),
+            prerequisites_of_calc=state,
+        )
+        self._kinematics = self.DeclareCacheEntry(
+            "kinematics",
+            ValueProducer(allocate=lambda: AbstractValue.Make(_Kinematics()), calc=self._calc_kinematics),
+            prerequisites_of_calc=state,
+        )
+        self._accelerations = self.DeclareCacheEntry(
+            "accelerations",
+            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(2 * NQ)), calc=self._calc_xdot),
+            prerequisites_of_calc=dynamic,
+        )
+        self._stance = self.DeclareCacheEntry(
+            "stance force",
+            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(2)), calc=self._calc_stance),
+            prerequisites_of_calc=dynamic,
+        )
+
+        self.DeclareVectorOutputPort("state", 2 * NQ, self._calc_state, prerequisites_of_calc=state)
+        self.DeclareAbstractOutputPort(
+            "dynamics",
+            lambda: AbstractValue.Make(SupportSolve()),
+            lambda context, output: output.set_value(self._support.Eval(context)),
+            prerequisites_of_calc={self._support.ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "guard", 1, lambda c, o: o.SetAtIndex(0, self._guard(c)), prerequisites_of_calc=state
         )
         self.DeclareStateOutputPort("step_record", self._record)
         self.DeclareVectorOutputPort(
             "stance_force",
             2,
-            self._calc_stance_force,
-            prerequisites_of_calc={self.xc_ticket(), self.all_input_ports_ticket()},
+            lambda context, output: output.SetFromVector(self._stance.Eval(context)),
+            prerequisites_of_calc=dynamic,
         )
         self.DeclareVectorOutputPort(
             "floating_positions",
             NQ + 2,
             self._calc_floating_positions,
-            prerequisites_of_calc={self.xc_ticket(), self.xd_ticket()},
+            prerequisites_of_calc=state | {self.xd_ticket()},
         )
+        self.DeclareVectorOutputPort(
+            "time_to_impact",
+            1,
+            lambda c, o: o.SetAtIndex(0, self._time_to_impact(c)),
+            prerequisites_of_calc=dynamic,
+        )
+
         self._witnesses = [
             self.MakeWitnessFunction(
                 "heel_strike",
@@ -166,115 +183,126 @@ class RabbitPlant(WalkerPorts, LeafSystem):
                 UnrestrictedUpdateEvent(self._on_heel_strike),
             ),
         ]
+        if stance_checks:
+            self._witnesses.append(
+                self.MakeWitnessFunction(
+                    "stance_foot",
+                    WitnessFunctionDirection.kPositiveThenNonPositive,
+                    lambda context: float(min(self._stance_margins(context))),
+                    PublishEvent(lambda context, event: self._stance_violation(context)),
+                )
+            )
         if fall_detection:
             self._witnesses += self._fall_witnesses()
+        if stance_checks or fall_detection:
+            # A margin that is already negative when a step starts (right after an impact) is no
+            # crossing, so no witness sees it: check once per integrator step, doing nothing else.
+            self.DeclarePerStepDiscreteUpdateEvent(self._check_start)
+        self._stance_checks, self._fall_detection = stance_checks, fall_detection
 
-    # Ways a run ends, each with a relative margin that is positive while walking (see _margins).
-    _ENDINGS = (
-        (WalkStatus.FELL, "hip below min_hip_height"),
-        (WalkStatus.FELL, "torso tilted beyond max_torso_tilt"),
-        (WalkStatus.TIMEOUT, "no heel strike within max_step_time"),
-    )
+    # Limits as attributes (the fields of WalkLimits).
+    @property
+    def min_step_length(self) -> float:
+        return self.limits.min_step_length
 
-    def _fall_witnesses(self):
-        # Falls and time-outs share one witness on their smallest margin: a Python witness costs
-        # a callback at both ends of every integrator step. Stopping has its own, because the hip
-        # speed may start at or below zero (a robot released at rest) and would mask the others.
-        def publish(context, event):
-            status, text = self._ENDINGS[int(np.argmin(self._margins(context)))]
-            return self._terminate(context, status, text)
+    @property
+    def max_step_time(self) -> float:
+        return self.limits.max_step_time
 
-        def stopped(context, event):
-            return self._terminate(
-                context, WalkStatus.STOPPED, "hip moving backwards: the step could not be completed"
-            )
+    @property
+    def max_torso_tilt(self) -> float:
+        return self.limits.max_torso_tilt
 
-        return [
-            self.MakeWitnessFunction(
-                "fall_or_timeout",
-                WitnessFunctionDirection.kPositiveThenNonPositive,
-                lambda context: float(np.min(self._margins(context))),
-                PublishEvent(publish),
-            ),
-            self.MakeWitnessFunction(
-                "hip_reversed",
-                WitnessFunctionDirection.kPositiveThenNonPositive,
-                self._hip_forward_speed,
-                PublishEvent(stopped),
-            ),
-        ]
-
-    def _terminate(self, context, status: WalkStatus, text: str):
-        return EventStatus.ReachedTermination(
-            self, f"{status.value}: {text} at t = {context.get_time():.4f} s"
-        )
-
-    def _margins(self, context) -> np.ndarray:
-        """Relative margins of hip height, torso tilt and the time left for the step."""
-        x = context.get_continuous_state_vector().CopyToVector()
-        t_impact = context.get_discrete_state(0).GetAtIndex(StepRecord.T_IMPACT)
-        return np.array(
-            [
-                (self.model.hip_position(x[:NQ])[1] - self.min_hip_height) / self.min_hip_height,
-                (self.max_torso_tilt - abs(x[NQ - 1])) / self.max_torso_tilt,
-                (t_impact + self.max_step_time - context.get_time()) / self.max_step_time,
-            ]
-        )
-
-    def _hip_forward_speed(self, context) -> float:
-        x = context.get_continuous_state_vector().CopyToVector()
-        return float(self.model.hip_jacobian(x[:NQ])[0] @ x[NQ:])
+    def get_dynamics_output_port(self):
+        return self.GetOutputPort("dynamics")
 
     # ------------------------------------------------------------ state setup
     def set_state(self, context, q, v, foot=(0.0, 0.0), step_count: int = 0, t_impact: float = 0.0):
         """Sets (q, q') and resets the step record (stance foot at `foot`)."""
-        q = _vector("q", q, NQ)
-        v = _vector("v", v, NQ)
+        q = vector("q", q, NQ)
+        v = vector("v", v, NQ)
         context.SetContinuousState(np.concatenate([q, v]))
-        record = np.zeros(StepRecord.SIZE)
-        record[[StepRecord.FOOT_X, StepRecord.FOOT_Z]] = foot
-        record[StepRecord.STEP_COUNT] = step_count
-        record[StepRecord.T_IMPACT] = t_impact
-        context.SetDiscreteState(0, record)
+        context.SetDiscreteState(0, StepRecord.initial(foot, step_count, t_impact))
 
-    # --------------------------------------------------------------- dynamics
-    def _inputs(self, context):
-        u = self._u.Eval(context)
-        F = self._hip_force.Eval(context) if self._hip_force.HasValue(context) else None
-        return u, F
+    # ------------------------------------------------------------ cache entries
+    def _model(self, context) -> RabbitModel:
+        """This context's own scratch model (thread-safe across contexts)."""
+        return self._workspace.Eval(context)
 
-    def accelerations(self, q, v, u, hip_force=None) -> np.ndarray:
-        """q'' from D q'' + C q' + G = B u + J_hip' F."""
-        D, h = self.model.dynamics_terms(q, v)
-        tau = -h
-        tau[:NU] += u
-        if hip_force is not None and np.any(hip_force):
-            tau += self.model.hip_jacobian(q).T @ hip_force
-        return solve_spd(D, tau)
-
-    def DoCalcTimeDerivatives(self, context, derivatives):
+    def _calc_support(self, context, value):
+        support = value.get_mutable_value()
         x = context.get_continuous_state_vector().CopyToVector()
-        u, F = self._inputs(context)
-        qdd = self.accelerations(x[:NQ], x[NQ:], u, F)
-        derivatives.get_mutable_vector().SetFromVector(np.concatenate([x[NQ:], qdd]))
+        hip = self._hip_force.HasValue(context)
+        support.x = x
+        support.solve = self._model(context).support_solve(x, hip_force=hip)
+        support.has_hip_jacobian = hip
 
-    def _calc_stance_force(self, context, output: BasicVector):
+    def _calc_xdot(self, context, value):
+        support = self._support.Eval(context)
+        X = support.solve
+        qdd = X[:, :NU] @ self._u.Eval(context) - X[:, NU]
+        if support.has_hip_jacobian:
+            qdd += X[:, NU + 1 :] @ self._hip_force.Eval(context)
+        value.set_value(np.concatenate((support.x[NQ:], qdd)))
+
+    def _calc_stance(self, context, value):
+        x = self._support.Eval(context).x
+        qdd = self._accelerations.Eval(context)[NQ:]
+        F = self._hip_force.Eval(context) if self._hip_force.HasValue(context) else None
+        value.set_value(self._model(context).stance_force(x[:NQ], x[NQ:], qdd, F))
+
+    def _calc_kinematics(self, context, value):
+        kin = value.get_mutable_value()
         x = context.get_continuous_state_vector().CopyToVector()
         q, v = x[:NQ], x[NQ:]
-        u, F = self._inputs(context)
-        qdd = self.accelerations(q, v, u, F)
-        output.SetFromVector(self.model.stance_force(q, v, qdd, F))
+        model = self._model(context)
+        kin.swing_foot = model.swing_foot_position(q)
+        kin.swing_foot_rate = model.swing_foot_jacobian(q) @ v
+        kin.hip = model.hip_position(q)
+        kin.hip_velocity = model.hip_jacobian(q) @ v
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        derivatives.get_mutable_vector().SetFromVector(self._accelerations.Eval(context))
+
+    def accelerations(self, q, v, u, hip_force=None) -> np.ndarray:
+        """q'' from D q'' + C q' + G = B u + J_hip' F (for analysis; the simulation uses the cache)."""
+        X = self.model.support_solve(np.concatenate([q, v]), hip_force=hip_force is not None)
+        qdd = X[:, :NU] @ np.asarray(u, dtype=float) - X[:, NU]
+        if hip_force is not None:
+            qdd += X[:, NU + 1 :] @ np.asarray(hip_force, dtype=float)
+        return qdd
+
+    # --------------------------------------------------------------- outputs
+    def _calc_state(self, context, output: BasicVector):
+        output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
 
     def _calc_floating_positions(self, context, output: BasicVector):
         x = context.get_continuous_state_vector().CopyToVector()
         record = context.get_discrete_state(0).CopyToVector()
         q = x[:NQ]
         foot = record[[StepRecord.FOOT_X, StepRecord.FOOT_Z]]
+        model = self._model(context)
         if int(record[StepRecord.STEP_COUNT]) % 2 == 1:
             # Keep the floating plant rooted at the same physical leg.
-            foot = foot + self.model.swing_foot_position(q)
+            foot = foot + model.swing_foot_position(q)
             q = R @ q
-        output.SetFromVector(self.model.floating_positions(q, foot))
+        output.SetFromVector(model.floating_positions(q, foot))
+
+    def _time_to_impact(self, context) -> float:
+        """First positive root of p2v + p2v' t + p2v'' t^2 / 2 once heel strike is armed, else inf."""
+        kin = self._kinematics.Eval(context)
+        p2h, p2v = kin.swing_foot
+        rate = kin.swing_foot_rate[1]
+        if p2h < self.limits.min_step_length or p2v <= 0:
+            return float("inf")
+        x = context.get_continuous_state_vector().CopyToVector()
+        qdd = self._accelerations.Eval(context)[NQ:]
+        model = self._model(context)
+        accel = model.swing_foot_jacobian(x[:NQ])[1] @ qdd + model.swing_foot_bias_acceleration(x[:NQ], x[NQ:])[1]
+        roots = np.roots([0.5 * accel, rate, p2v]) if accel != 0 else np.array([-p2v / rate if rate else -1.0])
+        roots = roots[np.isreal(roots)].real
+        roots = roots[roots > 0]
+        return float(roots.min()) if roots.size else float("inf")
 
     # --------------------------------------------------------------- witnesses
     def DoGetWitnessFunctions(self, context):
@@ -282,43 +310,95 @@ class RabbitPlant(WalkerPorts, LeafSystem):
 
     def guard_value(self, q) -> float:
         p2h, p2v = self.model.swing_foot_position(q)
-        return max(p2v, self.min_step_length - p2h)
+        return max(p2v, self.limits.min_step_length - p2h)
 
     def _guard(self, context) -> float:
-        q = context.get_continuous_state_vector().CopyToVector()[:NQ]
-        return self.guard_value(q)
+        p2h, p2v = self._kinematics.Eval(context).swing_foot
+        return max(p2v, self.limits.min_step_length - p2h)
 
-    def _calc_guard_output(self, context, output: BasicVector):
-        output.SetAtIndex(0, self._guard(context))
+    def _stance_margins(self, context) -> tuple[float, float]:
+        """F_N / (m g) and (mu F_N - |F_T|) / (m g): both positive while the stance foot holds."""
+        F_T, F_N = self._stance.Eval(context)
+        return F_N / self.weight, (self.friction_coefficient * F_N - abs(F_T)) / self.weight
+
+    def _stance_violation(self, context):
+        F_T, F_N = self._stance.Eval(context)
+        lifted, slipped = self._stance_margins(context)
+        step = int(context.get_discrete_state(0).GetAtIndex(StepRecord.STEP_COUNT)) + 1
+        forces = f"F_N = {F_N:.4g} N, F_T = {F_T:.4g} N"
+        if lifted <= slipped:
+            return terminate(self, context, WalkStatus.FOOT_LIFTED, f"stance foot lifts off in step {step} ({forces})")
+        return terminate(
+            self,
+            context,
+            WalkStatus.FOOT_SLIPPED,
+            f"stance foot slips in step {step}: |F_T| / F_N = {abs(F_T) / F_N:.4f} > mu = "
+            f"{self.friction_coefficient:g} ({forces})",
+        )
+
+    def _fall_margins(self, context) -> tuple[float, float, float]:
+        kin = self._kinematics.Eval(context)
+        torso = context.get_continuous_state_vector().GetAtIndex(NQ - 1)
+        t_impact = context.get_discrete_state(0).GetAtIndex(StepRecord.T_IMPACT)
+        return self.limits.margins(self.model.params, kin.hip[1], torso, context.get_time() - t_impact)
+
+    def _fall_witnesses(self):
+        # Falls and time-outs share one witness on their smallest margin: a Python witness costs
+        # a callback at both ends of every integrator step. Stopping has its own, because the hip
+        # speed may start at or below zero (a robot released at rest) and would mask the others.
+        def fall(context, event):
+            status, text = self.limits.ending(self._fall_margins(context))
+            return terminate(self, context, status, text)
+
+        return [
+            self.MakeWitnessFunction(
+                "fall_or_timeout",
+                WitnessFunctionDirection.kPositiveThenNonPositive,
+                lambda context: float(min(self._fall_margins(context))),
+                PublishEvent(fall),
+            ),
+            self.MakeWitnessFunction(
+                "hip_reversed",
+                WitnessFunctionDirection.kPositiveThenNonPositive,
+                lambda context: float(self._kinematics.Eval(context).hip_velocity[0]),
+                PublishEvent(lambda context, event: self._stopped(context)),
+            ),
+        ]
+
+    def _stopped(self, context):
+        return terminate(self, context, WalkStatus.STOPPED, "hip moving backwards: the step could not be completed")
+
+    def _check_start(self, context, discrete_state):
+        """At the first integrator step of each step (and of the run), end it if a check already fails."""
+        t_impact = context.get_discrete_state(0).GetAtIndex(StepRecord.T_IMPACT)
+        if context.get_time() != t_impact:
+            return EventStatus.DidNothing()
+        if self._stance_checks and min(self._stance_margins(context)) <= 0:
+            return self._stance_violation(context)
+        if self._fall_detection:
+            margins = self._fall_margins(context)
+            if min(margins) <= 0:
+                status, text = self.limits.ending(margins)
+                return terminate(self, context, status, text)
+        return EventStatus.DidNothing()
 
     def _on_heel_strike(self, context, event, state):
         x = context.get_continuous_state_vector().CopyToVector()
         q, v = x[:NQ], x[NQ:]
         t = context.get_time()
-        result = self.model.impact(q, v, self.friction_coefficient)
+        model = self._model(context)
+        result = rigid_impact(model, q, v, self.friction_coefficient)
         if not result.valid:
             F_T, F_N = result.impulse
-            mu = self.friction_coefficient
-            why = [
-                text
-                for bad, text in (
-                    (F_N <= 0, "the ground would have to pull (F_N <= 0)"),
-                    (
-                        F_N > 0 and abs(F_T) > mu * F_N,
-                        f"|F_T| / F_N = {abs(F_T) / max(F_N, 1e-12):.3f} > mu = {mu:g}",
-                    ),
-                    (result.liftoff_velocity <= 0, "the old stance foot does not lift off"),
-                )
-                if bad
-            ]
             return EventStatus.ReachedTermination(
                 self,
-                f"{WalkStatus.INVALID_IMPACT.value}: at t = {t:.4f} s, {'; '.join(why)} "
+                f"{WalkStatus.INVALID_IMPACT.value}: at t = {t:.4f} s, "
+                f"{'; '.join(result.violations(self.friction_coefficient))} "
                 f"(impulse F_N = {F_N:.3g} N s, F_T = {F_T:.3g} N s; "
                 f"old stance foot vertical velocity {result.liftoff_velocity:.3g} m/s)",
             )
         record = context.get_discrete_state(0).CopyToVector()
-        p2 = self.model.swing_foot_position(q)
+        p2 = model.swing_foot_position(q)
         new = record.copy()
         new[[StepRecord.FOOT_X, StepRecord.FOOT_Z]] = record[[StepRecord.FOOT_X, StepRecord.FOOT_Z]] + p2
         new[StepRecord.STEP_COUNT] = record[StepRecord.STEP_COUNT] + 1
@@ -331,37 +411,3 @@ class RabbitPlant(WalkerPorts, LeafSystem):
         state.get_mutable_continuous_state().SetFromVector(np.concatenate([result.q_plus, result.v_plus]))
         state.get_mutable_discrete_state().get_mutable_vector(0).SetFromVector(new)
         return EventStatus.Succeeded()
-
-
-def set_walk_limits(
-    system, params: RabbitParams, min_step_length, min_hip_height, max_torso_tilt, max_step_time
-) -> None:
-    """The thresholds of heel strike and of falling, validated, as attributes of a plant.
-
-    One definition for every simulated robot (RabbitPlant and the compliant stance estimator);
-    `min_hip_height` defaults to half the leg length.
-    """
-    system.min_step_length = _positive("min_step_length", min_step_length)
-    system.min_hip_height = _positive(
-        "min_hip_height", 0.5 * params.leg_length if min_hip_height is None else min_hip_height
-    )
-    system.max_torso_tilt = _positive("max_torso_tilt", max_torso_tilt)
-    system.max_step_time = _positive("max_step_time", max_step_time)
-
-
-def _positive(name: str, value: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-    return float(value)
-
-
-def _vector(name: str, value, n: int) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be {n} real numbers, got {value!r}") from None
-    if arr.shape != (n,):
-        raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr}")
-    return arr

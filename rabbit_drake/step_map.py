@@ -16,6 +16,7 @@ from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff
 from .autodiff import split
 from .closed_loop import build_closed_loop, pre_impact_states, walk
 from .controller import PD, FiniteTime
+from .impact import rigid_impact
 from .model import NQ, NU, RabbitModel
 from .supervisor import PiGains
 from .virtual_constraints import Gait, default_delta_alpha, pre_impact_configuration, validate_delta_alpha
@@ -241,7 +242,7 @@ def full_order_jacobian(gait: Gait, settings: FullModelSettings | None = None, h
 
     def poincare(coords):
         q = pre_impact_configuration(model, coords[:NU])
-        impact = model.impact(q, coords[NU:])
+        impact = rigid_impact(model, q, coords[NU:])
         x, _ = _one_step(gait, (impact.q_plus, impact.v_plus), settings)
         return np.concatenate([x[:NU], x[NQ:]])
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
-from .plant import StepRecord
+from .walking import StepRecord
 
 
 @dataclass(frozen=True)

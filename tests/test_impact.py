@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from rabbit_drake.impact import impact_velocity_map
+from rabbit_drake.impact import impact_velocity_map, rigid_impact
 from rabbit_drake.model import NQ, R, RabbitModel, build_rabbit_plant
 from rabbit_drake.params import RabbitParams
 
@@ -25,7 +25,7 @@ def test_impact_conserves_momentum_about_impacting_foot(params):
         q, v = pre_impact_state(model, rng)
         p2 = model.swing_foot_position(q)
         assert abs(p2[1]) < 1e-12 and p2[0] > 0
-        result = model.impact(q, v)
+        result = rigid_impact(model, q, v)
         H_minus = model.angular_momentum_about(q, v, p2)
         H_plus = model.angular_momentum_about(result.q_plus, result.v_plus, (0.0, 0.0))
         assert abs(H_plus - H_minus) <= 1e-9 * max(1.0, abs(H_minus))
@@ -48,7 +48,7 @@ def test_new_stance_foot_stops_and_old_one_leaves(wgk_model):
     assert np.allclose(np.ravel(foot_v), 0.0, atol=1e-10)
     # After relabelling, the old stance foot is the swing foot: its velocity
     # from the pinned model must equal the floating model's base velocity.
-    result = wgk_model.impact(q, v)
+    result = rigid_impact(wgk_model, q, v)
     swing_v = wgk_model.swing_foot_jacobian(result.q_plus) @ result.v_plus
     assert np.allclose(swing_v, ve_plus[NQ:], atol=1e-10)
     assert result.liftoff_velocity == pytest.approx(ve_plus[NQ + 1])
@@ -57,10 +57,10 @@ def test_new_stance_foot_stops_and_old_one_leaves(wgk_model):
 def test_relabelling_and_validity(wgk_model):
     rng = np.random.default_rng(7)
     q, v = pre_impact_state(wgk_model, rng)
-    result = wgk_model.impact(q, v)
+    result = rigid_impact(wgk_model, q, v)
     assert np.array_equal(R @ result.q_plus, q)
     # Reversing the approach velocity pulls on the ground: invalid.
     J = wgk_model.swing_foot_jacobian(q)
     v_down = np.linalg.lstsq(J, np.array([0.3, -0.5]), rcond=None)[0]
-    assert wgk_model.impact(q, v_down).impulse[1] > 0
-    assert not wgk_model.impact(q, -v_down).valid
+    assert rigid_impact(wgk_model, q, v_down).impulse[1] > 0
+    assert not rigid_impact(wgk_model, q, -v_down).valid

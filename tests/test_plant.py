@@ -66,12 +66,18 @@ def test_passive_fall_triggers_heel_strike_at_the_guard():
 
 
 def test_falling_torso_ends_the_run():
-    plant = RabbitPlant()
-    context, simulator = passive(plant, np.array([0.0, 0.0, 0.0, -0.3, 0.3]), np.zeros(5))
+    q0, v0 = np.array([0.0, 0.0, 0.0, -0.3, 0.3]), np.zeros(5)
+    # Without torques the stance foot slips long before the robot is down: the physics check says so.
+    context, simulator = passive(RabbitPlant(), q0, v0)
+    status = simulator.AdvanceTo(3.0)
+    assert WalkStatus.from_reason(status.message()) == WalkStatus.FOOT_SLIPPED
+    t_slip = context.get_time()
+    # With the stance foot assumed to hold, the fall witness ends the run later.
+    context, simulator = passive(RabbitPlant(stance_checks=False), q0, v0)
     status = simulator.AdvanceTo(3.0)
     assert status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition
     assert WalkStatus.from_reason(status.message()) == WalkStatus.FELL
-    assert context.get_time() < 3.0
+    assert t_slip < context.get_time() < 3.0
 
 
 def test_bad_state_and_options_are_clear():
@@ -87,10 +93,16 @@ def test_bad_state_and_options_are_clear():
 
 def test_invalid_impact_and_timeout_are_statuses():
     q0 = np.array([-0.3, 0.35, 0.0, -0.1, 0.0])
-    plant = RabbitPlant(friction_coefficient=1e-6)  # no impulse fits in so narrow a cone
+    # No impulse fits in so narrow a cone (the stance foot is assumed to hold until then).
+    plant = RabbitPlant(friction_coefficient=1e-6, stance_checks=False)
     context, simulator = passive(plant, q0, np.zeros(5))
     status = simulator.AdvanceTo(2.0)
     assert WalkStatus.from_reason(status.message()) == WalkStatus.INVALID_IMPACT
+    # With the stance foot watched, it slips at once: the check at the start of the run sees it.
+    context, simulator = passive(RabbitPlant(friction_coefficient=1e-6), q0, np.zeros(5))
+    status = simulator.AdvanceTo(2.0)
+    assert WalkStatus.from_reason(status.message()) == WalkStatus.FOOT_SLIPPED
+    assert context.get_time() == 0.0
     assert context.get_discrete_state(0).GetAtIndex(StepRecord.STEP_COUNT) == 0
     plant = RabbitPlant(max_step_time=0.01)
     context, simulator = passive(plant, q0, np.zeros(5))

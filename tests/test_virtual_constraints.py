@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from rabbit_drake.gaits import load_gait
+from rabbit_drake.impact import rigid_impact
 from rabbit_drake.model import H0, RabbitModel
 from rabbit_drake.virtual_constraints import Bezier, Gait, GaitFileError, bernstein, bezier
 
@@ -45,7 +46,7 @@ def test_impact_invariance_of_shipped_gait(name):
     for theta_dot in (0.5, 1.3):
         y, ydot = gait.outputs(q_minus, omega * theta_dot)
         assert np.abs(y).max() < 1e-12 and np.abs(ydot).max() < 1e-12
-        result = model.impact(q_minus, omega * theta_dot)
+        result = rigid_impact(model, q_minus, omega * theta_dot)
         y, ydot = gait.outputs(result.q_plus, result.v_plus)
         assert np.abs(y).max() < 1e-10 and np.abs(ydot).max() < 1e-10
 

@@ -6,6 +6,7 @@ import pytest
 from rabbit_drake.closed_loop import build_closed_loop, pre_impact_states, walk
 from rabbit_drake.controller import HzdController
 from rabbit_drake.gaits import load_gait
+from rabbit_drake.impact import rigid_impact
 from rabbit_drake.model import NQ, RabbitModel
 from rabbit_drake.virtual_constraints import Gait
 from rabbit_drake.zero_dynamics import ZeroDynamics
@@ -72,7 +73,7 @@ def test_outputs_vanish_after_every_impact(gait):
     result = walk(loop, 6, accuracy=1e-6)
     model = RabbitModel(gait.params)
     for x in pre_impact_states(result):
-        r = model.impact(x[:NQ], x[NQ:])
+        r = rigid_impact(model, x[:NQ], x[NQ:])
         y, ydot, _, _ = loop.controller.terms(r.q_plus, r.v_plus)
         assert np.abs(y).max() < 1e-6 and np.abs(ydot).max() < 1e-6
 
