@@ -35,7 +35,10 @@ class ImpactResult(NamedTuple):
             text
             for bad, text in (
                 (F_N <= 0, "the ground would have to pull (F_N <= 0)"),
-                (F_N > 0 and abs(F_T) > mu * F_N, f"|F_T| / F_N = {abs(F_T) / max(F_N, 1e-12):.3f} > mu = {mu:g}"),
+                (
+                    F_N > 0 and abs(F_T) > mu * F_N,
+                    f"|F_T| / F_N = {abs(F_T) / max(F_N, 1e-12):.3f} > mu = {mu:g}",
+                ),
                 (lo <= 0, "the old stance foot does not lift off"),
             )
             if bad

@@ -353,7 +353,10 @@ class RabbitModel:
         s = self.scratch("pinned")
         plant, ctx = s.plant, s.context
         plant.SetPositionsAndVelocities(ctx, self._T2 @ x)
-        columns = [self._T_inv_T_B, (plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx))[:, None]]
+        columns = [
+            self._T_inv_T_B,
+            (plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx))[:, None],
+        ]
         if hip_force:
             J = plant.CalcJacobianTranslationalVelocity(
                 ctx, JacobianWrtVariable.kV, s.torso, np.zeros(3), s.world, s.world

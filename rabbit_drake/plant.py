@@ -298,8 +298,12 @@ class RabbitPlant(WalkerPorts, LeafSystem):
         x = context.get_continuous_state_vector().CopyToVector()
         qdd = self._accelerations.Eval(context)[NQ:]
         model = self._model(context)
-        accel = model.swing_foot_jacobian(x[:NQ])[1] @ qdd + model.swing_foot_bias_acceleration(x[:NQ], x[NQ:])[1]
-        roots = np.roots([0.5 * accel, rate, p2v]) if accel != 0 else np.array([-p2v / rate if rate else -1.0])
+        accel = (
+            model.swing_foot_jacobian(x[:NQ])[1] @ qdd + model.swing_foot_bias_acceleration(x[:NQ], x[NQ:])[1]
+        )
+        roots = (
+            np.roots([0.5 * accel, rate, p2v]) if accel != 0 else np.array([-p2v / rate if rate else -1.0])
+        )
         roots = roots[np.isreal(roots)].real
         roots = roots[roots > 0]
         return float(roots.min()) if roots.size else float("inf")
@@ -327,7 +331,9 @@ class RabbitPlant(WalkerPorts, LeafSystem):
         step = int(context.get_discrete_state(0).GetAtIndex(StepRecord.STEP_COUNT)) + 1
         forces = f"F_N = {F_N:.4g} N, F_T = {F_T:.4g} N"
         if lifted <= slipped:
-            return terminate(self, context, WalkStatus.FOOT_LIFTED, f"stance foot lifts off in step {step} ({forces})")
+            return terminate(
+                self, context, WalkStatus.FOOT_LIFTED, f"stance foot lifts off in step {step} ({forces})"
+            )
         return terminate(
             self,
             context,
@@ -366,7 +372,9 @@ class RabbitPlant(WalkerPorts, LeafSystem):
         ]
 
     def _stopped(self, context):
-        return terminate(self, context, WalkStatus.STOPPED, "hip moving backwards: the step could not be completed")
+        return terminate(
+            self, context, WalkStatus.STOPPED, "hip moving backwards: the step could not be completed"
+        )
 
     def _check_start(self, context, discrete_state):
         """At the first integrator step of each step (and of the run), end it if a check already fails."""
