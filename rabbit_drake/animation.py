@@ -52,7 +52,8 @@ def _end_time(result, steps: int | None) -> float:
     logs = getattr(result, "logs", None)
     if not isinstance(logs, dict) or not {"state", "floating_positions"} <= set(logs):
         raise ValueError(
-            "result must be a WalkResult of closed_loop.walk (with state and floating_positions logs)"
+            "result must be a WalkResult of closed_loop.walk on a loop built with trajectory=True "
+            "(it needs the state and floating_positions logs)"
         )
     t_state = logs["state"][0]
     if steps is None:

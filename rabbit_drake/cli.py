@@ -10,6 +10,7 @@ import warnings
 from pathlib import Path
 
 from .params import RabbitParams
+from .simulation import DEFAULT_ACCURACY
 
 
 class CliError(Exception):
@@ -74,7 +75,13 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         default=1.0,
         help="start on S cap Z with zeta- = this times zeta* (default 1: the fixed point)",
     )
-    p.add_argument("--accuracy", type=float, default=1e-4, help="integrator accuracy (default 1e-4)")
+    p.add_argument(
+        "--accuracy",
+        type=float,
+        default=None,
+        help=f"integrator accuracy (default: {DEFAULT_ACCURACY:g} on rigid ground, which holds the rate to "
+        "1e-6 m/s; 1e-4 on compliant ground)",
+    )
     p.add_argument(
         "--ground",
         choices=["rigid", "compliant"],
@@ -83,7 +90,7 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def build_run(args):
+def build_run(args, trajectory: bool = False):
     """(ClosedLoop, initial state) from run options."""
     from .closed_loop import HipForce, PiSettings, build_closed_loop
     from .controller import PD, FiniteTime
@@ -130,7 +137,13 @@ def build_run(args):
         plant_params = gait.params.scaled(**_parse_mismatch(args.mismatch))
     stabiliser = PD() if args.stabiliser == "pd" else FiniteTime()
     loop = build_closed_loop(
-        gait, plant_params=plant_params, ground=args.ground, pi=pi, hip_force=force, stabiliser=stabiliser
+        gait,
+        plant_params=plant_params,
+        ground=args.ground,
+        pi=pi,
+        hip_force=force,
+        stabiliser=stabiliser,
+        trajectory=trajectory,
     )
     return loop, zd.post_impact_state(zeta_minus)
 
@@ -329,7 +342,7 @@ def cmd_animate(args) -> int:
     for option, path in (("--gif", args.gif), ("--html", args.html)):
         if not Path(path).resolve().parent.is_dir():
             raise CliError(f"{option}: directory {Path(path).parent} does not exist")
-    loop, x0 = build_run(args)
+    loop, x0 = build_run(args, trajectory=True)
     result = walk(loop, args.steps, initial_state=x0, accuracy=args.accuracy)
     if not result.steps:
         raise CliError(f"nothing to animate: the run ended before its first step ({result.reason})")

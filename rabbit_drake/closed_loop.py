@@ -3,19 +3,23 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from pydrake.systems.analysis import SimulatorStatus
-from pydrake.systems.framework import BasicVector, DiagramBuilder, EventStatus, LeafSystem
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 
-from .controller import PD, FiniteTime, HzdController
+from .controller import PD, FiniteTime, HzdController, SampledData
+from .impact import rigid_impact
+from .model import NQ
 from .params import RabbitParams
-from .plant import RabbitPlant, StepRecord, WalkStatus
-from .simulation import make_simulator
+from .plant import RabbitPlant
+from .simulation import DEFAULT_ACCURACY, DEFAULT_INTEGRATOR, advance, make_simulator
+from .step_figures import StepSamples, step_figures
 from .supervisor import EventPiSupervisor, PiGains, SetpointSchedule
-from .virtual_constraints import Gait
+from .virtual_constraints import Bezier, Gait
+from .walking import StepRecord, WalkStatus
 from .zero_dynamics import ZeroDynamics
 
 
@@ -106,14 +110,22 @@ def build_closed_loop(
     stabiliser: FiniteTime | PD | None = None,
     delta_alpha=None,
     torque_limit: float | None = None,
+    sampled: SampledData | None = None,
     plant: RabbitPlant | None = None,
+    trajectory: bool = False,
 ) -> ClosedLoop:
     """Plant, HZD controller (on the gait's design model), optional supervisor and hip force, loggers.
 
     `plant_params` makes the simulated robot differ from the design model
     (experiment B); the controller always keeps `gait.params`. `ground`
     chooses rigid impacts or compliant ground (experiment C); `plant`
-    replaces the simulated robot altogether.
+    replaces the simulated robot altogether. `torque_limit` (N m) saturates
+    every joint; `sampled` makes the controller digital (`SampledData`).
+    The step record, the state, its accelerations (rigid ground), the torques,
+    the stance force and the supervisor's state are logged at the end of every
+    integrator step (the per-step figures come from them); `trajectory=True`
+    also logs the outputs y and the floating positions (for figures,
+    animations and trajectory files).
     """
     builder = DiagramBuilder()
     if plant is None:
@@ -121,17 +133,27 @@ def build_closed_loop(
     plant = builder.AddNamedSystem("plant", plant)
     controller = builder.AddNamedSystem(
         "hzd_controller",
-        HzdController(gait, stabiliser=stabiliser, delta_alpha=delta_alpha, torque_limit=torque_limit),
+        HzdController(
+            gait, stabiliser=stabiliser, delta_alpha=delta_alpha, torque_limit=torque_limit, sampled=sampled
+        ),
     )
     builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
     builder.Connect(controller.get_u_output_port(), plant.get_u_input_port())
+    if isinstance(plant, RabbitPlant) and plant.model.params == controller.model.params and sampled is None:
+        # The controller's model is the plant's: share its one plant update per evaluation.
+        builder.Connect(plant.get_dynamics_output_port(), controller.get_dynamics_input_port())
     loggers = {
+        "step_record": LogVectorOutput(plant.get_step_record_output_port(), builder),
         "state": LogVectorOutput(plant.get_state_output_port(), builder),
         "u": LogVectorOutput(controller.get_u_output_port(), builder),
         "stance_force": LogVectorOutput(plant.get_stance_force_output_port(), builder),
-        "step_record": LogVectorOutput(plant.get_step_record_output_port(), builder),
-        "floating_positions": LogVectorOutput(plant.get_floating_positions_output_port(), builder),
+        "saturated_time": LogVectorOutput(controller.get_saturated_time_output_port(), builder),
     }
+    if isinstance(plant, RabbitPlant):
+        loggers["accelerations"] = LogVectorOutput(plant.GetOutputPort("accelerations"), builder)
+    if trajectory:
+        loggers["outputs"] = LogVectorOutput(controller.get_outputs_output_port(), builder)
+        loggers["floating_positions"] = LogVectorOutput(plant.get_floating_positions_output_port(), builder)
     supervisor = None
     if pi is not None:
         extra = {}
@@ -170,6 +192,7 @@ class StepResult:
     max_friction_ratio: float
     impulse_normal: float
     impulse_tangential: float
+    saturated_time: float = 0.0
     setpoint: float | None = None
     w: float = 0.0
     e: float = 0.0
@@ -217,10 +240,14 @@ def walk(
     accuracy: float | None = None,
     integrator: str | None = None,
     w: float | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> WalkResult:
     """Simulate `steps` steps from the gait's fixed point (or `initial_state`, just after an impact).
 
-    `w` holds the controller's parameter fixed (a loop without supervisor).
+    `w` holds the controller's parameter fixed (a loop without supervisor); `progress(k)` is
+    called after each step k. A robot that falls or stops is a result (its status and reason);
+    an integrator failure or an exception inside the simulation ends the run with status
+    ``numerical_failure`` and the error's message.
     """
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
@@ -232,42 +259,91 @@ def walk(
         if loop.supervisor is not None:
             raise ValueError("w cannot be fixed when the PI supervisor sets it")
         loop.controller.get_w_input_port().FixValue(loop.controller.GetMyMutableContextFromRoot(context), [w])
-    kwargs = {k: v for k, v in (("accuracy", accuracy), ("integrator", integrator)) if v is not None}
-    simulator = make_simulator(loop.diagram, context, **kwargs)
+    simulator = make_simulator(
+        loop.diagram,
+        context,
+        accuracy=accuracy
+        if accuracy is not None
+        else getattr(loop.plant, "default_accuracy", DEFAULT_ACCURACY),
+        integrator=integrator or getattr(loop.plant, "default_integrator", DEFAULT_INTEGRATOR),
+    )
 
     record_port = loop.plant.get_step_record_output_port()
+    seen = [0]
 
-    def monitor(root_context):
+    def stop(root_context):
         # Read through the port, so any plant with a step record (rigid or compliant) works.
-        count = record_port.Eval(loop.plant.GetMyContextFromRoot(root_context))[StepRecord.STEP_COUNT]
-        if count >= steps:
-            return EventStatus.ReachedTermination(loop.diagram, f"{WalkStatus.WALKING.value}: {steps} steps")
-        return EventStatus.DidNothing()
+        count = int(record_port.Eval(plant_context)[StepRecord.STEP_COUNT])
+        if progress is not None and count > seen[0]:
+            seen[0] = count
+            progress(count)
+        return f"{WalkStatus.WALKING.value}: {steps} steps" if count >= steps else None
 
-    simulator.set_monitor(monitor)
+    time_to_event = None
+    if loop.plant.HasOutputPort("time_to_impact"):
+        impact_port = loop.plant.get_time_to_impact_output_port()
+        time_to_event = lambda root_context: impact_port.Eval(plant_context)[0]  # noqa: E731
     t_final = steps * loop.plant.max_step_time + 1.0
     try:
-        status = simulator.AdvanceTo(t_final)
-        if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
-            reason = status.message()
-        else:
-            reason = f"{WalkStatus.TIMEOUT.value}: reached t = {t_final} s before {steps} steps"
-    except (RuntimeError, np.linalg.LinAlgError) as err:
-        reason = f"{WalkStatus.FELL.value}: the simulation could not continue ({err})"
+        ended = advance(simulator, t_final, stop=stop, time_to_event=time_to_event)
+        reason = (
+            ended.reason
+            if ended.terminated
+            else f"{WalkStatus.TIMEOUT.value}: {ended.reason} before {steps} steps"
+        )
+    except Exception as err:  # noqa: BLE001 - any failure inside Drake or a system is a numerical failure
+        text = " ".join(str(err).split())
+        reason = (
+            f"{WalkStatus.NUMERICAL_FAILURE.value}: {type(err).__name__}: {text} "
+            f"(at t = {context.get_time():.4f} s)"
+        )
     logs = {
         name: (logger.FindLog(context).sample_times().copy(), logger.FindLog(context).data().copy())
         for name, logger in loop.loggers.items()
     }
     return WalkResult(
-        WalkStatus.from_reason(reason).value, reason, tuple(_per_step(logs, loop)), context.get_time(), logs
+        WalkStatus.from_reason(reason).value,
+        reason,
+        tuple(_per_step(logs, loop, np.concatenate([q0, v0]))),
+        context.get_time(),
+        logs,
     )
 
 
-def _per_step(logs: dict, loop: ClosedLoop) -> list[StepResult]:
+def _evaluator(loop: ClosedLoop, w: float, hip_force: np.ndarray | None):
+    """(u, stance force, q'') at a state during a step with parameter w and hip force (rigid plant)."""
+    if not isinstance(loop.plant, RabbitPlant):
+        return None
+    controller = loop.controller
+    plant_model = loop.plant.model.fork()
+    same = plant_model.params == controller.model.params
+    controller_model = plant_model if same else controller.model.fork()
+    curves = Bezier(loop.gait.alpha + w * controller.delta_alpha)
+    hip = hip_force is not None and bool(np.any(hip_force))
+
+    def evaluate(x, u_held=None):
+        X = plant_model.support_solve(x, hip_force=hip)
+        if u_held is None:
+            u = controller.clip(controller.law(x, X if same else controller_model.support_solve(x), curves))
+        else:
+            u = u_held
+        qdd = X[:, :4] @ u - X[:, 4]
+        if hip:
+            qdd = qdd + X[:, 5:] @ hip_force
+        return u, plant_model.ground_reaction(x, qdd, hip_force if hip else None), qdd
+
+    return evaluate
+
+
+def _per_step(logs: dict, loop: ClosedLoop, x_start: np.ndarray) -> list[StepResult]:
     t_rec, rec = logs["step_record"]
     counts = rec[StepRecord.STEP_COUNT]
-    t_u, u = logs["u"]
-    t_f, forces = logs["stance_force"]
+    t_x, x_log = logs["state"]
+    _, u_log = logs["u"]
+    _, f_log = logs["stance_force"]
+    t_sat, sat = logs["saturated_time"]
+    qdd_log = logs["accelerations"][1] if "accelerations" in logs else None
+    held = loop.controller.sampled is not None
     pi = logs.get("pi_state")
     out = []
     last = 0.0
@@ -278,9 +354,6 @@ def _per_step(logs: dict, loop: ClosedLoop) -> list[StepResult]:
         seen = int(counts[j])
         r = rec[:, j]
         t_imp = r[StepRecord.T_IMPACT]
-        in_step = (t_u > last) & (t_u <= t_imp + 1e-12)
-        in_step_f = (t_f > last) & (t_f <= t_imp + 1e-12)
-        F_T, F_N = forces[:, in_step_f]
         setpoint, w, e = None, 0.0, 0.0
         if pi is not None:
             # w and e in effect during the step; the set-point the schedule gives for it.
@@ -289,6 +362,32 @@ def _per_step(logs: dict, loop: ClosedLoop) -> list[StepResult]:
             e, w = x_pi[:2, k]
             sup = loop.supervisor
             setpoint = sup.setpoint.at(seen) if seen >= sup.from_step else None
+        hip_force = None
+        if loop.hip_force is not None and seen >= loop.hip_force.hip_force.from_step:
+            hip_force = np.array(loop.hip_force.hip_force.force)
+        evaluate = _evaluator(loop, float(w), hip_force)
+        inside = (t_x > last) & (t_x <= t_imp)
+        samples = StepSamples(
+            t_x[inside],
+            x_log[:, inside],
+            np.zeros((NQ, int(inside.sum()))),
+            u_log[:, inside],
+            f_log[:, inside],
+        )
+        if evaluate is not None:
+            samples = StepSamples(samples.t, samples.x, qdd_log[:, inside], samples.u, samples.force)
+            # The state the step starts from is not logged (the impact is applied after the log).
+            u_before = u_log[:, max(np.searchsorted(t_x, last, side="right") - 1, 0)] if held else None
+            u0, f0, qdd0 = evaluate(x_start, u_before)
+            samples = StepSamples(
+                np.concatenate([[last], samples.t]),
+                np.column_stack([x_start, samples.x]),
+                np.column_stack([qdd0, samples.qdd]),
+                np.column_stack([u0, samples.u]),
+                np.column_stack([f0, samples.force]),
+            )
+        figures = step_figures(samples, evaluate, held=held)
+        saturated = np.interp(t_imp, t_sat, sat[0]) - np.interp(last, t_sat, sat[0])
         out.append(
             StepResult(
                 step=seen,
@@ -296,19 +395,22 @@ def _per_step(logs: dict, loop: ClosedLoop) -> list[StepResult]:
                 step_length=float(r[StepRecord.STEP_LENGTH]),
                 step_time=float(r[StepRecord.STEP_TIME]),
                 rate=float(r[StepRecord.STEP_LENGTH] / r[StepRecord.STEP_TIME]),
-                peak_torque=float(np.abs(u[:, in_step]).max()) if in_step.any() else float("nan"),
-                min_normal_force=float(F_N.min()) if F_N.size else float("nan"),
-                max_friction_ratio=float(np.max(np.abs(F_T) / np.maximum(F_N, 1e-9)))
-                if F_N.size
-                else float("nan"),
+                peak_torque=figures.peak_torque,
+                min_normal_force=figures.min_normal_force,
+                max_friction_ratio=figures.max_friction_ratio,
                 impulse_normal=float(r[StepRecord.IMPULSE_N]),
                 impulse_tangential=float(r[StepRecord.IMPULSE_T]),
+                saturated_time=float(saturated),
                 setpoint=setpoint,
                 w=float(w),
                 e=float(e),
             )
         )
         last = t_imp
+        if isinstance(loop.plant, RabbitPlant):
+            pre = r[StepRecord.PRE_IMPACT_STATE]
+            impact = rigid_impact(loop.plant.model, pre[:NQ], pre[NQ:], loop.plant.friction_coefficient)
+            x_start = np.concatenate([impact.q_plus, impact.v_plus])
     return out
 
 

@@ -745,6 +745,10 @@ class CompliantRabbit(WalkerPorts, Diagram):
     rest_speed, rest_time, rest_tilt, rest_check_period, fall_detection.
     """
 
+    # How `closed_loop.walk` integrates this plant unless told otherwise.
+    default_integrator = "rk3"
+    default_accuracy = 1e-4
+
     def __init__(
         self,
         params: RabbitParams | None = None,

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
+from scipy.linalg import lapack
 
-from .model import H0, NQ, NU, B, H_inv, RabbitModel, c, solve, solve_spd
+from .model import H0, NQ, NU, B, H_inv, RabbitModel, c
 from .params import RabbitParams
+from .plant import SupportSolve
 from .virtual_constraints import Bezier, Gait, default_delta_alpha, validate_delta_alpha
 
 
@@ -50,6 +54,53 @@ class PD:
         return -self.kp * y - self.kd * ydot
 
 
+@dataclass(frozen=True)
+class SampledData:
+    """A digital controller, as on the robot: sampling, delay and measurement.
+
+    - ``period`` (s): the controller samples the joint angles and updates the torques every
+      period; the torques are held in between (zero-order hold).
+    - ``delay`` (samples): torques computed at sample k are applied from sample k + delay
+      (computation and communication latency); 0 applies them at once.
+    - ``encoder_resolution`` (rad): measured angles are rounded to multiples of it.
+    - ``sensor_noise`` (rad): standard deviation of Gaussian noise added to the measured angles
+      before rounding; the noise of sample k comes from ``numpy.random.default_rng((seed, k))``,
+      so a run is the same whatever else runs beside it.
+    - Velocities are backward differences of the measured angles, as on the real robot.
+    """
+
+    period: float
+    delay: int = 0
+    encoder_resolution: float | None = None
+    sensor_noise: float | None = None
+    seed: int = 0
+
+    def __post_init__(self):
+        p = self.period
+        if isinstance(p, bool) or not isinstance(p, (int, float)) or not (math.isfinite(p) and 0 < p <= 0.1):
+            raise ValueError(f"control period must be in (0, 0.1] s, got {p!r}")
+        if isinstance(self.delay, bool) or not isinstance(self.delay, int) or not 0 <= self.delay <= 100:
+            raise ValueError(
+                f"control delay must be an integer number of samples in 0..100, got {self.delay!r}"
+            )
+        for name in ("encoder_resolution", "sensor_noise"):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not (v > 0)):
+                raise ValueError(
+                    f"{name.replace('_', ' ')} must be a positive number of rad or None, got {v!r}"
+                )
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+
+    def measure(self, q: np.ndarray, k: int) -> np.ndarray:
+        """The joint angles the controller reads at sample k."""
+        if self.sensor_noise is not None:
+            q = q + np.random.default_rng((self.seed, k)).normal(0.0, self.sensor_noise, q.shape)
+        if self.encoder_resolution is not None:
+            q = np.round(q / self.encoder_resolution) * self.encoder_resolution
+        return q
+
+
 class HzdController(LeafSystem):
     """Drives y = H0 q - hd(s(q), alpha + w delta_alpha) to zero by computed torque.
 
@@ -60,13 +111,28 @@ class HzdController(LeafSystem):
     Input ports:
       - ``state`` (10): (q, q') of the plant.
       - ``w`` (1): the event-based parameter of eq. (13); zero when unconnected.
+      - ``dynamics`` (abstract `SupportSolve`, optional): D^-1 [B, C q' + G] of the
+        controller's model at the measured state. Connect it to the plant's ``dynamics``
+        output only when the plant's model is the controller's; unconnected, the
+        controller computes it from its own model.
+
+    State:
+      - continuous (with `torque_limit`, continuous mode): the time spent with a torque
+        saturated, s;
+      - discrete (with `sampled`): the torques waiting in the delay line (1 + delay rows of 4),
+        the previous measured angles, the sample count and the saturated time.
 
     Output ports:
       - ``u`` (4): joint torques, N m (clipped to +-torque_limit when given).
-      - ``outputs`` (8): (y, y').
+      - ``outputs`` (8): (y, y') at the plant's true state.
+      - ``saturated_time`` (1): time so far during which at least one torque was clipped, s.
 
-    The default stabiliser is PD (smooth, so error-controlled integrators take
-    long steps); `FiniteTime()` is the paper's choice.
+    Continuous by default (u at every integrator stage); with `sampled` a periodic discrete
+    update at `sampled.period` (see `SampledData`). A derivative evaluation never raises: where
+    the decoupling matrix is singular (a wild trial state of the integrator) the torques are NaN,
+    so an error-controlled integrator rejects the step and retries with a smaller one.
+    The default stabiliser is PD (smooth, so error-controlled integrators take long steps);
+    `FiniteTime()` is the paper's choice.
     """
 
     def __init__(
@@ -77,6 +143,7 @@ class HzdController(LeafSystem):
         stabiliser: FiniteTime | PD | None = None,
         delta_alpha=None,
         torque_limit: float | None = None,
+        sampled: SampledData | None = None,
     ):
         super().__init__()
         if not isinstance(gait, Gait):
@@ -90,24 +157,106 @@ class HzdController(LeafSystem):
         self.delta_alpha = validate_delta_alpha(
             default_delta_alpha(M) if delta_alpha is None else delta_alpha, M
         )
-        if torque_limit is not None and not (np.isfinite(torque_limit) and torque_limit > 0):
-            raise ValueError(f"torque_limit must be positive or None, got {torque_limit!r}")
-        self.torque_limit = torque_limit
+        if torque_limit is not None and (
+            isinstance(torque_limit, bool) or not (np.isfinite(torque_limit) and torque_limit > 0)
+        ):
+            raise ValueError(f"torque_limit must be a positive number of N m or None, got {torque_limit!r}")
+        self.torque_limit = None if torque_limit is None else float(torque_limit)
+        if sampled is not None and not isinstance(sampled, SampledData):
+            raise ValueError(f"sampled must be a SampledData or None, got {type(sampled).__name__}")
+        self.sampled = sampled
         self._dtheta = gait.theta_minus - gait.theta_plus
-        self._curves = Bezier(gait.alpha)
-        self._w_curves = (0.0, self._curves)  # memo: w changes once per step
         self.check_regular()
 
         self._state = self.DeclareVectorInputPort("state", 2 * NQ)
         self._w = self.DeclareVectorInputPort("w", 1)
-        self.DeclareVectorOutputPort("u", NU, self._calc_u)
-        self.DeclareVectorOutputPort("outputs", 2 * NU, self._calc_outputs)
+        self._dynamics = self.DeclareAbstractInputPort("dynamics", AbstractValue.Make(SupportSolve()))
+        state = {self.time_ticket(), self._state.ticket()}
+        self._workspace = self.DeclareCacheEntry(
+            "workspace (per-context scratch model)",
+            ValueProducer(allocate=lambda: AbstractValue.Make(self.model.fork()), calc=lambda c, v: None),
+            prerequisites_of_calc={self.nothing_ticket()},
+        )
+        # The Bezier curves at alpha + w delta_alpha: w changes once per step.
+        self._curves = self.DeclareCacheEntry(
+            "virtual constraints at w",
+            ValueProducer(allocate=lambda: AbstractValue.Make(Bezier(gait.alpha)), calc=self._calc_curves),
+            prerequisites_of_calc={self._w.ticket()},
+        )
+        self._own_support = self.DeclareCacheEntry(
+            "support solve of the controller's model",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(SupportSolve(self.model.fork())),
+                calc=self._calc_own_support,
+            ),
+            prerequisites_of_calc=state,
+        )
+        if sampled is None:
+            deps = state | {self._w.ticket(), self._dynamics.ticket()}
+            if self.torque_limit is None:
+                self.DeclareVectorOutputPort(
+                    "u", NU, lambda c, o: o.SetFromVector(self._demand_now(c)), prerequisites_of_calc=deps
+                )
+            else:
+                self._demand = self.DeclareCacheEntry(
+                    "torques before the limit",
+                    ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(NU)), calc=self._calc_demand),
+                    prerequisites_of_calc=deps,
+                )
+                self.DeclareVectorOutputPort(
+                    "u",
+                    NU,
+                    lambda c, o: o.SetFromVector(self.clip(self._demand.Eval(c))),
+                    prerequisites_of_calc={self._demand.ticket()},
+                )
+            if self.torque_limit is not None:
+                self._saturation = self.DeclareContinuousState(1)
+                self.DeclareStateOutputPort("saturated_time", self._saturation)
+            else:
+                self.DeclareVectorOutputPort(
+                    "saturated_time",
+                    1,
+                    lambda c, o: o.SetAtIndex(0, 0.0),
+                    prerequisites_of_calc={self.nothing_ticket()},
+                )
+        else:
+            self._n_delay = sampled.delay + 1
+            # Layout: delay line (n_delay x 4, oldest first), previous measured q (5), sample count,
+            # saturated time.
+            self._layout = {
+                "line": slice(0, NU * self._n_delay),
+                "q_prev": slice(NU * self._n_delay, NU * self._n_delay + NQ),
+                "count": NU * self._n_delay + NQ,
+                "saturated": NU * self._n_delay + NQ + 1,
+            }
+            self._digital = self.DeclareDiscreteState(NU * self._n_delay + NQ + 2)
+            self.DeclareInitializationDiscreteUpdateEvent(self._initialise_sampling)
+            self.DeclarePeriodicDiscreteUpdateEvent(sampled.period, 0.0, self._sample)
+            self.DeclareVectorOutputPort(
+                "u",
+                NU,
+                lambda c, o: o.SetFromVector(c.get_discrete_state(0).get_value()[:NU]),
+                prerequisites_of_calc={self.xd_ticket()},
+            )
+            self.DeclareVectorOutputPort(
+                "saturated_time",
+                1,
+                lambda c, o: o.SetAtIndex(0, c.get_discrete_state(0).GetAtIndex(self._layout["saturated"])),
+                prerequisites_of_calc={self.xd_ticket()},
+            )
+        self.DeclareVectorOutputPort(
+            "outputs", 2 * NU, self._calc_outputs, prerequisites_of_calc=state | {self._w.ticket()}
+        )
 
+    # ------------------------------------------------------------------ ports
     def get_state_input_port(self):
         return self._state
 
     def get_w_input_port(self):
         return self._w
+
+    def get_dynamics_input_port(self):
+        return self._dynamics
 
     def get_u_output_port(self):
         return self.GetOutputPort("u")
@@ -115,11 +264,15 @@ class HzdController(LeafSystem):
     def get_outputs_output_port(self):
         return self.GetOutputPort("outputs")
 
+    def get_saturated_time_output_port(self):
+        return self.GetOutputPort("saturated_time")
+
     def check_regular(self, samples: int = 41, max_condition: float = 1e8) -> float:
         """Largest condition number of LgLfh on Z over the step; ValueError if singular."""
         worst = 0.0
+        curves = Bezier(self.gait.alpha)
         for s in np.linspace(-0.05, 1.05, samples):
-            b, db, _ = self._curves(float(s))
+            b, db, _ = curves(float(s))
             theta = self.gait.theta_plus + s * self._dtheta
             q = H_inv @ np.concatenate([b, [theta]])
             J_y = H0 - np.outer(db / self._dtheta, c)
@@ -133,41 +286,112 @@ class HzdController(LeafSystem):
             worst = max(worst, cond)
         return worst
 
-    def _curves_at(self, w: float) -> Bezier:
-        if w != self._w_curves[0]:
-            self._w_curves = (w, Bezier(self.gait.alpha + w * self.delta_alpha))
-        return self._w_curves[1]
-
+    # ------------------------------------------------------------ cache entries
     def _w_value(self, context) -> float:
         return float(self._w.Eval(context)[0]) if self._w.HasValue(context) else 0.0
 
-    def terms(self, q, qdot, w: float = 0.0):
-        """y, y', dhd/dtheta and d2hd/dtheta2 (c q')^2 at alpha + w delta_alpha.
+    def _calc_curves(self, context, value):
+        value.set_value(Bezier(self.gait.alpha + self._w_value(context) * self.delta_alpha))
+
+    def _calc_own_support(self, context, value):
+        value.get_mutable_value().fill(self._state.Eval(context).copy())
+
+    def _support(self, context) -> SupportSolve:
+        if self._dynamics.HasValue(context):
+            return self._dynamics.Eval(context)
+        return self._own_support.Eval(context)
+
+    # ---------------------------------------------------------------- the law
+    def terms(self, q, qdot, w: float = 0.0, curves: Bezier | None = None):
+        """y, y', dhd/dtheta and d2hd/dtheta2 (c q')^2 at alpha + w delta_alpha (or on `curves`).
 
         With H0 = [I 0], y = q[:4] - hd and J_y = H0 - (dhd/dtheta) c.
         """
+        if curves is None:
+            curves = Bezier(self.gait.alpha + w * self.delta_alpha)
         s = float((c @ q - self.gait.theta_plus) / self._dtheta)
-        b, db, d2b = self._curves_at(w)(s)
+        b, db, d2b = curves(s)
         dhd = db / self._dtheta
         theta_dot = c @ qdot
         return q[:NU] - b, qdot[:NU] - dhd * theta_dot, dhd, d2b * (theta_dot / self._dtheta) ** 2
 
-    def torques(self, q, qdot, w: float = 0.0) -> np.ndarray:
-        """u = (LgLfh)^-1 (v - Lf2h) with LgLfh = J_y D^-1 B, Lf2h = -J_y D^-1 (C q' + G) - curvature."""
-        y, ydot, dhd, curvature = self.terms(q, qdot, w)
-        D, h = self.model.dynamics_terms(q, qdot)
-        X = solve_spd(D, np.column_stack([B, h]))
-        J_y_X = X[:NU] - np.outer(dhd, c @ X)
-        u = solve(J_y_X[:, :NU], self.stabiliser(y, ydot) + J_y_X[:, NU] + curvature)
-        if self.torque_limit is not None:
-            u = np.clip(u, -self.torque_limit, self.torque_limit)
-        return u
+    def law(self, x: np.ndarray, X: np.ndarray, curves: Bezier) -> np.ndarray:
+        """u = (J_y D^-1 B)^-1 (v + J_y D^-1 (C q' + G) + d2hd/dtheta2 (c q')^2), unclipped.
 
-    def _calc_u(self, context, output: BasicVector):
-        x = self._state.Eval(context)
-        output.SetFromVector(self.torques(x[:NQ], x[NQ:], self._w_value(context)))
+        `X` = D^-1 [B, C q' + G] at the state x = (q, q'); J_y = H0 - (dhd/dtheta) c. NaN where
+        LgLfh = J_y D^-1 B is singular.
+        """
+        q, qdot = x[:NQ], x[NQ:]
+        rate = 1.0 / self._dtheta
+        theta_dot = c @ qdot
+        b, db, d2b = curves((c @ q - self.gait.theta_plus) * rate)
+        dhd = db * rate
+        J_y_X = X[:NU] - dhd[:, None] * (c @ X)
+        v = self.stabiliser(q[:NU] - b, qdot[:NU] - dhd * theta_dot)
+        _, _, u, info = lapack.dgesv(J_y_X[:, :NU], v + J_y_X[:, NU] + d2b * (theta_dot * rate) ** 2)
+        return u if info == 0 else np.full(NU, np.nan)
+
+    def torques(self, q, qdot, w: float = 0.0) -> np.ndarray:
+        """The torques at a state, on the controller's own model (for analysis; clipped like `u`)."""
+        x = np.concatenate([np.asarray(q, dtype=float), np.asarray(qdot, dtype=float)])
+        u = self.law(x, self.model.support_solve(x), Bezier(self.gait.alpha + w * self.delta_alpha))
+        return self.clip(u)
+
+    def clip(self, u: np.ndarray) -> np.ndarray:
+        """u saturated to +-torque_limit (unchanged without a limit)."""
+        if self.torque_limit is None:
+            return u
+        return np.clip(u, -self.torque_limit, self.torque_limit)
+
+    def _saturated(self, u: np.ndarray) -> bool:
+        return self.torque_limit is not None and bool(np.any(np.abs(u) > self.torque_limit))
+
+    # ------------------------------------------------------- continuous mode
+    def _demand_now(self, context) -> np.ndarray:
+        support = self._support(context)
+        return self.law(support.x, support.solve, self._curves.Eval(context))
+
+    def _calc_demand(self, context, value):
+        value.set_value(self._demand_now(context))
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        # The saturated time integrates the indicator of a clipped torque (torque_limit only).
+        if derivatives.size() == 0:
+            return
+        saturated = self._saturated(self._demand.Eval(context))
+        derivatives.get_mutable_vector().SetAtIndex(0, 1.0 if saturated else 0.0)
 
     def _calc_outputs(self, context, output: BasicVector):
         x = self._state.Eval(context)
-        y, ydot, _, _ = self.terms(x[:NQ], x[NQ:], self._w_value(context))
+        y, ydot, _, _ = self.terms(x[:NQ], x[NQ:], curves=self._curves.Eval(context))
         output.SetFromVector(np.concatenate([y, ydot]))
+
+    # ---------------------------------------------------------- sampled mode
+    def _initialise_sampling(self, context, discrete_state):
+        # As if the controller had already sampled one period earlier along the initial velocity.
+        x = self._state.Eval(context)
+        xd = discrete_state.get_mutable_vector(0).get_mutable_value()
+        xd[self._layout["q_prev"]] = self.sampled.measure(x[:NQ] - self.sampled.period * x[NQ:], -1)
+        xd[self._layout["count"]] = 0
+        xd[self._layout["saturated"]] = 0.0
+        xd[self._layout["line"]] = 0.0
+        return EventStatus.Succeeded()
+
+    def _sample(self, context, discrete_state):
+        L = self._layout
+        old = context.get_discrete_state(0).get_value()
+        new = discrete_state.get_mutable_vector(0).get_mutable_value()
+        k = int(old[L["count"]])
+        q_true = self._state.Eval(context)[:NQ]
+        q = self.sampled.measure(q_true, k)
+        x = np.concatenate([q, (q - old[L["q_prev"]]) / self.sampled.period])
+        u = self.law(x, self._workspace.Eval(context).support_solve(x), self._curves.Eval(context))
+        if not np.all(np.isfinite(u)):
+            u = np.zeros(NU)  # a singular measurement: the digital controller applies no torque
+        line = old[L["line"]].reshape(self._n_delay, NU)
+        line = np.vstack([line[1:], self.clip(u)]) if self._n_delay > 1 else self.clip(u)[None, :]
+        new[L["line"]] = line.reshape(-1)
+        new[L["q_prev"]] = q
+        new[L["count"]] = k + 1
+        new[L["saturated"]] = old[L["saturated"]] + (self.sampled.period if self._saturated(u) else 0.0)
+        return EventStatus.Succeeded()

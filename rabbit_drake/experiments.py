@@ -118,6 +118,7 @@ def run_experiment(
         pi=experiment.pi_settings(gains) if with_pi else None,
         hip_force=experiment.hip_force,
         stabiliser=experiment.stabiliser,
+        trajectory=True,  # the torque plots of reproduce
     )
     steps = experiment.steps if with_pi else (experiment.steps_without_pi or experiment.steps)
     return walk(loop, steps, accuracy=accuracy)

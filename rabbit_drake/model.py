@@ -204,7 +204,7 @@ class SupportTerms(NamedTuple):
 
 
 class _Scalar:
-    """A plant and a context of one scalar type."""
+    """A plant, a context of it and buffers: one RabbitModel's scratch of one kind and scalar type."""
 
     def __init__(self, plant: MultibodyPlant):
         self.plant = plant
@@ -213,6 +213,20 @@ class _Scalar:
         self.torso = plant.GetBodyByName("torso").body_frame()
         self.stance_tibia = plant.GetBodyByName("stance_tibia").body_frame()
         self.swing_tibia = plant.GetBodyByName("swing_tibia").body_frame()
+        self.origin = np.zeros((3, 1))
+        # The foot: the tibia's lower end, in the tibia's frame (which sits at the knee).
+        self.foot = (
+            plant.GetFrameByName("stance_tibia_foot_frame").GetFixedPoseInBodyFrame().translation()[:, None]
+        )
+        self._rhs = {}
+
+    def rhs(self, first_columns: np.ndarray, extra: int) -> np.ndarray:
+        """A right-hand side buffer [first_columns, one free column, `extra` free columns], kept."""
+        if extra not in self._rhs:
+            buf = np.zeros((first_columns.shape[0], first_columns.shape[1] + 1 + extra), order="F")
+            buf[:, : first_columns.shape[1]] = first_columns
+            self._rhs[extra] = buf
+        return self._rhs[extra]
 
 
 class _Table:
@@ -344,25 +358,72 @@ class RabbitModel:
         h = matmul(self.T.T, plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx))
         return D, h
 
+    # ------------------------------------------------- the simulation's hot path
+    # Float states x = (q, q') only, no validation, one plant update per call, and NaN (never an
+    # exception) where the model is undefined, so an integrator's wild trial state makes it shrink
+    # the step instead of aborting the run.
     def support_solve(self, x: np.ndarray, hip_force: bool = False) -> np.ndarray:
-        """D^-1 [B, C q' + G] (5 x 5) at the float state x = (q, q'), and D^-1 J_hip' (5 x 2) if asked.
+        """D^-1 [B, C q' + G] (5 x 5) at x = (q, q'), with D^-1 J_hip' (5 x 2) appended if asked.
 
-        The simulation's hot path: one plant update and one Cholesky solve in the
-        plant's own coordinates (D = T' M T, so D^-1 T' = T^-1 M^-1), no validation.
+        One Cholesky solve in the plant's own coordinates: D = T' M T, so D^-1 T' = T^-1 M^-1.
         """
         s = self.scratch("pinned")
         plant, ctx = s.plant, s.context
         plant.SetPositionsAndVelocities(ctx, self._T2 @ x)
-        columns = [
-            self._T_inv_T_B,
-            (plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx))[:, None],
-        ]
+        rhs = s.rhs(self._T_inv_T_B, 2 if hip_force else 0)
+        rhs[:, NU] = plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx)
         if hip_force:
             J = plant.CalcJacobianTranslationalVelocity(
-                ctx, JacobianWrtVariable.kV, s.torso, np.zeros(3), s.world, s.world
+                ctx, JacobianWrtVariable.kV, s.torso, s.origin, s.world, s.world
             )
-            columns.append(J[[0, 2], :].T)
-        return self._T_inv @ solve_spd(plant.CalcMassMatrix(ctx), np.hstack(columns))
+            rhs[:, NU + 1 :] = J[[0, 2], :].T
+        _, X, info = lapack.dposv(plant.CalcMassMatrix(ctx), rhs)
+        return self._T_inv @ X if info == 0 else np.full(rhs.shape, np.nan)
+
+    def walking_kinematics(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Swing foot (p2h, p2v) and its velocity, hip position and velocity at x = (q, q')."""
+        s = self.scratch("pinned")
+        plant, ctx = s.plant, s.context
+        plant.SetPositionsAndVelocities(ctx, self._T2 @ x)
+        v = self.T @ x[NQ:]
+        J2 = plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, s.swing_tibia, s.foot, s.world, s.world
+        )
+        Jh = plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, s.torso, s.origin, s.world, s.world
+        )
+        foot = plant.CalcPointsPositions(ctx, s.swing_tibia, s.foot, s.world)[[0, 2], 0]
+        hip = plant.CalcPointsPositions(ctx, s.torso, s.origin, s.world)[[0, 2], 0]
+        return foot, (J2 @ v)[[0, 2]], hip, (Jh @ v)[[0, 2]]
+
+    def swing_foot_acceleration(self, x: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """The swing foot's acceleration J2 q'' + J2' q' at x = (q, q')."""
+        s = self.scratch("pinned")
+        plant, ctx = s.plant, s.context
+        plant.SetPositionsAndVelocities(ctx, self._T2 @ x)
+        J2 = plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, s.swing_tibia, s.foot, s.world, s.world
+        )
+        bias = plant.CalcBiasTranslationalAcceleration(
+            ctx, JacobianWrtVariable.kV, s.swing_tibia, s.foot, s.world, s.world
+        )[:, 0]
+        return (J2 @ (self.T @ qdd) + bias)[[0, 2]]
+
+    def ground_reaction(self, x: np.ndarray, qdd: np.ndarray, hip_force=None) -> np.ndarray:
+        """(F_T, F_N) on the stance foot at x = (q, q') with accelerations q'' (as `stance_force`)."""
+        s = self.scratch("pinned")
+        plant, ctx = s.plant, s.context
+        plant.SetPositionsAndVelocities(ctx, self._T2 @ x)
+        J = plant.CalcJacobianCenterOfMassTranslationalVelocity(ctx, JacobianWrtVariable.kV, s.world, s.world)
+        bias = plant.CalcBiasCenterOfMassTranslationalAcceleration(
+            ctx, JacobianWrtVariable.kV, s.world, s.world
+        )
+        m, g = self.params.total_mass, self.params.gravity
+        F = m * (J @ (self.T @ qdd) + bias)[[0, 2]]
+        F[1] += m * g
+        if hip_force is not None:
+            F -= hip_force
+        return F
 
     def support_terms(self, q, v) -> SupportTerms:
         """D, C q', G, the CoM Jacobian and bias acceleration, and the swing-foot position."""

@@ -29,18 +29,36 @@ class SupportSolve:
     With ``X = solve``: q'' = X[:, :4] u - X[:, 4] (+ X[:, 5:7] F_hip when the hip force is applied).
     """
 
-    __slots__ = ("x", "solve", "has_hip_jacobian")
+    __slots__ = ("x", "solve", "has_hip_jacobian", "model")
 
-    def __init__(self):
+    def __init__(self, model: RabbitModel | None = None):
         self.x = np.zeros(2 * NQ)
         self.solve = np.zeros((NQ, NU + 1))
         self.has_hip_jacobian = False
+        self.model = model  # the scratch model that fills it (one per Context)
+
+    def fill(self, x: np.ndarray, hip_force: bool = False) -> SupportSolve:
+        self.x = x
+        self.solve = self.model.support_solve(x, hip_force)
+        self.has_hip_jacobian = hip_force
+        return self
+
+    def accelerations(self, u: np.ndarray, hip_force: np.ndarray | None = None) -> np.ndarray:
+        """q'' for torques u (and the hip force, when the solve includes J_hip)."""
+        X = self.solve
+        qdd = X[:, :NU] @ u - X[:, NU]
+        if self.has_hip_jacobian and hip_force is not None:
+            qdd += X[:, NU + 1 :] @ hip_force
+        return qdd
 
 
 class _Kinematics:
-    """Swing foot, hip and their rates at one state (cache value of RabbitPlant)."""
+    """Swing foot, hip and their velocities at one state (cache value of RabbitPlant)."""
 
-    __slots__ = ("swing_foot", "swing_foot_rate", "hip", "hip_velocity")
+    __slots__ = ("swing_foot", "swing_foot_rate", "hip", "hip_velocity", "model")
+
+    def __init__(self, model: RabbitModel):
+        self.model = model
 
 
 class RabbitPlant(WalkerPorts, LeafSystem):
@@ -59,6 +77,7 @@ class RabbitPlant(WalkerPorts, LeafSystem):
 
     Output ports:
       - ``state`` (10): (q, q').
+      - ``accelerations`` (5): q'' of the constrained single-support dynamics.
       - ``dynamics`` (abstract `SupportSolve`): D^-1 [B, C q' + G] at the current state, for a
         controller whose model is this plant's (it then needs no plant update of its own).
       - ``guard`` (1): max(p2v, min_step_length - p2h), the heel-strike witness value.
@@ -90,6 +109,11 @@ class RabbitPlant(WalkerPorts, LeafSystem):
     state without notifying state-only dependents, but it does reset the time.
     """
 
+    # How `closed_loop.walk` integrates this plant unless told otherwise (chosen by measurement:
+    # benchmarks/closed_loop_speed.py): the rate error stays below 1e-6 m/s on every step.
+    default_integrator = "rk5"
+    default_accuracy = 1e-5
+
     def __init__(
         self,
         params: RabbitParams | None = None,
@@ -119,25 +143,27 @@ class RabbitPlant(WalkerPorts, LeafSystem):
 
         state = {self.time_ticket(), self.xc_ticket()}
         dynamic = state | {self._u.ticket(), self._hip_force.ticket()}
+        # Each cache value owns a scratch copy of the model, so every Context computes on its own.
         self._workspace = self.DeclareCacheEntry(
             "workspace (per-context scratch model)",
             ValueProducer(allocate=lambda: AbstractValue.Make(self.model.fork()), calc=lambda c, v: None),
             prerequisites_of_calc={self.nothing_ticket()},
         )
-        self._support = self.DeclareCacheEntry(
-            "support solve",
-            ValueProducer(allocate=lambda: AbstractValue.Make(SupportSolve()), calc=self._calc_support),
+        # The support solve is an output port (cached like any port), so that a controller on the same
+        # model reads the very value the plant's dynamics use.
+        self._support = self.DeclareAbstractOutputPort(
+            "dynamics",
+            lambda: AbstractValue.Make(SupportSolve(self.model.fork())),
+            self._calc_support,
             prerequisites_of_calc=state,
         )
         self._kinematics = self.DeclareCacheEntry(
             "kinematics",
-            ValueProducer(allocate=lambda: AbstractValue.Make(_Kinematics()), calc=self._calc_kinematics),
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(_Kinematics(self.model.fork())),
+                calc=self._calc_kinematics,
+            ),
             prerequisites_of_calc=state,
-        )
-        self._accelerations = self.DeclareCacheEntry(
-            "accelerations",
-            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(2 * NQ)), calc=self._calc_xdot),
-            prerequisites_of_calc=dynamic,
         )
         self._stance = self.DeclareCacheEntry(
             "stance force",
@@ -146,11 +172,11 @@ class RabbitPlant(WalkerPorts, LeafSystem):
         )
 
         self.DeclareVectorOutputPort("state", 2 * NQ, self._calc_state, prerequisites_of_calc=state)
-        self.DeclareAbstractOutputPort(
-            "dynamics",
-            lambda: AbstractValue.Make(SupportSolve()),
-            lambda context, output: output.set_value(self._support.Eval(context)),
-            prerequisites_of_calc={self._support.ticket()},
+        self._qdd_port = self.DeclareVectorOutputPort(
+            "accelerations",
+            NQ,
+            lambda context, output: output.SetFromVector(self._qdd(context)),
+            prerequisites_of_calc=dynamic,
         )
         self.DeclareVectorOutputPort(
             "guard", 1, lambda c, o: o.SetAtIndex(0, self._guard(c)), prerequisites_of_calc=state
@@ -225,44 +251,33 @@ class RabbitPlant(WalkerPorts, LeafSystem):
         context.SetDiscreteState(0, StepRecord.initial(foot, step_count, t_impact))
 
     # ------------------------------------------------------------ cache entries
-    def _model(self, context) -> RabbitModel:
-        """This context's own scratch model (thread-safe across contexts)."""
-        return self._workspace.Eval(context)
-
     def _calc_support(self, context, value):
-        support = value.get_mutable_value()
-        x = context.get_continuous_state_vector().CopyToVector()
-        hip = self._hip_force.HasValue(context)
-        support.x = x
-        support.solve = self._model(context).support_solve(x, hip_force=hip)
-        support.has_hip_jacobian = hip
+        value.get_mutable_value().fill(
+            context.get_continuous_state_vector().CopyToVector(), self._hip_force.HasValue(context)
+        )
 
-    def _calc_xdot(self, context, value):
+    def _hip(self, context) -> np.ndarray | None:
+        return self._hip_force.Eval(context) if self._hip_force.HasValue(context) else None
+
+    def _qdd(self, context) -> np.ndarray:
         support = self._support.Eval(context)
-        X = support.solve
-        qdd = X[:, :NU] @ self._u.Eval(context) - X[:, NU]
-        if support.has_hip_jacobian:
-            qdd += X[:, NU + 1 :] @ self._hip_force.Eval(context)
-        value.set_value(np.concatenate((support.x[NQ:], qdd)))
+        return support.accelerations(
+            self._u.Eval(context), self._hip(context) if support.has_hip_jacobian else None
+        )
 
     def _calc_stance(self, context, value):
-        x = self._support.Eval(context).x
-        qdd = self._accelerations.Eval(context)[NQ:]
-        F = self._hip_force.Eval(context) if self._hip_force.HasValue(context) else None
-        value.set_value(self._model(context).stance_force(x[:NQ], x[NQ:], qdd, F))
+        support = self._support.Eval(context)
+        qdd = self._qdd_port.Eval(context)
+        value.set_value(support.model.ground_reaction(support.x, qdd, self._hip(context)))
 
     def _calc_kinematics(self, context, value):
         kin = value.get_mutable_value()
         x = context.get_continuous_state_vector().CopyToVector()
-        q, v = x[:NQ], x[NQ:]
-        model = self._model(context)
-        kin.swing_foot = model.swing_foot_position(q)
-        kin.swing_foot_rate = model.swing_foot_jacobian(q) @ v
-        kin.hip = model.hip_position(q)
-        kin.hip_velocity = model.hip_jacobian(q) @ v
+        kin.swing_foot, kin.swing_foot_rate, kin.hip, kin.hip_velocity = kin.model.walking_kinematics(x)
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        derivatives.get_mutable_vector().SetFromVector(self._accelerations.Eval(context))
+        x = self._support.Eval(context).x
+        derivatives.get_mutable_vector().SetFromVector(np.concatenate((x[NQ:], self._qdd_port.Eval(context))))
 
     def accelerations(self, q, v, u, hip_force=None) -> np.ndarray:
         """q'' from D q'' + C q' + G = B u + J_hip' F (for analysis; the simulation uses the cache)."""
@@ -281,7 +296,7 @@ class RabbitPlant(WalkerPorts, LeafSystem):
         record = context.get_discrete_state(0).CopyToVector()
         q = x[:NQ]
         foot = record[[StepRecord.FOOT_X, StepRecord.FOOT_Z]]
-        model = self._model(context)
+        model = self._workspace.Eval(context)
         if int(record[StepRecord.STEP_COUNT]) % 2 == 1:
             # Keep the floating plant rooted at the same physical leg.
             foot = foot + model.swing_foot_position(q)
@@ -289,24 +304,25 @@ class RabbitPlant(WalkerPorts, LeafSystem):
         output.SetFromVector(model.floating_positions(q, foot))
 
     def _time_to_impact(self, context) -> float:
-        """First positive root of p2v + p2v' t + p2v'' t^2 / 2 once heel strike is armed, else inf."""
+        """First positive root of p2v + p2v' t + p2v'' t^2 / 2 once heel strike is armed, else inf.
+
+        Far from the ground (more than 0.1 s at the current speed) the linear estimate is enough.
+        """
         kin = self._kinematics.Eval(context)
         p2h, p2v = kin.swing_foot
         rate = kin.swing_foot_rate[1]
-        if p2h < self.limits.min_step_length or p2v <= 0:
+        if p2h < self.limits.min_step_length or p2v <= 0 or rate >= 0:
             return float("inf")
-        x = context.get_continuous_state_vector().CopyToVector()
-        qdd = self._accelerations.Eval(context)[NQ:]
-        model = self._model(context)
-        accel = (
-            model.swing_foot_jacobian(x[:NQ])[1] @ qdd + model.swing_foot_bias_acceleration(x[:NQ], x[NQ:])[1]
-        )
-        roots = (
-            np.roots([0.5 * accel, rate, p2v]) if accel != 0 else np.array([-p2v / rate if rate else -1.0])
-        )
-        roots = roots[np.isreal(roots)].real
-        roots = roots[roots > 0]
-        return float(roots.min()) if roots.size else float("inf")
+        linear = -p2v / rate
+        if linear > 0.1:
+            return float(linear)
+        support = self._support.Eval(context)
+        accel = support.model.swing_foot_acceleration(support.x, self._qdd_port.Eval(context))[1]
+        # Roots of a t^2 / 2 + rate t + p2v = 0, written to stay accurate for small a.
+        disc = rate * rate - 2.0 * accel * p2v
+        if disc < 0:
+            return float("inf")  # the parabola turns back before reaching the ground
+        return float(2.0 * p2v / (-rate + np.sqrt(disc)))
 
     # --------------------------------------------------------------- witnesses
     def DoGetWitnessFunctions(self, context):
@@ -394,7 +410,7 @@ class RabbitPlant(WalkerPorts, LeafSystem):
         x = context.get_continuous_state_vector().CopyToVector()
         q, v = x[:NQ], x[NQ:]
         t = context.get_time()
-        model = self._model(context)
+        model = self._workspace.Eval(context)
         result = rigid_impact(model, q, v, self.friction_coefficient)
         if not result.valid:
             F_T, F_N = result.impulse

@@ -1,11 +1,30 @@
-"""One place that configures Drake's Simulator for hybrid walking (drake notes)."""
+"""One place that configures Drake's Simulator for hybrid walking and advances it (drake notes).
+
+Heel strike is a witness function, and Drake isolates a witness's zero by bisection from
+the start of the integrator step in which it changed sign: when the zero lies late in a long
+step, every bisection that lands before it ends the isolation and a new step overshoots
+again, so isolating to 1e-8 s costs hundreds of derivative evaluations. `advance` instead
+approaches a predicted event: while the walker's ``time_to_impact`` output says the impact is
+near, it advances the simulator to just before the predicted time (Newton-like, the
+prediction sharpening quadratically as it gets close), then over the zero in one step a
+little longer than the isolation window. Drake's witness still finds and handles the impact;
+the approach only chooses where integrator steps end (limiting a step by the end time of
+`AdvanceTo` keeps the integrator's own step-size choice intact). A wrong prediction costs
+time, never accuracy.
+"""
 
 from __future__ import annotations
 
-from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator, SimulatorStatus
+from pydrake.systems.framework import EventStatus
 
 # Error-controlled explicit integrators that Drake offers by name.
 INTEGRATORS = {"rk3": "runge_kutta3", "rk5": "runge_kutta5", "bs3": "bogacki_shampine3"}
+DEFAULT_INTEGRATOR = "rk5"
+DEFAULT_ACCURACY = 1e-5
 # Drake isolates witness zeros to 0.01 * (context accuracy) seconds.
 _ISOLATION_PER_ACCURACY = 0.01
 
@@ -14,12 +33,12 @@ def make_simulator(
     system,
     context=None,
     *,
-    accuracy: float = 1e-4,
+    accuracy: float = DEFAULT_ACCURACY,
     event_time_tolerance: float = 1e-8,
     max_step: float = 0.02,
-    integrator: str = "rk3",
+    integrator: str = DEFAULT_INTEGRATOR,
 ) -> Simulator:
-    """An initialised Simulator whose witnesses work, ready for AdvanceTo.
+    """An initialised Simulator whose witnesses work, ready for AdvanceTo or `advance`.
 
     - The context gets an accuracy, without which the first witness trigger
       throws; Drake derives the witness isolation window from it, so it is
@@ -33,8 +52,8 @@ def make_simulator(
     """
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
-    if not (0 < accuracy < 1):
-        raise ValueError(f"accuracy must be in (0, 1), got {accuracy!r}")
+    if isinstance(accuracy, bool) or not isinstance(accuracy, (int, float)) or not (0 < accuracy < 1):
+        raise ValueError(f"accuracy must be a number in (0, 1), got {accuracy!r}")
     if not (0 < event_time_tolerance < 1e-2):
         raise ValueError(f"event_time_tolerance must be in (0, 0.01) s, got {event_time_tolerance!r}")
     if not (0 < max_step <= 0.1):
@@ -45,3 +64,84 @@ def make_simulator(
     simulator.Initialize()
     simulator.get_mutable_integrator().set_target_accuracy(accuracy)
     return simulator
+
+
+@dataclass(frozen=True)
+class Advanced:
+    """How `advance` ended: `terminated` by a system or `stop` (with its reason), else at `t_final`."""
+
+    terminated: bool
+    reason: str
+
+
+_APPROACH = "approaching a predicted event"
+_STOP_PREFIX = "stop: "
+
+
+def advance(
+    simulator: Simulator,
+    t_final: float,
+    *,
+    stop: Callable[[object], str | None] | None = None,
+    time_to_event: Callable[[object], float] | None = None,
+    horizon: float | None = None,
+) -> Advanced:
+    """Advance to `t_final`, approaching each predicted event (see the module docstring).
+
+    `stop(root_context)` is checked after every integrator step; a string ends the run with
+    that reason. `time_to_event(root_context)` predicts the time to the next witnessed event
+    (infinity: none near); within `horizon` (default: the integrator's maximum step) the
+    approach takes over. Drake exceptions propagate.
+    """
+    context = simulator.get_mutable_context()
+    integrator = simulator.get_integrator()
+    horizon = integrator.get_maximum_step_size() if horizon is None else horizon
+    tolerance = _ISOLATION_PER_ACCURACY * context.get_accuracy()
+    approaching = False
+    tiny_steps = 0  # consecutive steps over a predicted zero that was not there
+    quiet_until = -1.0  # after a false alarm, no approach before this time
+
+    def monitor(root_context):
+        if stop is not None:
+            reason = stop(root_context)
+            if reason is not None:
+                return EventStatus.ReachedTermination(None, _STOP_PREFIX + reason)
+        if (
+            time_to_event is not None
+            and not approaching
+            and root_context.get_time() > quiet_until
+            and time_to_event(root_context) < horizon
+        ):
+            return EventStatus.ReachedTermination(None, _APPROACH)
+        return EventStatus.DidNothing()
+
+    simulator.set_monitor(monitor)
+    try:
+        while context.get_time() < t_final:
+            target = t_final
+            if approaching:
+                tau = time_to_event(context)
+                if not tau < 2 * horizon:
+                    approaching = False  # the event happened, or is no longer near
+                    continue
+                # Land just short of the predicted zero; once within the isolation window, step over it.
+                tiny_steps = tiny_steps + 1 if tau <= tolerance else 0
+                if tiny_steps > 3:  # the zero is not where predicted (a grazing foot): let Drake find it
+                    approaching, tiny_steps = False, 0
+                    quiet_until = context.get_time() + horizon
+                    continue
+                step = tau * (1 - 1e-3) if tau > tolerance else 1.5 * tolerance
+                target = min(t_final, context.get_time() + step)
+            status = simulator.AdvanceTo(target)
+            if status.reason() != SimulatorStatus.ReturnReason.kReachedTerminationCondition:
+                continue
+            message = status.message()
+            if message == _APPROACH:
+                approaching = True
+                continue
+            if message.startswith(_STOP_PREFIX):
+                return Advanced(True, message[len(_STOP_PREFIX) :])
+            return Advanced(True, message)
+    finally:
+        simulator.clear_monitor()
+    return Advanced(False, f"reached t = {t_final:g} s")

@@ -19,7 +19,7 @@ FPS = 20
 @pytest.fixture(scope="module")
 def two_steps():
     gait = load_gait("wgk2003-0.50")
-    result = walk(build_closed_loop(gait), 2)
+    result = walk(build_closed_loop(gait, trajectory=True), 2)
     assert result.status == "walking" and len(result.steps) == 2
     return gait, result
 

@@ -2,12 +2,13 @@
 
 import numpy as np
 import pytest
+from numpy.polynomial import chebyshev
 
 from rabbit_drake.closed_loop import build_closed_loop, pre_impact_states, walk
 from rabbit_drake.controller import HzdController
 from rabbit_drake.gaits import load_gait
 from rabbit_drake.impact import rigid_impact
-from rabbit_drake.model import NQ, RabbitModel
+from rabbit_drake.model import NQ, RabbitModel, c
 from rabbit_drake.virtual_constraints import Gait
 from rabbit_drake.zero_dynamics import ZeroDynamics
 
@@ -82,17 +83,36 @@ def test_feedforward_matches_simulated_torque_and_forces(gait):
     """Torques and ground reaction on Z (from the zero dynamics) against the closed-loop plant."""
     zd = ZeroDynamics.of(gait)
     prof = zd.along_step(zd.delta_zero_sq * zd.zeta_star)
-    result = walk(build_closed_loop(gait), 1)
-    t_u, u = result.logs["u"]
-    t_f, F = result.logs["stance_force"]
-    for j in (5, 12, 20):
-        k = int(np.argmin(np.abs(t_u - prof.time[j])))
-        # Interpolate the logs at the node's time.
-        u_sim = np.array([np.interp(prof.time[j], t_u, row) for row in u])
-        F_sim = np.array([np.interp(prof.time[j], t_f, row) for row in F])
-        assert np.allclose(u_sim, prof.u[:, j], atol=0.05), (k, u_sim, prof.u[:, j])
-        assert np.allclose(F_sim, prof.stance_force[:, j], atol=0.5)
-    assert result.steps[0].step_time == pytest.approx(prof.step_time, rel=1e-5)
+    result = walk(build_closed_loop(gait, trajectory=True), 1)
+    t_x, x = result.logs["state"]
+    _, u = result.logs["u"]
+    _, F = result.logs["stance_force"]
+    in_step = t_x < result.steps[0].t_impact
+    # The feed-forward along Z as a function of the phase s, interpolated spectrally from the nodes.
+    s_sim = (c @ x[:NQ, in_step] - gait.theta_plus) / (gait.theta_minus - gait.theta_plus)
+    assert s_sim.min() >= -1e-12 and s_sim.max() <= 1 + 1e-6
+
+    def on_z(values):
+        return np.array(
+            [
+                chebyshev.chebval(2 * s_sim - 1, chebyshev.chebfit(2 * zd.s - 1, row, len(zd.s) - 1))
+                for row in values
+            ]
+        )
+
+    assert np.abs(u[:, in_step] - on_z(prof.u)).max() < 1e-3  # N m, at every logged sample
+    assert np.abs(F[:, in_step] - on_z(prof.stance_force)).max() < 1e-2  # N
+    assert result.steps[0].step_time == pytest.approx(prof.step_time, rel=1e-6)
+    # The per-step extrema are those of the orbit, not of the samples.
+    fine = np.linspace(0, 1, 4001)
+    dense = [
+        chebyshev.chebval(2 * fine - 1, chebyshev.chebfit(2 * zd.s - 1, row, len(zd.s) - 1))
+        for row in (*prof.u, *prof.stance_force)
+    ]
+    step = result.steps[0]
+    assert step.peak_torque == pytest.approx(np.abs(dense[:4]).max(), rel=1e-4)
+    assert step.min_normal_force == pytest.approx(dense[5].min(), rel=1e-5)
+    assert step.max_friction_ratio == pytest.approx((np.abs(dense[4]) / dense[5]).max(), rel=1e-4)
 
 
 def test_domain_of_attraction_on_full_model(gait):
