@@ -3,11 +3,20 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 LINKS = ("torso", "femur", "tibia")
 _LINK_FIELDS = ("mass", "length", "inertia", "com")
+PARAMS_FORMAT = "rabbit-drake-params"
+PARAMS_VERSION = 1
+PARAMS_SUFFIXES = (".json", ".urdf")
+
+
+class ParamsFileError(ValueError):
+    """A parameter file that cannot be used, with the reason."""
 
 
 @dataclass(frozen=True)
@@ -104,10 +113,109 @@ class RabbitParams:
     @classmethod
     def named(cls, name: str) -> RabbitParams:
         """The parameter set called `name` ("wgk2003" or "as_built")."""
-        factories = {"wgk2003": cls.wgk2003, "as_built": cls.as_built}
+        factories = _factories(cls)
         if name not in factories:
             raise ValueError(f"unknown parameter set {name!r}; valid: {', '.join(sorted(factories))}")
         return factories[name]()
+
+    @classmethod
+    def named_or_file(cls, text: str) -> RabbitParams:
+        """A named parameter set, or a parameter file (.json or .urdf) by path (the CLI's --params)."""
+        text = str(text)
+        if text in _factories(cls):
+            return cls.named(text)
+        if Path(text).suffix.lower() in PARAMS_SUFFIXES or Path(text).exists():
+            return cls.load(text)
+        raise ParamsFileError(
+            f"unknown parameter set {text!r}; valid: {', '.join(sorted(_factories(cls)))}, "
+            "or a parameter file (.json or .urdf)"
+        )
+
+    @classmethod
+    def load(cls, path) -> RabbitParams:
+        """Parameters from a JSON parameter file (see `save`) or a URDF (`from_urdf`), by extension."""
+        path = Path(path)
+        suffix = path.suffix.lower()
+        if suffix == ".urdf":
+            return cls.from_urdf(path)
+        if suffix != ".json":
+            raise ParamsFileError(f"{path}: unknown parameter file type {path.suffix!r}; use .json or .urdf")
+        try:
+            text = path.read_text()
+        except OSError as err:
+            raise ParamsFileError(f"{path}: cannot read parameter file ({err.strerror})") from None
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as err:
+            raise ParamsFileError(f"{path}: not valid JSON ({err.msg} at line {err.lineno})") from None
+        return cls.from_json(data, str(path), default_name=path.stem)
+
+    @classmethod
+    def from_json(cls, data, source: str = "parameters", default_name: str = "custom") -> RabbitParams:
+        """Parameters from the parsed JSON of a parameter file: format tag, version and the fields."""
+
+        def fail(why):
+            raise ParamsFileError(f"{source}: {why}")
+
+        if not isinstance(data, dict):
+            fail("not a JSON object")
+        if data.get("format") != PARAMS_FORMAT:
+            fail(
+                f"not a rabbit-drake parameter file (format {data.get('format')!r}, "
+                f"expected {PARAMS_FORMAT!r})"
+            )
+        if data.get("version") != PARAMS_VERSION:
+            fail(
+                f"unsupported parameter file version {data.get('version')!r}; "
+                f"this package reads {PARAMS_VERSION}"
+            )
+        fields = {k: v for k, v in data.items() if k not in ("format", "version")}
+        fields.setdefault("name", default_name)
+        try:
+            return cls.from_dict(fields)
+        except (TypeError, ValueError) as err:
+            fail(str(err))
+
+    def to_json(self) -> dict:
+        return {"format": PARAMS_FORMAT, "version": PARAMS_VERSION, **self.to_dict()}
+
+    def save(self, path) -> Path:
+        """Writes a JSON parameter file (or a URDF, for a .urdf path) that `load` reads back equal."""
+        path = Path(path)
+        suffix = path.suffix.lower()
+        if suffix == ".urdf":
+            from .urdf import to_urdf
+
+            text = to_urdf(self)
+        elif suffix == ".json":
+            text = json.dumps(self.to_json(), indent=2) + "\n"
+        else:
+            raise ParamsFileError(f"{path}: unknown parameter file type {path.suffix!r}; use .json or .urdf")
+        path.write_text(text)
+        return path
+
+    @classmethod
+    def from_urdf(cls, path, gravity: float = 9.81) -> RabbitParams:
+        """Parameters of a five-link planar walker URDF (torso, two femurs, two tibias).
+
+        The walker is found by its structure, not its link names: five links
+        with mass joined by revolute joints about one axis (the plane
+        normal), tibia - femur - torso - femur - tibia; the two legs must be
+        equal. Lengths are distances between joints and to a massless frame
+        fixed at each tibia's end (the foot) and the torso's end; without
+        such a frame the end of the link's visual cylinder is taken, with a
+        `UrdfWarning`. Every centre of mass must lie on its link's line. The
+        inertia is the moment about the plane normal; an inertia that is not
+        physically valid raises ParamsFileError saying what is wrong, except
+        the planar-only convention (only the in-plane moment given, the
+        other two zero, as in FROST's five_link_walker.urdf), which is read
+        as that moment with a `UrdfWarning`: its planar meaning is
+        unambiguous, but Drake's Parser would silently replace it. The robot's
+        name becomes `name`; URDF has no gravity, so it is an argument.
+        """
+        from .urdf import read_urdf
+
+        return read_urdf(path, gravity)
 
     @property
     def total_mass(self) -> float:
@@ -146,3 +254,7 @@ class RabbitParams:
         if missing:
             raise ValueError(f"missing parameter fields {sorted(missing)}")
         return cls(**data)
+
+
+def _factories(cls) -> dict:
+    return {"wgk2003": cls.wgk2003, "as_built": cls.as_built}
