@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import sys
+import tempfile
 import warnings
 from pathlib import Path
 
@@ -135,6 +136,62 @@ def build_run(args):
     return loop, zd.post_impact_state(zeta_minus)
 
 
+def resolve_params(text: str) -> RabbitParams:
+    """--params: a parameter-set name or a parameter file (.json or .urdf); file warnings go to stderr."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        params = RabbitParams.named_or_file(text)
+    for w in caught:
+        print(f"rabbit-drake: warning: {w.message}", file=sys.stderr)
+    return params
+
+
+def writable_directory(option: str, text: str) -> Path:
+    """An output directory, created if missing, that a file can be written in (checked before any work)."""
+    out = Path(text)
+    if out.exists() and not out.is_dir():
+        raise CliError(f"{option} {out} exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as err:
+        raise CliError(f"{option} {out}: cannot write there ({err.strerror or err})") from None
+    return out
+
+
+def cmd_urdf(args) -> int:
+    from .urdf import to_urdf
+
+    sys.stdout.write(to_urdf(resolve_params(args.params)))
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from . import gait_figures
+    from .gaits import load_gait
+
+    gait = load_gait(args.gait)
+    options = {
+        "--mu": ("friction_coefficient", args.mu, gait_figures.FRICTION_COEFFICIENT),
+        "--torque-limit": ("torque_limit", args.torque_limit, gait_figures.TORQUE_LIMIT),
+    }
+    settings = {}
+    for option, (key, value, default) in options.items():
+        value = default if value is None else value
+        if not (math.isfinite(value) and value > 0):
+            raise CliError(f"{option} must be a positive number, got {value}")
+        settings[key] = value
+    nodes = gait_figures.PLOT_NODES if args.nodes is None else args.nodes
+    if not 16 <= nodes <= 512:
+        raise CliError(f"--nodes must be in [16, 512], got {nodes}")
+    out = writable_directory("--out", args.out)
+    paths = gait_figures.plot_gait(gait, out, nodes=nodes, **settings)
+    for name, path in paths.items():
+        print(f"wrote {path}: {gait_figures.FILES[name]}")
+    return 0
+
+
 def cmd_gaits(args) -> int:
     from .gaits import SHIPPED, load_gait
 
@@ -185,7 +242,7 @@ def cmd_design(args) -> int:
         raise CliError(f"--out {out} is a directory; give a file name such as gait.json")
     if not out.parent.exists():
         raise CliError(f"--out: directory {out.parent} does not exist")
-    spec = DesignSpec(speed=args.speed, params=RabbitParams.named(args.params), order=args.order)
+    spec = DesignSpec(speed=args.speed, params=resolve_params(args.params), order=args.order)
     result = design_gait(spec, name=args.name or out.stem, progress=None if args.quiet else print_progress)
     result.gait.save(out)
     r = result.report
@@ -369,6 +426,11 @@ def cmd_reproduce(args) -> int:
     return 0 if report["experiments"] else 1
 
 
+PARAMS_HELP = (
+    "parameter set: wgk2003 (default) or as_built, or a parameter file: .json (RabbitParams.save) or .urdf"
+)
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="rabbit-drake",
@@ -382,13 +444,25 @@ def make_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("design", help="design a gait by optimisation (SNOPT)")
     p.add_argument("--speed", type=float, required=True, help="average walking rate, m/s")
-    p.add_argument("--params", choices=["wgk2003", "as_built"], default="wgk2003")
+    p.add_argument("--params", default="wgk2003", help=PARAMS_HELP)
     p.add_argument("--order", type=int, default=6, help="Bezier order M (default 6)")
     p.add_argument("--out", required=True, help="gait JSON file to write")
     p.add_argument("--name", help="gait name (default: the file name)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_design)
+
+    p = sub.add_parser("urdf", help="write the robot as a planar URDF on standard output")
+    p.add_argument("--params", default="wgk2003", help=PARAMS_HELP)
+    p.set_defaults(func=cmd_urdf)
+
+    p = sub.add_parser("plot", help="picture a gait's periodic orbit on Z (PNG files in a directory)")
+    p.add_argument("gait", help="a shipped gait name (see `rabbit-drake gaits`) or a gait JSON file")
+    p.add_argument("--out", required=True, help="output directory (created if missing)")
+    p.add_argument("--mu", type=float, help="friction coefficient of the cone shown (default 0.6)")
+    p.add_argument("--torque-limit", type=float, help="actuator limit shown, N m (default 150)")
+    p.add_argument("--nodes", type=int, help="Chebyshev nodes along the step (default 96)")
+    p.set_defaults(func=cmd_plot)
 
     p = sub.add_parser("simulate", help="walk a gait in closed loop and print one row per step")
     add_run_options(p)
