@@ -109,7 +109,7 @@ def test_legends_cover_no_data_and_axes_are_labelled(curves):
 
 
 def test_no_periodic_orbit_is_a_clear_error():
-    """The 0.50 m/s constraints on a robot with a light torso: rho has no fixed point that completes a step."""
+    """The 0.50 m/s constraints on a robot with a light torso: rho has no fixed point to walk."""
     from rabbit_drake.virtual_constraints import Gait
 
     light = RabbitParams.wgk2003().scaled(torso=0.3)
