@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .model import RabbitModel
 from .params import ParamsFileError, RabbitParams
 
 TORQUE_LIMIT = 150.0  # N m, the paper's actuator limit
@@ -151,7 +152,7 @@ def to_urdf(params: RabbitParams, torque_limit: float = TORQUE_LIMIT) -> str:
     return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"
 
 
-def urdf_embedding(model, q) -> tuple[np.ndarray, np.ndarray]:
+def urdf_embedding(model: RabbitModel, q) -> tuple[np.ndarray, np.ndarray]:
     """URDF positions (in `URDF_JOINTS` order) of the package's q, and their Jacobian d/dq (7 x 5).
 
     Single support with the left leg as the stance leg and the stance foot at
