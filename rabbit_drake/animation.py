@@ -15,6 +15,7 @@ MeshcatVisualizer recording the HTML.
 from __future__ import annotations
 
 import gc
+import logging
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -181,7 +182,7 @@ def _play(params, times, positions, frame_times, fps, xlim, ylim, gif: Path | No
     if html is not None:
         from pydrake.geometry import Meshcat, MeshcatParams, MeshcatVisualizer, MeshcatVisualizerParams
 
-        meshcat = Meshcat(MeshcatParams(host="localhost", show_stats_plot=False))
+        meshcat = _quiet_meshcat(Meshcat, MeshcatParams(host="localhost", show_stats_plot=False))
         visualizer = MeshcatVisualizer.AddToBuilder(
             builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1.0 / fps)
         )
@@ -202,6 +203,21 @@ def _play(params, times, positions, frame_times, fps, xlim, ylim, gif: Path | No
         html.write_text(meshcat.StaticHtml(), encoding="utf-8")
     if planar is not None:
         _save_gif(planar, gif, fps)
+
+
+def _quiet_meshcat(meshcat_class, params):
+    """A Meshcat server, without Drake's "Meshcat listening for connections at ..." line on stderr.
+
+    pydrake sends the C++ log to Python's "drake" logger (its level also sets spdlog's); that
+    INFO line is only for interactive use, and we write a file instead. Warnings still show.
+    """
+    logger = logging.getLogger("drake")
+    level = logger.level
+    logger.setLevel(max(logging.WARNING, logger.getEffectiveLevel()))
+    try:
+        return meshcat_class(params)
+    finally:
+        logger.setLevel(level)
 
 
 def _add_planar(builder, scene_graph, fps, xlim, ylim):

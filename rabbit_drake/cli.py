@@ -5,7 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import re
 import sys
+import tempfile
 import warnings
 from pathlib import Path
 
@@ -17,31 +20,138 @@ class CliError(Exception):
 
 
 def _parse_mismatch(text: str) -> dict:
+    """'torso=1.1,femur=0.9,tibia=1.1' -> {link: factor}; each factor positive and finite."""
+    usage = "use LINK=FACTOR pairs such as torso=1.1,femur=0.9,tibia=1.1"
+    if not isinstance(text, str) or not text.strip():
+        raise CliError(f"--mismatch is empty: {usage}")
     out = {}
     for item in text.split(","):
         if "=" not in item:
-            raise CliError(f"malformed --mismatch {text!r}: use torso=1.1,femur=0.9,tibia=1.1")
+            raise CliError(f"malformed --mismatch {text!r}: {usage}")
         key, value = item.split("=", 1)
         key = key.strip()
         if key not in ("torso", "femur", "tibia"):
             raise CliError(f"--mismatch: unknown link {key!r}; valid: torso, femur, tibia")
+        if key in out:
+            raise CliError(f"--mismatch: {key} given twice")
         try:
-            out[key] = float(value)
+            factor = float(value)
         except ValueError:
             raise CliError(f"--mismatch: {key}={value!r} is not a number") from None
+        if not (math.isfinite(factor) and factor > 0):
+            raise CliError(f"--mismatch {key}={value.strip()}: the factor must be a positive finite number")
+        out[key] = factor
     return out
 
 
 def _parse_force(text: str) -> tuple[float, float]:
+    """'FX' or 'FX,FZ' in N -> (FX, FZ), both finite."""
+    usage = f"malformed --force {text!r}: use FX or FX,FZ in N, e.g. -3 or -3,0"
     try:
         parts = [float(x) for x in text.split(",")]
-    except ValueError:
-        raise CliError(f"malformed --force {text!r}: use FX or FX,FZ in N, e.g. -3 or -3,0") from None
+    except (ValueError, AttributeError):
+        raise CliError(usage) from None
     if len(parts) == 1:
         parts.append(0.0)
     if len(parts) != 2 or not all(math.isfinite(p) for p in parts):
-        raise CliError(f"malformed --force {text!r}: use FX or FX,FZ in N, e.g. -3 or -3,0")
+        raise CliError(usage)
     return parts[0], parts[1]
+
+
+def _parse_from_step(option: str, value: int | None, needs: str, given: bool) -> int:
+    """A `--X-from-step` value: an integer >= 1, and only together with the option it qualifies."""
+    if value is None:
+        return 1
+    if not given:
+        raise CliError(f"{option} needs {needs}: without it there is nothing to start")
+    if value < 1:
+        raise CliError(f"{option} must be >= 1 (steps count from 1), got {value}")
+    return value
+
+
+# A value such as -3,0 or -5,2 or -.5: argparse takes a word starting with "-" for an option
+# unless it is a plain negative number, so `--force -3,0` would fail with "expected one argument".
+_NEGATIVE_VALUE = re.compile(r"^-\.?\d")
+
+
+def join_negative_values(argv: list[str]) -> list[str]:
+    """`--opt -3,0` -> `--opt=-3,0` for every long option followed by a negative value.
+
+    No option of rabbit-drake starts with "-" followed by a digit, so such a word is always a value.
+    Words after a lone `--` are left alone.
+    """
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        word = argv[i]
+        if word == "--":
+            out += argv[i:]
+            break
+        if (
+            word.startswith("--")
+            and "=" not in word
+            and i + 1 < len(argv)
+            and _NEGATIVE_VALUE.match(argv[i + 1])
+        ):
+            out.append(f"{word}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(word)
+        i += 1
+    return out
+
+
+def check_output_file(option: str, path) -> Path:
+    """Fail now, naming `option`, if `path` cannot be written as a file (before any long work)."""
+    p = Path(path)
+    if p.is_dir():
+        raise CliError(f"{option} {p} is a directory; give a file name")
+    parent = p.parent
+    if not parent.is_dir():
+        raise CliError(f"{option} {p}: directory {parent} does not exist")
+    try:
+        if p.exists():
+            with p.open("a"):
+                pass
+        else:
+            fd, probe = tempfile.mkstemp(dir=parent, prefix=".rabbit-drake-")
+            os.close(fd)
+            os.unlink(probe)
+    except OSError as err:
+        raise CliError(f"{option} {p}: cannot write there ({err.strerror})") from None
+    return p
+
+
+def check_output_dir(option: str, path) -> Path:
+    """Create `path` if needed and fail now, naming `option`, if files cannot be written in it."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise CliError(f"{option} {p} exists and is not a directory")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=p, prefix=".rabbit-drake-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise CliError(f"{option} {p}: cannot write there ({err.strerror})") from None
+    return p
+
+
+def _parsed(option: str, parse, text: str | None):
+    """parse(text), with a ValueError reported as an error of `option`; None stays None."""
+    if text is None:
+        return None
+    try:
+        return parse(text)
+    except ValueError as err:
+        raise CliError(f"{option}: {err}") from None
+
+
+def warn(message: str) -> None:
+    print(f"rabbit-drake: warning: {message}", file=sys.stderr)
+
+
+JSON_HELP = "print the result as JSON on stdout instead of a table"
 
 
 def add_run_options(p: argparse.ArgumentParser) -> None:
@@ -54,15 +164,27 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         "--stabiliser",
         choices=["pd", "finite-time"],
         default="pd",
-        help="how the controller drives y to zero off Z (default pd)",
+        help="how the controller drives y to zero off Z: pd, or the paper's finite-time stabiliser "
+        "(default pd; `reproduce` uses finite-time)",
     )
-    p.add_argument("--pi", metavar="KP,KI", help="event-based PI gains, e.g. 5,2")
+    p.add_argument(
+        "--pi",
+        metavar="KP,KI[,K3]",
+        help="event-based PI gains of eq. (18), e.g. 5,2 (negative values as -5,2); an optional third "
+        "gain K3 adds Remark 5's feedback K3 (zeta- - zeta*) of eq. (26), for unstable orbits",
+    )
     p.add_argument(
         "--setpoint", help="PI set-point in m/s, or a schedule STEP:VALUE,... (default: the gait's rate)"
     )
-    p.add_argument("--pi-from-step", type=int, default=1, help="first step on which PI acts (default 1)")
-    p.add_argument("--force", metavar="FX[,FZ]", help="constant external force on the hips, N (e.g. -3)")
-    p.add_argument("--force-from-step", type=int, default=1, help="first step with the hip force (default 1)")
+    p.add_argument(
+        "--pi-from-step", type=int, help="first step on which PI acts, >= 1 (default 1; needs --pi)"
+    )
+    p.add_argument(
+        "--force", metavar="FX[,FZ]", help="constant external force on the hips, N (e.g. -3 or -3,0)"
+    )
+    p.add_argument(
+        "--force-from-step", type=int, help="first step with the hip force, >= 1 (default 1; needs --force)"
+    )
     p.add_argument(
         "--mismatch",
         metavar="torso=X,femur=Y,tibia=Z",
@@ -83,6 +205,28 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _warn_unreachable_setpoints(gait, schedule) -> None:
+    """A warning for each set-point outside the rates of the gait's periodic orbits over w."""
+    from .step_map import REACH_FRICTION, REACH_TORQUE_LIMIT, REACH_W_MAX, reachable_rates
+
+    reach = reachable_rates(gait)
+    limits = (
+        f"|w| <= {REACH_W_MAX:g} rad along delta_alpha, torques <= {REACH_TORQUE_LIMIT:g} N m, "
+        f"friction ratio <= {REACH_FRICTION:g}"
+    )
+    span = (
+        f"this gait has no periodic orbit within {limits}"
+        if reach is None
+        else f"its periodic orbits within {limits} walk at {reach.low:.3f} to {reach.high:.3f} m/s"
+    )
+    for step, value in schedule.changes:
+        if reach is None or not (reach.low - 1e-9 <= value <= reach.high + 1e-9):
+            warn(
+                f"set-point {value:g} m/s (from step {step}) is out of reach: {span}; the robot cannot "
+                "settle there and will slow to a stop, fall or the run will fail"
+            )
+
+
 def build_run(args):
     """(ClosedLoop, initial state) from run options."""
     from .closed_loop import HipForce, PiSettings, build_closed_loop
@@ -93,46 +237,63 @@ def build_run(args):
 
     if args.steps < 1:
         raise CliError(f"--steps must be >= 1, got {args.steps}")
+    pi_from_step = _parse_from_step("--pi-from-step", args.pi_from_step, "--pi KP,KI", args.pi is not None)
+    force_from_step = _parse_from_step(
+        "--force-from-step", args.force_from_step, "--force FX[,FZ]", args.force is not None
+    )
+    if args.setpoint is not None and args.pi is None:
+        raise CliError("--setpoint needs --pi KP,KI")
+    force = HipForce(_parse_force(args.force), force_from_step) if args.force is not None else None
+    mismatch = _parse_mismatch(args.mismatch) if args.mismatch is not None else None
+    gains = _parsed("--pi", PiGains.parse, args.pi)
+    setpoint = _parsed("--setpoint", SetpointSchedule.parse, args.setpoint)
+    if not (math.isfinite(args.start_zeta) and args.start_zeta > 0):
+        raise CliError(f"--start-zeta must be a positive number, got {args.start_zeta}")
     gait = load_gait(args.gait)
     zd = ZeroDynamics.of(gait)
     if not zd.has_fixed_point:
         raise CliError(f"gait {gait.name!r} has no periodic orbit; nothing to start from")
-    if not (math.isfinite(args.start_zeta) and args.start_zeta > 0):
-        raise CliError(f"--start-zeta must be a positive number, got {args.start_zeta}")
     zeta_minus = args.start_zeta * float(zd.zeta_star)
     low, _ = zd.domain_of_attraction()
-    if zeta_minus <= low:
+    if math.isfinite(low) and zeta_minus <= low:
         raise CliError(
             f"--start-zeta {args.start_zeta} is outside the domain of attraction on S cap Z "
             f"(needs > {low / float(zd.zeta_star):.3f})"
         )
     pi = None
-    if args.pi is not None:
-        gains = PiGains.parse(args.pi)
-        setpoint = (
-            SetpointSchedule.parse(args.setpoint)
-            if args.setpoint is not None
-            else SetpointSchedule.constant(float(zd.rate(zd.zeta_star)))
-        )
-        pi = PiSettings(gains, setpoint, args.pi_from_step)
+    if gains is not None:
+        if setpoint is None:
+            setpoint = SetpointSchedule.constant(float(zd.rate(zd.zeta_star)))
+        else:
+            _warn_unreachable_setpoints(gait, setpoint)
+        pi = PiSettings(gains, setpoint, pi_from_step)
         from .step_map import check_gains, linearise
 
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            check_gains(linearise(gait), gains, gains.K3)
+            check_gains(linearise(gait), gains)
         for w in caught:
-            print(f"rabbit-drake: warning: {w.message}", file=sys.stderr)
-    elif args.setpoint is not None:
-        raise CliError("--setpoint needs --pi KP,KI")
-    force = HipForce(_parse_force(args.force), args.force_from_step) if args.force is not None else None
-    plant_params = None
-    if args.mismatch:
-        plant_params = gait.params.scaled(**_parse_mismatch(args.mismatch))
+            warn(str(w.message))
+    plant_params = gait.params.scaled(**mismatch) if mismatch else None
     stabiliser = PD() if args.stabiliser == "pd" else FiniteTime()
     loop = build_closed_loop(
         gait, plant_params=plant_params, ground=args.ground, pi=pi, hip_force=force, stabiliser=stabiliser
     )
     return loop, zd.post_impact_state(zeta_minus)
+
+
+def warn_if_simulation_failed(result) -> None:
+    """A run that ended because the integrator gave up says so on stderr, with the w of that step."""
+    if "could not continue" not in result.reason:
+        return
+    step = len(result.steps) + 1
+    pi = result.logs.get("pi_state")
+    w = f" with w = {pi[1][1, -1]:.3g} rad" if pi is not None and pi[1].size else ""
+    warn(
+        f"the simulation failed in step {step}{w}: the integrator could not continue, which usually "
+        "means the robot was driven far outside the gait's reach (set-point, gains or force); the run "
+        "is reported as fell"
+    )
 
 
 def cmd_gaits(args) -> int:
@@ -165,14 +326,15 @@ def cmd_gaits(args) -> int:
         print(json.dumps(rows, indent=2))
         return 0
     print(
-        f"{'name':<23}{'params':<10}{'rate m/s':>10}{'step m':>9}{'time s':>9}{'delta^2':>9}"
+        f"{'name':<23}{'params':<10}{'stable':>7}{'rate m/s':>10}{'step m':>9}{'time s':>9}{'delta^2':>9}"
         f"{'peak Nm':>9}{'min FN N':>10}{'max FT/FN':>11}"
     )
     for r in rows:
+        stable = {True: "yes", False: "no"}.get(r["stable"], "-")
         print(
-            f"{r['name']:<23}{r['params']:<10}{r['rate']:>10.4f}{r['step_length']:>9.4f}{r['step_time']:>9.4f}"
-            f"{r['delta_zero_sq']:>9.4f}{r['peak_torque']:>9.2f}{r['min_normal_force']:>10.1f}"
-            f"{r['max_friction_ratio']:>11.3f}"
+            f"{r['name']:<23}{r['params']:<10}{stable:>7}{r['rate']:>10.4f}{r['step_length']:>9.4f}"
+            f"{r['step_time']:>9.4f}{r['delta_zero_sq']:>9.4f}{r['peak_torque']:>9.2f}"
+            f"{r['min_normal_force']:>10.1f}{r['max_friction_ratio']:>11.3f}"
         )
     return 0
 
@@ -180,11 +342,7 @@ def cmd_gaits(args) -> int:
 def cmd_design(args) -> int:
     from .gait_design import DesignSpec, design_gait, print_progress
 
-    out = Path(args.out)
-    if out.exists() and out.is_dir():
-        raise CliError(f"--out {out} is a directory; give a file name such as gait.json")
-    if not out.parent.exists():
-        raise CliError(f"--out: directory {out.parent} does not exist")
+    out = check_output_file("--out", args.out)
     spec = DesignSpec(speed=args.speed, params=RabbitParams.named(args.params), order=args.order)
     result = design_gait(spec, name=args.name or out.stem, progress=None if args.quiet else print_progress)
     result.gait.save(out)
@@ -235,6 +393,7 @@ def cmd_simulate(args) -> int:
 
     loop, x0 = build_run(args)
     result = walk(loop, args.steps, initial_state=x0, accuracy=args.accuracy)
+    warn_if_simulation_failed(result)
     if args.json:
         print(json.dumps(result.to_dict(), indent=2))
     else:
@@ -247,12 +406,14 @@ def cmd_analyze(args) -> int:
     from .step_map import analyze, linearise
     from .supervisor import PiGains
 
-    gait = load_gait(args.gait)
-    gains = PiGains.parse(args.gains)
+    gains = _parsed("--gains", PiGains.parse, args.gains)
     if gains.K3:
         raise CliError(
             "--gains takes KP,KI here; Remark 5's K3 is reported by analysis/remark5_unstable_gait.py"
         )
+    if args.figure:
+        check_figure_path("--figure", args.figure)
+    gait = load_gait(args.gait)
     result = analyze(gait, gains, full_order=not args.no_full_order, verify=args.verify)
     if args.figure:
         from .figures import gain_region_figure
@@ -324,13 +485,15 @@ def cmd_animate(args) -> int:
     from .animation import animate
     from .closed_loop import walk
 
-    if args.fps <= 0 or args.fps > 60:
+    if not (args.fps > 0 and args.fps <= 60):
         raise CliError(f"--fps must be in (0, 60], got {args.fps}")
-    for option, path in (("--gif", args.gif), ("--html", args.html)):
-        if not Path(path).resolve().parent.is_dir():
-            raise CliError(f"{option}: directory {Path(path).parent} does not exist")
+    if Path(args.gif).suffix.lower() != ".gif":
+        raise CliError(f"--gif {args.gif}: give a file name ending in .gif")
+    check_output_file("--gif", args.gif)
+    check_output_file("--html", args.html)
     loop, x0 = build_run(args)
     result = walk(loop, args.steps, initial_state=x0, accuracy=args.accuracy)
+    warn_if_simulation_failed(result)
     if not result.steps:
         raise CliError(f"nothing to animate: the run ended before its first step ({result.reason})")
     files = animate(result, loop.plant.model.params, gif_path=args.gif, html_path=args.html, fps=args.fps)
@@ -347,10 +510,7 @@ def cmd_animate(args) -> int:
 def cmd_diagram(args) -> int:
     from .diagrams import write_diagrams
 
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise CliError(f"--out {out} exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_output_dir("--out", args.out)
     files = write_diagrams(out)
     for path in files.dot + files.svg:
         print(f"wrote {path}")
@@ -361,12 +521,20 @@ def cmd_diagram(args) -> int:
 def cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise CliError(f"--out {out} exists and is not a directory")
+    out = check_output_dir("--out", args.out)
     report = reproduce(out, progress=lambda m: print(m, flush=True))
     print(f"report: {out / 'report.md'}")
     return 0 if report["experiments"] else 1
+
+
+def check_figure_path(option: str, path) -> Path:
+    """A writable file whose suffix is an image format matplotlib can write."""
+    from matplotlib.figure import Figure
+
+    p = Path(path)
+    if p.suffix.lower().lstrip(".") not in Figure().canvas.get_supported_filetypes():
+        raise CliError(f"{option} {p}: give an image file name such as gains.png (or .pdf, .svg)")
+    return check_output_file(option, p)
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -377,22 +545,28 @@ def make_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("gaits", help="list the shipped gaits")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_gaits)
 
     p = sub.add_parser("design", help="design a gait by optimisation (SNOPT)")
     p.add_argument("--speed", type=float, required=True, help="average walking rate, m/s")
-    p.add_argument("--params", choices=["wgk2003", "as_built"], default="wgk2003")
+    p.add_argument(
+        "--params",
+        choices=["wgk2003", "as_built"],
+        default="wgk2003",
+        help="the robot's parameter set: wgk2003 (the paper's model, 40 kg) or as_built (RABBIT as "
+        "built, 32 kg) (default wgk2003)",
+    )
     p.add_argument("--order", type=int, default=6, help="Bezier order M (default 6)")
     p.add_argument("--out", required=True, help="gait JSON file to write")
     p.add_argument("--name", help="gait name (default: the file name)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_design)
 
     p = sub.add_parser("simulate", help="walk a gait in closed loop and print one row per step")
     add_run_options(p)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("animate", help="walk as `simulate` does and write a GIF and a Meshcat HTML animation")
@@ -414,7 +588,9 @@ def make_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("analyze", help="linearise the step map (AutoDiffXd), sensitivities, PI gains")
     p.add_argument("--gait", required=True, help="a shipped gait name or a gait JSON file")
-    p.add_argument("--gains", default="5,2", help="PI gains KP,KI to assess (default: the paper's 5,2)")
+    p.add_argument(
+        "--gains", default="5,2", help="PI gains KP,KI to assess, e.g. -1,2 (default: the paper's 5,2)"
+    )
     p.add_argument("--figure", help="write the stabilising-gain region to this PNG")
     p.add_argument(
         "--verify",
@@ -422,18 +598,29 @@ def make_parser() -> argparse.ArgumentParser:
         help="also cross-check every derivative against finite differences of full simulations",
     )
     p.add_argument("--no-full-order", action="store_true", help="skip the full-order Poincare-map Jacobian")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_analyze)
     return parser
 
 
+SIGPIPE_EXIT = 141  # 128 + SIGPIPE: what the shell reports for a Unix tool whose reader went away
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = make_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     from .gait_design import GaitDesignError
 
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()
+        return code
+    except BrokenPipeError:
+        # `rabbit-drake simulate --json | head`: the reader has gone. Stop quietly, as Unix tools do;
+        # stdout goes to /dev/null so that Python's own flush at exit has nowhere to fail.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return SIGPIPE_EXIT
     except (CliError, ValueError, GaitDesignError, OSError) as err:
         print(f"rabbit-drake {args.command}: error: {err}", file=sys.stderr)
         return 2

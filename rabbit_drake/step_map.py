@@ -156,17 +156,82 @@ def recommend_gains(lin: StepMapLinearisation, use_K3: bool = False) -> dict:
     return out
 
 
-def check_gains(lin: StepMapLinearisation, gains: PiGains, K3: float = 0.0) -> float:
-    """Spectral radius for these gains; a RuntimeWarning when they do not stabilise the step map."""
-    radius = spectral_radius(lin, gains.Kp, gains.KI, K3)
+def describe_gains(gains: PiGains) -> str:
+    """'Kp = 5, KI = 2' or, with Remark 5's gain, 'Kp = 5, KI = 2, K3 = 1'."""
+    text = f"Kp = {gains.Kp:g}, KI = {gains.KI:g}"
+    return text + (f", K3 = {gains.K3:g}" if gains.K3 else "")
+
+
+def check_gains(lin: StepMapLinearisation, gains: PiGains) -> float:
+    """Spectral radius of (15) with (19) for these gains, K3 included (Remark 5, eq. 26).
+
+    A RuntimeWarning naming every gain when they do not stabilise the linearised step map.
+    """
+    radius = spectral_radius(lin, gains.Kp, gains.KI, gains.K3)
     if radius >= 1:
         warnings.warn(
-            f"PI gains Kp = {gains.Kp:g}, KI = {gains.KI:g} do not stabilise this gait's linearised step map "
+            f"PI gains {describe_gains(gains)} do not stabilise this gait's linearised step map "
             f"(closed-loop spectral radius {radius:.3f} >= 1)",
             RuntimeWarning,
             stacklevel=2,
         )
     return radius
+
+
+# ------------------------------------------------------------ reachable rates
+REACH_W_MAX = 1.5  # rad: the scan of w along delta_alpha
+REACH_TORQUE_LIMIT = 150.0  # N m, the paper's actuator limit
+REACH_FRICTION = 0.6  # stance-foot friction coefficient of the gait designs
+
+
+@dataclass(frozen=True)
+class ReachableRates:
+    """The span of fixed-point rates eta*(w) of alpha + w delta_alpha, and the w that give its ends."""
+
+    low: float
+    high: float
+    w_low: float
+    w_high: float
+
+
+def reachable_rates(
+    gait: Gait,
+    delta_alpha=None,
+    model: RabbitModel | None = None,
+    w_max: float = REACH_W_MAX,
+    samples: int = 61,
+) -> ReachableRates | None:
+    """Rates of the periodic orbits the PI supervisor can move the gait to (paper section III).
+
+    Scans w in [-w_max, w_max] on the zero dynamics of alpha + w delta_alpha
+    (eq. 12; default delta_alpha: the paper's) and keeps the w whose
+    restricted Poincare map has a fixed point (eq. 14) and whose motion on Z
+    needs torques within REACH_TORQUE_LIMIT, a positive normal force inside
+    the friction cone REACH_FRICTION and keeps the swing foot above ground.
+    The rate at a kept w is eta* = rate(zeta*) (eq. 11). None if no w is kept.
+    """
+    model = model if model is not None else RabbitModel(gait.params)
+    delta_alpha = validate_delta_alpha(
+        default_delta_alpha(gait.order) if delta_alpha is None else delta_alpha, gait.order
+    )
+    kept = []
+    for w in np.linspace(-w_max, w_max, samples):
+        zd = ZeroDynamics.of(gait, model, w=w, delta_alpha=delta_alpha)
+        if not zd.has_fixed_point:
+            continue
+        prof = zd.along_step(zd.delta_zero_sq * zd.zeta_star)
+        F_T, F_N = prof.stance_force
+        if (
+            np.abs(prof.u).max() <= REACH_TORQUE_LIMIT
+            and np.all(F_N > 0)
+            and np.all(np.abs(F_T) <= REACH_FRICTION * F_N)
+            and np.all(prof.swing_foot[1][1:-1] > 0)
+        ):
+            kept.append((float(zd.rate(zd.zeta_star)), float(w)))
+    if not kept:
+        return None
+    (low, w_low), (high, w_high) = min(kept), max(kept)
+    return ReachableRates(low, high, w_low, w_high)
 
 
 # ------------------------------------------------------------ full-model checks
@@ -318,11 +383,14 @@ __all__ = [
     "FullModelSettings",
     "Sensitivity",
     "StepMapLinearisation",
+    "ReachableRates",
     "check_gains",
     "closed_loop_matrix",
+    "describe_gains",
     "full_order_jacobian",
     "gain_grid",
     "linearise",
+    "reachable_rates",
     "recommend_gains",
     "sensitivities",
     "sorted_eigenvalues",

@@ -134,13 +134,13 @@ class EventPiSupervisor(LeafSystem):
         zeta_star: float | None = None,
     ):
         super().__init__()
+        if not isinstance(gains, PiGains):
+            raise ValueError(f"gains must be PiGains(Kp, KI) or PiGains(Kp, KI, K3), got {gains!r}")
+        if not isinstance(setpoint, SetpointSchedule):
+            raise ValueError(f"setpoint must be a SetpointSchedule, got {setpoint!r}")
         if gains.K3 and (design_model is None or zeta_star is None):
             raise ValueError("PI with K3 (Remark 5) needs the design model and zeta*")
         self.design_model, self.zeta_star = design_model, zeta_star
-        if not isinstance(gains, PiGains):
-            raise ValueError("gains must be PiGains(Kp, KI)")
-        if not isinstance(setpoint, SetpointSchedule):
-            raise ValueError("setpoint must be a SetpointSchedule")
         if isinstance(from_step, bool) or not isinstance(from_step, int) or from_step < 1:
             raise ValueError(f"from_step must be an integer >= 1, got {from_step!r}")
         if setpoint.at(max(from_step, setpoint.changes[0][0])) is None:

@@ -160,11 +160,15 @@ class ZeroDynamics:
         """Interval of zeta- on S cap Z from which every step completes and the iterates converge.
 
         A step completes iff zeta+ = delta^2 zeta- exceeds max V_zero; for
-        0 < delta^2 < 1 the iterates of rho then converge to zeta*.
+        0 < delta^2 < 1 the iterates of rho then converge to zeta* (WGK thm 4).
+        Without an exponentially stable periodic orbit (`has_stable_orbit`
+        false: delta^2 outside (0, 1), or no fixed point zeta* from which
+        the step completes) there is nothing to converge to and the interval
+        is (nan, nan); this never raises.
         """
-        d2 = float(value(self.delta_zero_sq))
-        if not 0 < d2 < 1:
+        if not self.has_stable_orbit:
             return (float("nan"), float("nan"))
+        d2 = float(value(self.delta_zero_sq))
         return (max(float(value(self.V_max)), 0.0) / d2, float("inf"))
 
     def _theta_dot(self, zeta_plus, zeta_floor: float | None = None):
