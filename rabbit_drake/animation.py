@@ -33,7 +33,11 @@ GROUND_COLOUR = (0.55, 0.60, 0.50, 1.0)
 MARGIN = 0.35  # m left and right of the robot's extent
 PIXELS_PER_METRE = 160.0
 MAX_WIDTH_PX = 1200
-TITLE_BAND_PX = 26  # room above the scene for the visualiser's "t = ..." title
+TITLE_BAND_PX = 26  # room above the scene for the visualiser's "t = ... s" title
+FOLLOW_WIDTH = 4.0  # m: walks wider than this are shown by a camera that follows the hip
+TICK_SPACING = 0.5  # m between the marks on the ground (so a following camera shows the motion)
+TICK_SIZE = (0.02, 0.03)  # m, width and height of a mark, standing on the ground
+TICK_COLOUR = (0.25, 0.25, 0.25, 1.0)
 
 
 @dataclass(frozen=True)
@@ -45,8 +49,9 @@ class AnimationFiles:
     frames: int
     fps: float
     duration: float  # s of walk shown
-    xlim: tuple[float, float]
+    xlim: tuple[float, float]  # m, the robot's extent over the whole walk (with margins)
     ylim: tuple[float, float]
+    following: bool = False  # the GIF's camera follows the hip in a FOLLOW_WIDTH window
 
 
 def _end_time(result, steps: int | None) -> float:
@@ -82,9 +87,10 @@ def floating_positions(result, params: RabbitParams, steps: int | None = None):
     return t_p[keep], p[:, keep]
 
 
-def _scene_limits(params: RabbitParams, positions) -> tuple[tuple[float, float], tuple[float, float]]:
+def _scene_limits(params: RabbitParams, times, positions):
     """x over the robot's extent during the walk (both feet, hip, torso top); z a 1.5 m tall band
-    from just below the ground to just above the highest torso top."""
+    from just below the ground to just above the highest torso top; and the hip's x over time
+    (at up to 200 samples) for a camera that follows it."""
     from pydrake.multibody.plant import MultibodyPlant
 
     from .model import build_rabbit_plant
@@ -99,14 +105,16 @@ def _scene_limits(params: RabbitParams, positions) -> tuple[tuple[float, float],
     ]
     frames = [(plant.GetBodyByName(body).body_frame(), np.array(p)[:, None]) for body, p in points]
     xz = []
-    for col in np.unique(np.linspace(0, positions.shape[1] - 1, 200).astype(int)):
+    columns = np.unique(np.linspace(0, positions.shape[1] - 1, 200).astype(int))
+    for col in columns:
         plant.SetPositions(context, positions[:, col])
         for frame, p in frames:
             xz.append(plant.CalcPointsPositions(context, frame, p, plant.world_frame())[[0, 2], 0])
     xz = np.array(xz)
     xlim = (float(xz[:, 0].min() - MARGIN), float(xz[:, 0].max() + MARGIN))
     top = max(float(xz[:, 1].max()) + 0.02, SCENE_HEIGHT - GROUND_SHOWN)
-    return xlim, (top - SCENE_HEIGHT, top)
+    hip_x = xz[2 :: len(points), 0]  # the torso frame's origin is the hip
+    return xlim, (top - SCENE_HEIGHT, top), (times[columns], hip_x)
 
 
 def animate(
@@ -136,19 +144,34 @@ def animate(
     n_frames = int(math.floor((t_end - t0) * fps + 1e-9)) + 1
     # A hair after k / fps: Meshcat files a frame under floor(t * fps), and 29 / 25 * 25 < 29.
     frame_times = t0 + (np.arange(n_frames) + 1e-6) / fps
-    xlim, ylim = _scene_limits(params, positions)
+    xlim, ylim, hip_track = _scene_limits(params, times, positions)
+    camera = _following_camera(xlim, hip_track)
     gif = Path(gif_path) if gif_path is not None else None
     html = Path(html_path) if html_path is not None else None
     try:
-        _play(params, times, positions, frame_times, fps, xlim, ylim, gif, html)
+        _play(params, times, positions, frame_times, fps, xlim, ylim, gif, html, camera)
     finally:
         # The diagram sits in reference cycles: collect them so the Meshcat server and its port are
         # released now, not at interpreter exit.
         gc.collect()
-    return AnimationFiles(gif, html, n_frames, fps, t_end - t0, xlim, ylim)
+    return AnimationFiles(gif, html, n_frames, fps, t_end - t0, xlim, ylim, following=camera is not None)
 
 
-def _play(params, times, positions, frame_times, fps, xlim, ylim, gif: Path | None, html: Path | None):
+def _following_camera(xlim, hip_track):
+    """(times, window centres) for walks wider than FOLLOW_WIDTH, else None (one fixed view).
+
+    The window is centred on the hip, but never past the ends of the walk's extent.
+    """
+    if xlim[1] - xlim[0] <= FOLLOW_WIDTH:
+        return None
+    t, hip_x = hip_track
+    half = 0.5 * FOLLOW_WIDTH
+    return t, np.clip(hip_x, xlim[0] + half, xlim[1] - half)
+
+
+def _play(
+    params, times, positions, frame_times, fps, xlim, ylim, gif: Path | None, html: Path | None, camera
+):
     from pydrake.geometry import Box, SceneGraph
     from pydrake.math import RigidTransform
     from pydrake.multibody.plant import MultibodyPlant
@@ -171,13 +194,22 @@ def _play(params, times, positions, frame_times, fps, xlim, ylim, gif: Path | No
         "ground",
         np.array(GROUND_COLOUR),
     )
+    first = TICK_SPACING * math.ceil((xlim[0] - 1.0) / TICK_SPACING)
+    for j, x in enumerate(np.arange(first, xlim[1] + 1.0, TICK_SPACING)):
+        plant.RegisterVisualGeometry(
+            plant.world_body(),
+            RigidTransform([float(x), 0.0, 0.5 * TICK_SIZE[1]]),
+            Box(TICK_SIZE[0], 0.8, TICK_SIZE[1]),
+            f"ground_mark_{j}",
+            np.array(TICK_COLOUR),
+        )
     build_rabbit_plant(params, floating=True, scene_graph=scene_graph, plant=plant)
     source = builder.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold(times, positions)))
     to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(plant))
     builder.Connect(source.get_output_port(), to_pose.get_input_port())
     builder.Connect(to_pose.get_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
 
-    planar = _add_planar(builder, scene_graph, fps, xlim, ylim) if gif is not None else None
+    planar = _add_planar(builder, scene_graph, fps, xlim, ylim, camera) if gif is not None else None
     meshcat = visualizer = None
     if html is not None:
         from pydrake.geometry import Meshcat, MeshcatParams, MeshcatVisualizer, MeshcatVisualizerParams
@@ -220,10 +252,24 @@ def _quiet_meshcat(meshcat_class, params):
         logger.setLevel(level)
 
 
-def _add_planar(builder, scene_graph, fps, xlim, ylim):
+def _add_planar(builder, scene_graph, fps, xlim, ylim, camera):
     from matplotlib.figure import Figure
     from pydrake.systems.planar_scenegraph_visualizer import PlanarSceneGraphVisualizer
 
+    class Planar(PlanarSceneGraphVisualizer):
+        """Drake's planar visualiser with the time's unit in the title and an optional moving view."""
+
+        def draw(self, context):
+            super().draw(context)
+            t = context.get_time()
+            self.ax.set_title(f"t = {t:.2f} s")
+            if camera is not None:
+                centre = float(np.interp(t, *camera))
+                self.ax.set_xlim(centre - 0.5 * FOLLOW_WIDTH, centre + 0.5 * FOLLOW_WIDTH)
+
+    if camera is not None:
+        centre = float(camera[1][0])
+        xlim = (centre - 0.5 * FOLLOW_WIDTH, centre + 0.5 * FOLLOW_WIDTH)
     width_m, height_m = xlim[1] - xlim[0], ylim[1] - ylim[0]
     scale = min(PIXELS_PER_METRE, MAX_WIDTH_PX / width_m)
     dpi = 100.0
@@ -232,7 +278,7 @@ def _add_planar(builder, scene_graph, fps, xlim, ylim):
     figure = Figure(figsize=(w_px / dpi, h_px / dpi), dpi=dpi, facecolor="white")
     ax = figure.add_axes([0.0, 0.0, 1.0, scene_px / h_px])
     planar = builder.AddSystem(
-        PlanarSceneGraphVisualizer(
+        Planar(
             scene_graph, draw_period=1.0 / fps, T_VW=SAGITTAL_T_VW, xlim=xlim, ylim=ylim, ax=ax, show=False
         )
     )
