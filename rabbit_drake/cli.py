@@ -423,7 +423,7 @@ def cmd_analyze(args) -> int:
             linearise(gait),
             args.figure,
             {
-                f"given ({gains.Kp:g}, {gains.KI:g})": (gains.Kp, gains.KI),
+                "given": (gains.Kp, gains.KI),
                 "recommended": (rec["Kp"], rec["KI"]),
             },
             f"{gait.name}: stabilising event-based PI gains",

@@ -12,11 +12,13 @@ import numpy as np  # noqa: E402
 
 from .step_map import StepMapLinearisation, gain_grid, gain_scale  # noqa: E402
 
+GRID = 401  # points per axis of the gain plot: smooth contours of the spectral radius
+
 
 def _stable_box(lin: StepMapLinearisation, marks) -> tuple[np.ndarray, np.ndarray]:
     """A (Kp, KI) window around the whole stabilising region and the marked gains."""
     scale = gain_scale(lin)
-    wide = np.linspace(-20 * scale, 60 * scale, 161)
+    wide = np.linspace(-20 * scale, 60 * scale, 321)
     stable = gain_grid(lin, wide, wide) < 1
     points = [v for pair in marks.values() for v in pair]
     if stable.any():
@@ -27,44 +29,60 @@ def _stable_box(lin: StepMapLinearisation, marks) -> tuple[np.ndarray, np.ndarra
         kp_lo = kp_hi = ki_lo = ki_hi = 0.0
     kp_lo, kp_hi = min([kp_lo] + points[0::2]), max([kp_hi] + points[0::2])
     ki_lo, ki_hi = min([ki_lo] + points[1::2]), max([ki_hi] + points[1::2])
-    pad_p, pad_i = 0.15 * (kp_hi - kp_lo) + 0.1 * scale, 0.15 * (ki_hi - ki_lo) + 0.1 * scale
-    return (np.linspace(kp_lo - pad_p, kp_hi + pad_p, 181), np.linspace(ki_lo - pad_i, ki_hi + pad_i, 181))
+    pad_p, pad_i = 0.1 * (kp_hi - kp_lo) + 0.1 * scale, 0.1 * (ki_hi - ki_lo) + 0.1 * scale
+    return (
+        np.linspace(kp_lo - pad_p, kp_hi + pad_p, GRID),
+        np.linspace(ki_lo - pad_i, ki_hi + pad_i, GRID),
+    )
 
 
 def gain_region_figure(
     lin: StepMapLinearisation, path, marks: dict[str, tuple[float, float]], title: str = ""
 ) -> Path:
-    """Closed-loop spectral radius over (Kp, KI): the stabilising region coloured, the rest grey."""
+    """Closed-loop spectral radius over (Kp, KI): the stabilising region coloured, the rest grey.
+
+    The colour scale runs from the smallest radius in the window (rounded down to 0.05) to 1,
+    in steps of 0.05; the legend sits below the axes, off the region and its boundary.
+    """
     kp, ki = _stable_box(lin, marks)
     radius = gain_grid(lin, kp, ki)
-    fig, ax = plt.subplots(figsize=(6.6, 5.2), dpi=110)
+    lowest = float(radius.min())
+    bottom = min(np.floor(lowest * 20) / 20, 0.95)
+    levels = np.arange(bottom, 1.0 + 1e-9, 0.05)
+    fig, ax = plt.subplots(figsize=(6.6, 6.2), dpi=110)
     ax.set_facecolor("0.85")
-    cs = ax.contourf(
-        kp, ki, np.where(radius < 1, radius, np.nan), levels=np.linspace(0, 1, 11), cmap="viridis"
-    )
+    cs = ax.contourf(kp, ki, np.where(radius < 1, radius, np.nan), levels=levels, cmap="viridis")
+    ax.contour(kp, ki, radius, levels=levels[1:-1], colors="k", linewidths=0.3, alpha=0.5)
     ax.contour(kp, ki, radius, levels=[1.0], colors="k", linewidths=1.5)
-    fig.colorbar(cs, ax=ax, label="closed-loop spectral radius (grey: >= 1, unstable)")
+    fig.colorbar(cs, ax=ax, label="closed-loop spectral radius (grey: >= 1, unstable)", ticks=levels[::2])
+    handles = [plt.Line2D([], [], color="k", lw=1.5, label="stability boundary (spectral radius 1)")]
     for (label, (p, i)), marker in zip(marks.items(), ["o", "*", "s", "^"]):
-        ax.plot(
+        (h,) = ax.plot(
             p,
             i,
             marker,
             color="red" if marker == "o" else "white",
             markeredgecolor="k",
             markersize=11,
-            label=f"{label}: Kp = {p:.3g}, KI = {i:.3g}",
+            linestyle="none",
+            label=f"{label}: Kp = {p:.3g}, KI = {i:.3g} (radius {_radius_at(lin, p, i):.3f})",
         )
+        handles.append(h)
     ax.axhline(0, color="0.4", lw=0.6)
     ax.axvline(0, color="0.4", lw=0.6)
     ax.set_xlabel("Kp (rad per m/s)")
     ax.set_ylabel("KI (rad per m/s)")
     ax.set_title(title or "Stabilising event-based PI gains")
-    ax.legend(loc="upper right", framealpha=0.9, fontsize=9)
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), fontsize=9, frameon=False)
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def _radius_at(lin: StepMapLinearisation, kp: float, ki: float) -> float:
+    return float(gain_grid(lin, [kp], [ki])[0, 0])
 
 
 TORQUE_LABELS = ("u1: stance hip", "u2: swing hip", "u3: stance knee", "u4: swing knee")
@@ -79,14 +97,27 @@ RUN_STYLES = {
 OTHER_STYLES = (("-D", "C1"), ("-v", "C4"), ("-x", "C5"))
 
 
+def commanded_rates(runs: list[tuple[str, object]]) -> tuple[list[int], list[float]]:
+    """The set-point of each step walked by any of the runs (they share one schedule), in step order."""
+    setpoints: dict[int, float] = {}
+    for _, result in runs:
+        for s in result.steps:
+            if s.setpoint is not None:
+                setpoints.setdefault(s.step, s.setpoint)
+    steps = sorted(setpoints)
+    return steps, [setpoints[k] for k in steps]
+
+
 def rate_panel(ax, runs: list[tuple[str, object]], title: str) -> None:
     """One panel of the paper's Fig. 2: commanded (dashed) against actual (solid) rate per step.
 
-    `runs` are (label, WalkResult); the commanded rate is the first run's set-point per step.
+    `runs` are (label, WalkResult). The commanded rate is a staircase: the set-point
+    of step k holds from k to k + 1 and changes at the impact that starts a new value;
+    it is drawn over the steps the runs walked, no further.
     """
-    commanded = [(s.step, s.setpoint) for s in runs[0][1].steps if s.setpoint is not None]
-    if commanded:
-        ax.plot(*zip(*commanded), "--", color="k", lw=1.4, label="commanded")
+    steps, commanded = commanded_rates(runs)
+    if steps:
+        ax.plot(steps, commanded, "--", drawstyle="steps-post", color="k", lw=1.4, label="commanded")
     others = iter(OTHER_STYLES)
     for label, result in runs:
         style, colour = RUN_STYLES.get(label) or next(others)
@@ -107,11 +138,12 @@ def rate_panel(ax, runs: list[tuple[str, object]], title: str) -> None:
     ax.set_ylabel("average walking rate (m/s)")
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
+    # Below the axes: inside, it covers the converged rates of one run or another.
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2, frameon=False)
 
 
 def rate_figure(path, runs, title: str) -> Path:
-    fig, ax = plt.subplots(figsize=(6.8, 4.2), dpi=110)
+    fig, ax = plt.subplots(figsize=(6.8, 4.8), dpi=110)
     rate_panel(ax, runs, title)
     fig.tight_layout()
     fig.savefig(path)
@@ -121,7 +153,7 @@ def rate_figure(path, runs, title: str) -> Path:
 
 def fig2(path, panels: list[tuple[list, str]]) -> Path:
     """The paper's Fig. 2 with one panel per experiment."""
-    fig, axes = plt.subplots(len(panels), 1, figsize=(6.8, 3.6 * len(panels)), dpi=110, squeeze=False)
+    fig, axes = plt.subplots(len(panels), 1, figsize=(6.8, 4.4 * len(panels)), dpi=110, squeeze=False)
     for ax, (runs, title) in zip(axes[:, 0], panels):
         rate_panel(ax, runs, title)
     fig.tight_layout()
@@ -130,21 +162,59 @@ def fig2(path, panels: list[tuple[list, str]]) -> Path:
     return Path(path)
 
 
+def representative_step(result):
+    """The step shown zoomed in the torque figure: the middle step of the run (k = n // 2 + 1)."""
+    return result.steps[len(result.steps) // 2] if result.steps else None
+
+
 def torque_figure(path, result, title: str, limit: float = 150.0) -> Path:
-    """Joint torques over a run (the controller's output), with the actuator limit."""
+    """Joint torques over a run (the controller's output) with the impacts, and one step zoomed.
+
+    Top: the whole run, a thin grey line at every impact. Bottom: the representative step
+    (`representative_step`) against time since its start. The actuator limit +-`limit` is drawn
+    (dotted, in the legend) when the peak exceeds half of it.
+    """
     t, u = result.logs["u"]
-    fig, ax = plt.subplots(figsize=(7.5, 4.0), dpi=110)
-    for row, label in zip(u, TORQUE_LABELS):
-        ax.plot(t, row, lw=0.9, label=label)
+    fig, (ax, zoom) = plt.subplots(2, 1, figsize=(7.5, 6.6), dpi=110, gridspec_kw={"height_ratios": [1, 1]})
+    impacts = [s.t_impact for s in result.steps]
+    for t_imp in impacts:
+        ax.axvline(t_imp, color="0.6", lw=0.4, zorder=0)
+    for row in u:
+        ax.plot(t, row, lw=0.8)
     peak = float(np.abs(u).max()) if u.size else 0.0
-    if peak > 0.5 * limit:
-        for sign in (1, -1):
-            ax.axhline(sign * limit, color="k", ls=":", lw=1)
+    show_limit = peak > 0.5 * limit
     ax.set_xlabel("time (s)")
     ax.set_ylabel("joint torque (N m)")
-    ax.set_title(f"{title} (peak {peak:.1f} N m; legs relabelled at each impact)", fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.16))
+    ax.set_title(f"{title}: peak {peak:.1f} N m over {len(impacts)} steps (grey: impacts)", fontsize=10)
+    ax.grid(alpha=0.3, axis="y")
+    step = representative_step(result)
+    if step is not None:
+        start = step.t_impact - step.step_time
+        ax.axvspan(start, step.t_impact, color="C1", alpha=0.12, lw=0)
+        inside = (t >= start - 1e-9) & (t <= step.t_impact + 1e-9)
+        for row, label in zip(u, TORQUE_LABELS):
+            zoom.plot(t[inside] - start, row[inside], lw=1.4, label=label)
+        zoom.set_xlim(0.0, step.step_time)
+        zoom.set_title(
+            f"step {step.step} of {len(result.steps)} (shaded above; t = {start:.2f} to "
+            f"{step.t_impact:.2f} s), peak {step.peak_torque:.1f} N m",
+            fontsize=10,
+        )
+    zoom.set_xlabel("time since the step's impact (s)")
+    zoom.set_ylabel("joint torque (N m)")
+    zoom.grid(alpha=0.3)
+    for a in (ax, zoom):
+        if show_limit:
+            for sign in (1, -1):
+                a.axhline(sign * limit, color="k", ls=":", lw=1)
+    handles, labels = zoom.get_legend_handles_labels()
+    if show_limit:
+        handles.append(plt.Line2D([], [], color="k", ls=":", lw=1))
+        labels.append(f"actuator limit +-{limit:g} N m")
+    zoom.legend(handles, labels, fontsize=8, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.2))
+    fig.text(
+        0.01, 0.005, "legs are relabelled at each impact: u1, u3 always act on the stance leg", fontsize=7
+    )
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

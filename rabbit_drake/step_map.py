@@ -126,8 +126,13 @@ def spectral_radius(lin: StepMapLinearisation, Kp: float, KI: float, K3: float =
 
 
 def gain_grid(lin: StepMapLinearisation, kp: np.ndarray, ki: np.ndarray, K3: float = 0.0) -> np.ndarray:
-    """Spectral radius of the closed loop over a (KI x Kp) grid."""
-    return np.array([[spectral_radius(lin, p, i, K3) for p in kp] for i in ki])
+    """Spectral radius of the closed loop over a (KI x Kp) grid: entry [i, j] is for (kp[j], ki[i])."""
+    KP, KI = np.meshgrid(np.asarray(kp, dtype=float), np.asarray(ki, dtype=float))
+    A = np.broadcast_to(closed_loop_matrix(lin, 0.0, 0.0, K3), KP.shape + (3, 3)).copy()
+    b = np.array([lin.b1, lin.b2, 0.0])
+    A[..., :, 1] -= b * KP[..., None]  # the -Kp deta column of (19)
+    A[..., :, 2] += b * KI[..., None]  # the KI de column
+    return np.abs(np.linalg.eigvals(A)).max(axis=-1)
 
 
 def gain_scale(lin: StepMapLinearisation) -> float:
