@@ -107,6 +107,8 @@ def check_output_file(option: str, path) -> Path:
     if p.is_dir():
         raise CliError(f"{option} {p} is a directory; give a file name")
     parent = p.parent
+    if parent.exists() and not parent.is_dir():
+        raise CliError(f"{option} {p}: {parent} is not a directory")
     if not parent.is_dir():
         raise CliError(f"{option} {p}: directory {parent} does not exist")
     try:

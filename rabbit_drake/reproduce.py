@@ -1,9 +1,36 @@
-"""`rabbit-drake reproduce`: every experiment with and without PI, figures, CSVs and the report."""
+"""`rabbit-drake reproduce`: every experiment with and without PI, figures, CSVs and the report.
+
+report.json, schema_version 1 (rates in m/s, torques in N m, times in s; null where there is
+no value, never NaN):
+
+- ``schema_version`` (int, 1), ``citation`` (str), ``wall_time_s`` (float),
+  ``experiments``: {key ("A", "B", "C"): experiment}.
+- experiment: ``title``, ``setup`` (str); ``paper``, the paper's figures:
+  {``steady_rate_with_pi``: float | null (null where the paper gives no single steady rate,
+  as in experiment C), ``with_pi``: str, ``steady_rate_without_pi``: float | null,
+  ``without_pi``: str, ``peak_torque``: float | null};
+  ``gains_check``: {``paper_gains``: {Kp, KI, spectral_radius}, ``recommended_gains``:
+  {Kp, KI, spectral_radius}, ``paper_gains_stabilise``: bool, ``paper_gains_too_slow``: bool};
+  ``runs``: {label: run}, label one of ``with_pi``, ``with_pi_analysis`` (run only when the
+  paper's gains are too slow or do not stabilise) and ``without_pi``;
+  ``rate_figure``, ``torque_figure`` (file names in the output directory).
+- run: ``label`` (str, as in the figures), ``gains``: {Kp, KI} | null, ``status`` (walking,
+  stopped, fell, invalid_impact, timeout), ``reason`` (str), ``steps_walked`` (int),
+  ``steady_rate`` (float: mean of the last 5 steps of a run that kept walking, 0 otherwise),
+  ``final_rate``, ``peak_torque`` (float | null), ``tracking`` ([segment], empty without PI),
+  ``csv`` (file name), ``steps`` ([step]: the fields of `closed_loop.StepResult`).
+- segment, one per set-point of the schedule: ``setpoint`` (float), ``from_step`` (int: first
+  step the supervisor acts with it), ``to_step`` (int | null: the step before the next
+  set-point, null for the last one), ``steps_walked`` (int: steps of the run in the segment),
+  ``steps_averaged`` ([first, last] | null: the last up to 5 walked steps of the segment, always
+  within the run), ``mean_rate`` (float | null: their mean rate).
+"""
 
 from __future__ import annotations
 
 import csv
 import json
+import math
 import time
 from dataclasses import fields
 from pathlib import Path
@@ -17,6 +44,11 @@ from .gaits import load_gait
 from .step_map import linearise, recommend_gains, spectral_radius
 from .supervisor import PiGains
 
+REPORT_SCHEMA_VERSION = 1
+CITATION = (
+    "Westervelt, Grizzle, Canudas de Wit, Event-based PI control of an underactuated biped walker, CDC 2003"
+)
+TRACKING_WINDOW = 5  # steps averaged at the end of each set-point segment
 # Paper gains whose closed-loop spectral radius on our gait is above this shrink the rate error by
 # less than 10 % per step: too slow for the paper's 15-step set-point segments. The analysis'
 # gains are then run as well ("show both").
@@ -38,37 +70,87 @@ def write_csv(path: Path, result: WalkResult) -> Path:
     return path
 
 
-def tracking(experiment: Experiment, result: WalkResult, last: int = 5) -> list[dict]:
-    """Mean rate over the last `last` steps of each set-point segment that the run walked through."""
+def tracking(experiment: Experiment, result: WalkResult, last: int = TRACKING_WINDOW) -> list[dict]:
+    """One segment per set-point of the schedule: the mean rate of its last `last` walked steps.
+
+    Only steps the run walked are averaged; a segment the run did not reach has no window.
+    """
     rates = {s.step: s.rate for s in result.steps}
-    starts = [step for step, _ in experiment.setpoint.changes]
+    changes = experiment.setpoint.changes
     out = []
-    for j, (first, target) in enumerate(experiment.setpoint.changes):
+    for j, (first, target) in enumerate(changes):
         first = max(first, experiment.pi_from_step)
-        end = starts[j + 1] - 1 if j + 1 < len(starts) else max(rates, default=0)
-        window = [rates[k] for k in range(max(first, end - last + 1), end + 1) if k in rates]
+        to_step = changes[j + 1][0] - 1 if j + 1 < len(changes) else None
+        walked = [k for k in sorted(rates) if k >= first and (to_step is None or k <= to_step)]
+        window = walked[-last:]
         out.append(
             {
-                "setpoint": target,
+                "setpoint": float(target),
                 "from_step": first,
-                "to_step": end,
-                "mean_rate_last_steps": float(np.mean(window)) if len(window) == last else None,
-                "steps_averaged": [max(first, end - last + 1), end],
+                "to_step": to_step,
+                "steps_walked": len(walked),
+                "steps_averaged": [window[0], window[-1]] if window else None,
+                "mean_rate": float(np.mean([rates[k] for k in window])) if window else None,
             }
         )
     return out
 
 
-def _summary(experiment: Experiment, result: WalkResult) -> dict:
+def _finite_or_none(x) -> float | None:
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
+def json_ready(obj):
+    """`obj` with every non-finite float replaced by None (JSON has no NaN)."""
+    if isinstance(obj, float):
+        return _finite_or_none(obj)
+    if isinstance(obj, dict):
+        return {k: json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_ready(v) for v in obj]
+    return obj
+
+
+def run_entry(
+    experiment: Experiment, label: str, result: WalkResult, gains: PiGains | None, csv: str
+) -> dict:
+    """One run of report.json (see the module docstring)."""
     return {
+        "label": LABELS[label],
+        "gains": None if gains is None else {"Kp": gains.Kp, "KI": gains.KI},
         "status": result.status,
         "reason": result.reason,
         "steps_walked": len(result.steps),
         "steady_rate": steady_rate(result),
-        "final_rate": float(result.steps[-1].rate) if result.steps else 0.0,
-        "peak_torque": peak_torque(result),
-        "tracking": tracking(experiment, result),
+        "final_rate": float(result.steps[-1].rate) if result.steps else None,
+        "peak_torque": _finite_or_none(peak_torque(result)),
+        "tracking": tracking(experiment, result) if gains is not None else [],
+        "csv": csv,
         "steps": [s.to_dict() for s in result.steps],
+    }
+
+
+def paper_figures(paper: dict) -> dict:
+    """An experiment's `paper` figures in the report's schema: numbers or null, and a text for each run.
+
+    A rate given as text (experiment C: "0.40 m/s, then 0.30 m/s, then stops") becomes the text,
+    with a null rate.
+    """
+
+    def number_and_text(rate, text):
+        if isinstance(rate, (int, float)) and not isinstance(rate, bool):
+            return float(rate), text if text is not None else f"{rate:.2f} m/s"
+        return None, text if text is not None else ("-" if rate is None else str(rate))
+
+    with_rate, with_text = number_and_text(paper.get("steady_rate_with_pi"), paper.get("with_pi"))
+    without_rate, without_text = number_and_text(paper.get("steady_rate_without_pi"), paper.get("without_pi"))
+    torque = paper.get("peak_torque")
+    return {
+        "steady_rate_with_pi": with_rate,
+        "with_pi": with_text,
+        "steady_rate_without_pi": without_rate,
+        "without_pi": without_text,
+        "peak_torque": float(torque) if isinstance(torque, (int, float)) else None,
     }
 
 
@@ -96,17 +178,21 @@ def _verdict(check: dict) -> str:
     return f"stabilise our gait's linearised step map (spectral radius {r:.3f})"
 
 
+def outcome(status: str, reason: str, steps_walked: int) -> str:
+    """'kept walking for 40 steps' or 'stopped after 5 steps (hip moving backwards: ...)'."""
+    if status == "walking":
+        return f"kept walking for {steps_walked} steps"
+    detail = reason.split(": ", 1)[1] if reason.startswith(f"{status}: ") else reason
+    return f"{status} after {steps_walked} steps ({detail})"
+
+
 def reproduce(out_dir, progress=print, experiments: dict | None = None) -> dict:
     """Run the experiments, write every artefact into `out_dir`, return report.json's content."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     experiments = experiments if experiments is not None else EXPERIMENTS
     started = time.perf_counter()
-    report = {
-        "paper": "Westervelt, Grizzle, Canudas de Wit, Event-based PI control of an underactuated biped "
-        "walker, CDC 2003",
-        "experiments": {},
-    }
+    report = {"schema_version": REPORT_SCHEMA_VERSION, "citation": CITATION, "experiments": {}}
     panels = []
     for key, exp in experiments.items():
         progress(f"[{key}] {exp.title}")
@@ -118,7 +204,13 @@ def reproduce(out_dir, progress=print, experiments: dict | None = None) -> dict:
             rec = check["recommended_gains"]
             runs.append(("with_pi_analysis", PiGains(rec["Kp"], rec["KI"])))
         runs.append(("without_pi", None))
-        entry = {"title": exp.title, "setup": exp.describe(), "paper": exp.paper, "gains_check": check}
+        entry = {
+            "title": exp.title,
+            "setup": exp.describe(),
+            "paper": paper_figures(exp.paper),
+            "gains_check": check,
+            "runs": {},
+        }
         results = {}
         for label, gains in runs:
             t0 = time.perf_counter()
@@ -126,62 +218,91 @@ def reproduce(out_dir, progress=print, experiments: dict | None = None) -> dict:
                 progress(f"[{key}] {label}: Kp = {gains.Kp:.4g}, KI = {gains.KI:.4g}")
             result = run_experiment(exp, with_pi=gains is not None, gains=gains)
             results[label] = result
-            entry[label] = _summary(exp, result)
-            if gains is not None:
-                entry[label]["gains"] = {"Kp": gains.Kp, "KI": gains.KI}
-            write_csv(out / f"steps-{key}-{label}.csv", result)
+            csv_path = write_csv(out / f"steps-{key}-{label}.csv", result)
+            entry["runs"][label] = run_entry(exp, label, result, gains, csv_path.name)
             progress(
-                f"[{key}] {label}: {result.status} after {len(result.steps)} steps, steady rate "
+                f"[{key}] {label}: {outcome(result.status, result.reason, len(result.steps))}, steady rate "
                 f"{steady_rate(result):.4f} m/s, peak torque {peak_torque(result):.1f} N m "
                 f"({time.perf_counter() - t0:.1f} s)"
             )
         title = f"({key.lower()}) {exp.short}"
         shown = [(LABELS[label], result) for label, result in results.items()]
-        figures.rate_figure(out / f"fig2{key.lower()}.png", shown, title)
+        entry["rate_figure"] = figures.rate_figure(out / f"fig2{key.lower()}.png", shown, title).name
         main = "with_pi_analysis" if "with_pi_analysis" in results else "with_pi"
-        figures.torque_figure(
+        entry["torque_figure"] = figures.torque_figure(
             out / f"torques-{key}-{main}.png", results[main], f"Experiment {key}, {LABELS[main]}"
-        )
-        entry["torque_figure"] = f"torques-{key}-{main}.png"
+        ).name
         panels.append((shown, title))
         report["experiments"][key] = entry
     figures.fig2(out / "fig2.png", panels)
     report["wall_time_s"] = round(time.perf_counter() - started, 1)
-    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    report = json_ready(report)
+    (out / "report.json").write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
     (out / "report.md").write_text(report_markdown(report))
     progress(f"wrote {out}/report.md, report.json, fig2.png and per-run CSVs in {report['wall_time_s']} s")
     return report
 
 
-def _paper_rate(paper: dict) -> str:
-    rate = paper.get("steady_rate_with_pi", "-")
-    return f"{rate} m/s" if isinstance(rate, (int, float)) else str(rate)
+def _rate(x) -> str:
+    return "-" if x is None else f"{x:.4f}"
+
+
+def _torque(x) -> str:
+    return "-" if x is None else f"{x:.1f}"
+
+
+def _tracking_cell(run: dict) -> str:
+    """'0.4: 0.3617; 0.3: 0.3437; 0: 0.1704' (set-point: mean of its last walked steps), or '-'."""
+    if not run["tracking"]:
+        return "-"
+    return "; ".join(f"{t['setpoint']:g}: {_rate(t['mean_rate'])}" for t in run["tracking"])
+
+
+def _segment_text(t: dict) -> str:
+    span = (
+        f"steps {t['from_step']}-{t['to_step']}"
+        if t["to_step"] is not None
+        else f"from step {t['from_step']}"
+    )
+    head = f"eta* = {t['setpoint']:g} m/s ({span})"
+    if not t["steps_walked"]:
+        return f"{head}: not reached"
+    first, last = t["steps_averaged"]
+    walked = f"{t['steps_walked']} step{'' if t['steps_walked'] == 1 else 's'} walked"
+    window = f"step {first}" if first == last else f"mean of steps {first}-{last}"
+    return f"{head}: {walked}, {window} = {t['mean_rate']:.4f} m/s"
 
 
 def report_markdown(report: dict) -> str:
+    """report.md from report.json's content."""
     lines = [
         "# Reproduction of the paper's section IV",
         "",
-        report["paper"],
+        report["citation"],
         "",
-        "Steady rate: mean of the last 5 steps of a run that kept walking (0 for a robot that stopped).",
+        f"Steady rate: mean of the last {TRACKING_WINDOW} steps of a run that kept walking (0 for a robot "
+        f"that stopped). Tracking: for each set-point, the mean rate of the last {TRACKING_WINDOW} steps "
+        "walked with it.",
         "",
-    ]
-    lines += [
-        "| experiment | run | status | steady rate (m/s) | peak torque (N m) | paper |",
-        "|---|---|---|---|---|---|",
+        "| experiment | run | outcome | tracking (set-point: m/s) | steady rate (m/s) | peak torque (N m) "
+        "| paper |",
+        "|---|---|---|---|---|---|---|",
     ]
     for key, e in report["experiments"].items():
         paper = e["paper"]
-        for label in [k for k in LABELS if k in e]:
-            r = e[label]
+        for label, r in e["runs"].items():
             if label.startswith("with_pi"):
-                ref = f"{_paper_rate(paper)}, peak {paper.get('peak_torque', '-')} N m"
+                ref = f"{paper['with_pi']}, peak {_torque(paper['peak_torque'])} N m"
             else:
-                ref = paper.get("without_pi", "-")
+                ref = paper["without_pi"]
+            status = (
+                f"walking ({r['steps_walked']} steps)"
+                if r["status"] == "walking"
+                else f"{r['status']} after {r['steps_walked']} steps"
+            )
             lines.append(
-                f"| {key} | {LABELS[label]} | {r['status']} ({r['steps_walked']} steps) | "
-                f"{r['steady_rate']:.4f} | {r['peak_torque']:.1f} | {ref} |"
+                f"| {key} | {r['label']} | {status} | {_tracking_cell(r)} | {r['steady_rate']:.4f} | "
+                f"{_torque(r['peak_torque'])} | {ref} |"
             )
     lines.append("")
     for key, e in report["experiments"].items():
@@ -194,29 +315,22 @@ def report_markdown(report: dict) -> str:
             f"(spectral radius {rec['spectral_radius']:.3f})."
         )
         lines.append("")
-        for label in [k for k in LABELS if k in e]:
-            r = e[label]
-            segments = "; ".join(
-                f"eta* = {t['setpoint']:g} from step {t['from_step']}: mean of steps "
-                f"{t['steps_averaged'][0]}-{t['steps_averaged'][1]} = "
-                + ("-" if t["mean_rate_last_steps"] is None else f"{t['mean_rate_last_steps']:.4f} m/s")
-                for t in r["tracking"]
+        for r in e["runs"].values():
+            text = (
+                f"- {r['label']}: {outcome(r['status'], r['reason'], r['steps_walked'])}; "
+                f"steady rate {r['steady_rate']:.4f} m/s, last step {_rate(r['final_rate'])} m/s, "
+                f"peak torque {_torque(r['peak_torque'])} N m"
             )
-            lines.append(
-                f"- {LABELS[label]}: {r['status']} after {r['steps_walked']} steps ({r['reason']}); "
-                f"steady rate {r['steady_rate']:.4f} m/s, last step {r['final_rate']:.4f} m/s, "
-                f"peak torque {r['peak_torque']:.1f} N m"
-                + (f". Tracking: {segments}" if label != "without_pi" else "")
-                + "."
-            )
+            if r["tracking"]:
+                text += ". Tracking: " + "; ".join(_segment_text(t) for t in r["tracking"])
+            lines.append(text + ".")
+        paper = e["paper"]
         lines += [
             "",
-            f"Paper: with PI {_paper_rate(e['paper'])}, peak torque "
-            f"{e['paper'].get('peak_torque')} N m; without PI {e['paper'].get('without_pi')}.",
+            f"Paper: with PI {paper['with_pi']}, peak torque {_torque(paper['peak_torque'])} N m; "
+            f"without PI {paper['without_pi']}.",
             "",
-        ]
-        lines += [
-            f"![Fig. 2({key.lower()})](fig2{key.lower()}.png)",
+            f"![Fig. 2({key.lower()})]({e['rate_figure']})",
             "",
             f"![torques {key}]({e['torque_figure']})",
             "",
