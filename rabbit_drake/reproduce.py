@@ -252,10 +252,14 @@ def _torque(x) -> str:
 
 
 def _tracking_cell(run: dict) -> str:
-    """'0.4: 0.3617; 0.3: 0.3437; 0: 0.1704' (set-point: mean of its last walked steps), or '-'."""
+    """'0.4: 0.4025; 0: 0.2263 (1 walked)' (set-point: mean of its last walked steps), or '-'."""
     if not run["tracking"]:
         return "-"
-    return "; ".join(f"{t['setpoint']:g}: {_rate(t['mean_rate'])}" for t in run["tracking"])
+    def cell(t):
+        few = t["steps_walked"] < TRACKING_WINDOW
+        return f"{t['setpoint']:g}: {_rate(t['mean_rate'])}" + (f" ({t['steps_walked']} walked)" if few else "")
+
+    return "; ".join(cell(t) for t in run["tracking"])
 
 
 def _segment_text(t: dict) -> str:

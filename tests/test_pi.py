@@ -9,6 +9,7 @@ import pytest
 from rabbit_drake.cli import main
 from rabbit_drake.closed_loop import HipForce, PiSettings, build_closed_loop, walk
 from rabbit_drake.gaits import load_gait
+from rabbit_drake.model import RabbitModel
 from rabbit_drake.step_map import (
     check_gains,
     closed_loop_matrix,
@@ -38,9 +39,11 @@ def lin(gait):
 
 
 def test_autodiff_linearisation_matches_full_simulations(gait, lin):
+    # Central differences (h = 1e-3) of one-step simulations at accuracy 1e-8 agree with AutoDiffXd
+    # to 9e-6 (a11), 2.2e-5 (b1), 3.7e-6 (a21) and 1.6e-5 (b2) relative.
     fd = verify_linearisation(gait, table=False)
     for name in ("a11", "b1", "a21", "b2"):
-        assert getattr(lin, name) == pytest.approx(fd[name], rel=1e-3), name
+        assert getattr(lin, name) == pytest.approx(fd[name], rel=5e-5), name
     assert lin.a11 == pytest.approx(lin.delta_zero_sq, rel=1e-12)
     assert lin.dc_gain == pytest.approx(lin.a21 * lin.b1 + lin.b2 * (1 - lin.a11))
     assert lin.dc_gain != 0
@@ -49,6 +52,17 @@ def test_autodiff_linearisation_matches_full_simulations(gait, lin):
 def test_sensitivity_table(gait, lin):
     table = sensitivities(gait)
     assert [(s.i, s.k) for s in table] == [(i, k) for i in range(1, 5) for k in range(2, 5)]
+    # Every entry against central differences of the restricted Poincare map and the rate (eq. 23)
+    # in alpha_k^i (3e-10 relative here; 1e-7 leaves room for the differences' rounding).
+    model = RabbitModel(gait.params)
+    zeta_star = float(ZeroDynamics.of(gait, model).zeta_star)
+    h = 1e-5
+    for s in table:
+        e = np.zeros_like(gait.alpha)
+        e[s.i - 1, s.k] = 1.0
+        plus, minus = (ZeroDynamics.of(gait, model, w=w, delta_alpha=e) for w in (h, -h))
+        assert s.drho == pytest.approx((plus.rho(zeta_star) - minus.rho(zeta_star)) / (2 * h), rel=1e-7)
+        assert s.dvbar == pytest.approx((plus.rate(zeta_star) - minus.rate(zeta_star)) / (2 * h), rel=1e-7)
     paper_choice = next(s for s in table if (s.i, s.k) == (2, 3))
     # delta_alpha = e_{2,3} makes b1 and b2 exactly these two entries.
     assert paper_choice.drho == pytest.approx(lin.b1, rel=1e-10)
@@ -104,6 +118,36 @@ def test_supervisor_updates_once_per_step(gait):
     assert steps[2].e == pytest.approx(0.55 - steps[1].rate, rel=1e-9)
     expected_w = PAPER.Kp * (0.55 - steps[2].rate) + PAPER.KI * steps[2].e
     assert steps[3].w == pytest.approx(expected_w, rel=1e-9)
+
+
+def test_w_is_piecewise_constant_and_changes_only_at_impacts(gait):
+    """Eq. (21): w is held during a step; the supervisor's update at heel strike sets the next one."""
+    pi = PiSettings(PAPER, SetpointSchedule.constant(0.55))
+    loop = build_closed_loop(gait, pi=pi)
+    result = walk(loop, 5)
+    t, x = result.logs["pi_state"]
+    w = x[1]
+    impacts = np.array([s.t_impact for s in result.steps])
+    changes = np.flatnonzero(np.diff(w) != 0) + 1
+    # One change per impact (the rate error is never exactly zero), in the first sample after it.
+    assert len(changes) == len(impacts)
+    for j, t_imp in zip(changes, impacts):
+        assert t[j - 1] <= t_imp < t[j] and t[j] - t_imp < 0.01
+    # Between changes w is exactly the value the step record reports for that step.
+    bounds = np.r_[0, changes, len(t)]
+    for k, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:])):
+        assert np.all(w[lo:hi] == w[lo])
+        if k < len(result.steps):
+            assert w[lo] == result.steps[k].w
+    # The eta the supervisor saw at each impact is that step's rate.
+    assert np.allclose(x[2, changes], result.rates(), rtol=1e-12)
+
+
+def test_supervisor_checks_its_arguments_first():
+    with pytest.raises(ValueError, match=r"gains must be PiGains\(Kp, KI\)"):
+        EventPiSupervisor((5, 2), SetpointSchedule.constant(0.5))
+    with pytest.raises(ValueError, match="setpoint must be a SetpointSchedule"):
+        EventPiSupervisor(PAPER, 0.5)
 
 
 def test_hip_force_starts_at_its_step(gait):
@@ -171,18 +215,25 @@ def test_schedule_and_gains_parse():
 
 
 def test_unstable_gains_warn(lin):
-    with pytest.warns(RuntimeWarning, match="do not stabilise"):
+    with pytest.warns(RuntimeWarning, match="Kp = 100, KI = 50 do not stabilise"):
         check_gains(lin, PiGains(100.0, 50.0))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        check_gains(lin, PAPER)
+        assert check_gains(lin, PAPER) == pytest.approx(spectral_radius(lin, 5.0, 2.0))
+    # Remark 5's K3 counts in the radius and is named.
+    with_k3 = PiGains(5.0, 2.0, 1.0)
+    with pytest.warns(RuntimeWarning, match=r"Kp = 5, KI = 2, K3 = 1 do not stabilise .* 64\.5"):
+        assert check_gains(lin, with_k3) == pytest.approx(spectral_radius(lin, 5.0, 2.0, 1.0))
 
 
 def test_gait_without_fixed_point_is_a_clear_error(gait):
     alpha = gait.alpha.copy()
     alpha[1, 2:5] -= 0.6  # the swing leg lags: the robot cannot gain the energy it loses
     broken = Gait(alpha, gait.theta_plus, gait.theta_minus, gait.params, "broken")
-    assert not ZeroDynamics.of(broken).has_fixed_point
+    zd = ZeroDynamics.of(broken)
+    assert not zd.has_fixed_point and 0 < zd.delta_zero_sq < 1
+    # No orbit, so no domain of attraction, although 0 < delta_zero^2 < 1.
+    assert all(np.isnan(zd.domain_of_attraction()))
     with pytest.raises(ValueError, match="no fixed point"):
         linearise(broken)
 
