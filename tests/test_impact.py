@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from rabbit_drake.impact import impact_velocity_map
+from rabbit_drake.impact import impact_velocity_map, rigid_impact
 from rabbit_drake.model import NQ, R, RabbitModel, build_rabbit_plant
 from rabbit_drake.params import RabbitParams
 
@@ -64,3 +64,32 @@ def test_relabelling_and_validity(wgk_model):
     v_down = np.linalg.lstsq(J, np.array([0.3, -0.5]), rcond=None)[0]
     assert wgk_model.impact(q, v_down).impulse[1] > 0
     assert not wgk_model.impact(q, -v_down).valid
+
+
+def test_impact_that_does_not_lift_the_old_stance_foot_is_invalid(wgk_model):
+    """Lift-off is a condition of its own: an impulse inside the friction cone can press the old
+    stance foot into the ground.
+
+    The old stance foot is at rest before the impact, so its velocity after it is linear in the
+    impulse alone: liftoff = c . (F_T, F_N). For RABBIT c_N > 0 (a push down on the new foot lifts
+    the old one), so a large enough backward (or forward) F_T makes liftoff negative; it fits in a
+    wide friction cone. Everything but lift-off then holds.
+    """
+    q, _ = pre_impact_state(wgk_model, np.random.default_rng(9))
+    M = impact_velocity_map(wgk_model, q)  # v- -> (q_e'+, F_T, F_N)
+    lift, impulse = M[NQ + 1], M[NQ + 2 :]
+    c = np.linalg.lstsq(impulse.T, lift, rcond=None)[0]
+    assert np.allclose(impulse.T @ c, lift, atol=1e-9 * np.abs(lift).max())  # linear in the impulse
+    assert c[1] > 0
+    F = np.array([-np.sign(c[0]) * (c[1] / abs(c[0]) + 0.5), 1.0])
+    mu = abs(F[0]) + 0.5
+    v = np.linalg.lstsq(impulse, F, rcond=None)[0]
+    result = rigid_impact(wgk_model, q, v, friction_coefficient=mu)
+    F_T, F_N = result.impulse
+    assert F_N == pytest.approx(1.0, rel=1e-9) and abs(F_T) < mu * F_N  # a valid impulse
+    assert result.liftoff_velocity == pytest.approx(c @ F, rel=1e-9)
+    assert result.liftoff_velocity < 0 and not result.valid
+    # The same impulse without the tangential part lifts the old foot: valid.
+    v = np.linalg.lstsq(impulse, np.array([0.0, 1.0]), rcond=None)[0]
+    result = rigid_impact(wgk_model, q, v, friction_coefficient=mu)
+    assert result.liftoff_velocity > 0 and result.valid

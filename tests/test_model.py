@@ -128,9 +128,20 @@ def test_theta_is_angle_of_stance_leg_line(wgk_model):
     assert c @ q == pytest.approx(-angle, abs=1e-12)
 
 
-def test_relabelling_is_an_involution():
-    q = np.arange(5.0)
-    assert np.array_equal(R @ (R @ q), q)
+def test_relabelling_swaps_the_legs(wgk_model):
+    """R q describes the same posture seen from the other foot: at heel strike (both feet on the
+    ground) the hip is where it was, now measured from the new stance foot, and the old stance
+    foot is where the swing foot is measured from."""
+    rng = np.random.default_rng(8)
+    for _ in range(3):
+        q = np.r_[rng.uniform(-0.6, 0.6, 4), 0.0]
+        p2 = wgk_model.swing_foot_position(q)
+        q[4] = -np.arctan2(p2[1], p2[0])  # rotate about the stance foot until both feet touch
+        p2 = wgk_model.swing_foot_position(q)
+        q_new = R @ q
+        assert np.allclose(wgk_model.hip_position(q_new), wgk_model.hip_position(q) - p2, atol=1e-12)
+        assert np.allclose(wgk_model.swing_foot_position(q_new), -p2, atol=1e-12)
+        assert np.allclose(R @ q_new, q, atol=0)  # and swapping twice is the identity
 
 
 def test_bad_shapes_are_clear(wgk_model):

@@ -101,7 +101,7 @@ def test_invalid_impact_and_timeout_are_statuses():
 
 def test_floating_positions_follow_the_physical_legs():
     """The visualisation output puts both feet and the hip where the pinned model says, across a step."""
-    from rabbit_drake.model import R, build_rabbit_plant
+    from rabbit_drake.model import build_rabbit_plant
 
     plant = RabbitPlant()
     floating = build_rabbit_plant(plant.model.params, floating=True)
@@ -122,4 +122,3 @@ def test_floating_positions_follow_the_physical_legs():
             fctx, floating.GetBodyByName(leg).body_frame(), np.array([[0.0], [0.0], [-0.4]]), world
         )[[0, 2], 0]
         assert np.allclose(tip, foot, atol=1e-12)
-    assert np.array_equal(R @ R, np.eye(5))

@@ -4,6 +4,7 @@ import pytest
 
 from rabbit_drake.closed_loop import build_closed_loop, walk
 from rabbit_drake.gaits import SHIPPED, STABLE, load_gait
+from rabbit_drake.zero_dynamics import ZeroDynamics
 
 
 @pytest.mark.parametrize("name", STABLE)
@@ -11,7 +12,10 @@ def test_shipped_gait_walks_50_steps(name):
     gait = load_gait(name)
     params, speed = SHIPPED[name]["params"], SHIPPED[name]["speed"]
     assert gait.params.name == params
-    assert gait.report["rate"] == pytest.approx(speed, abs=1e-6)
+    # The orbit's rate from the zero dynamics (not the file's report) is the designed speed.
+    zd = ZeroDynamics.of(gait)
+    assert zd.has_stable_orbit and float(zd.rate(zd.zeta_star)) == pytest.approx(speed, abs=1e-6)
+    assert gait.report["delta_zero_sq"] == pytest.approx(float(zd.delta_zero_sq), rel=1e-9)
     result = walk(build_closed_loop(gait), 50)
     assert result.status == "walking", result.reason
     assert len(result.steps) == 50

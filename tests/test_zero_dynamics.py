@@ -104,6 +104,13 @@ def test_domain_of_attraction_on_full_model(gait):
     assert outside.status == "stopped" and len(outside.steps) == 0
 
 
+def test_no_domain_of_attraction_without_a_stable_orbit():
+    """delta_zero^2 > 1: the orbit exists but repels, so no zeta- converges to it."""
+    zd = ZeroDynamics.of(load_gait("wgk2003-0.50-unstable"))
+    assert zd.has_fixed_point and zd.delta_zero_sq > 1 and not zd.has_stable_orbit
+    assert all(np.isnan(zd.domain_of_attraction()))
+
+
 def test_non_regular_alpha_is_a_clear_error(gait):
     """Tilt the Bezier slope at s = 0.5 until the decoupling matrix is singular there."""
     model = RabbitModel(gait.params)
