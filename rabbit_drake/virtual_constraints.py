@@ -275,8 +275,8 @@ class Gait:
                 fail(f"missing field {key!r}")
         try:
             alpha = np.array(data["alpha"], dtype=float)
-        except (TypeError, ValueError):
-            fail("alpha must be a 4 x (M+1) array of numbers")
+        except (TypeError, ValueError, OverflowError):
+            fail("alpha must be a 4 x (M+1) array of finite numbers")
         if alpha.ndim != 2 or alpha.shape[0] != NU or alpha.shape[1] < 4:
             fail(f"alpha must have shape (4, M+1) with M >= 3, got {alpha.shape}")
         if "order" in data and data["order"] != alpha.shape[1] - 1:
@@ -292,7 +292,7 @@ class Gait:
                 dict(data.get("report") or {}),
             )
             gait.check_impact_invariance()
-        except (TypeError, ValueError) as err:
+        except (TypeError, ValueError, OverflowError) as err:
             fail(str(err))
         return gait
 
@@ -300,9 +300,11 @@ class Gait:
     def load(cls, path) -> Gait:
         path = Path(path)
         try:
-            text = path.read_text()
+            text = path.read_text(encoding="utf-8")
         except OSError as err:
             raise GaitFileError(f"{path}: cannot read gait file ({err.strerror})") from None
+        except UnicodeDecodeError:
+            raise GaitFileError(f"{path}: not a gait file (not UTF-8 text)") from None
         try:
             data = json.loads(text)
         except json.JSONDecodeError as err:
