@@ -255,9 +255,10 @@ def _tracking_cell(run: dict) -> str:
     """'0.4: 0.4025; 0: 0.2263 (1 walked)' (set-point: mean of its last walked steps), or '-'."""
     if not run["tracking"]:
         return "-"
+
     def cell(t):
-        few = t["steps_walked"] < TRACKING_WINDOW
-        return f"{t['setpoint']:g}: {_rate(t['mean_rate'])}" + (f" ({t['steps_walked']} walked)" if few else "")
+        few = f" ({t['steps_walked']} walked)" if t["steps_walked"] < TRACKING_WINDOW else ""
+        return f"{t['setpoint']:g}: {_rate(t['mean_rate'])}{few}"
 
     return "; ".join(cell(t) for t in run["tracking"])
 

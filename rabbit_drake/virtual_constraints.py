@@ -294,6 +294,8 @@ class Gait:
             gait.check_impact_invariance()
         except (TypeError, ValueError, OverflowError) as err:
             fail(str(err))
+        except RuntimeError as err:  # Drake refuses the model (e.g. a mass of 5e-324 kg)
+            fail(f"Drake cannot build the robot from these parameters: {str(err).splitlines()[0]}")
         return gait
 
     @classmethod
