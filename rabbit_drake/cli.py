@@ -374,6 +374,13 @@ STEP_COLUMNS = (
 )
 
 
+def status_line(result) -> str:
+    """'walking (10 steps)' or 'stopped (hip moving backwards: ...)': the status, then why."""
+    from .reproduce import reason_detail
+
+    return f"{result.status} ({reason_detail(result.status, result.reason)})"
+
+
 def print_steps(result, pi: bool) -> None:
     cols = list(STEP_COLUMNS)
     header = "".join(f"{h:>9}" if i else f"{h:>5}" for i, (_, _, h) in enumerate(cols))
@@ -387,7 +394,7 @@ def print_steps(result, pi: bool) -> None:
             sp = "-" if d["setpoint"] is None else f"{d['setpoint']:.4f}"
             line += f"{sp:>10}{d['w']:>9.4f}{d['e']:>9.4f}"
         print(line)
-    print(f"status: {result.status} ({result.reason})")
+    print(f"status: {status_line(result)}")
 
 
 def cmd_simulate(args) -> int:
@@ -500,7 +507,7 @@ def cmd_animate(args) -> int:
         raise CliError(f"nothing to animate: the run ended before its first step ({result.reason})")
     files = animate(result, loop.plant.model.params, gif_path=args.gif, html_path=args.html, fps=args.fps)
     print(
-        f"status: {result.status} ({result.reason}); {len(result.steps)} steps, {files.frames} frames at "
+        f"status: {status_line(result)}; {len(result.steps)} steps, {files.frames} frames at "
         f"{files.fps:g} fps"
     )
     for path in (files.gif, files.html):

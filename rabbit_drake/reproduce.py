@@ -178,12 +178,16 @@ def _verdict(check: dict) -> str:
     return f"stabilise our gait's linearised step map (spectral radius {r:.3f})"
 
 
+def reason_detail(status: str, reason: str) -> str:
+    """The reason without its leading 'status: ' (a walk's reason starts with its status)."""
+    return reason.split(": ", 1)[1] if reason.startswith(f"{status}: ") else reason
+
+
 def outcome(status: str, reason: str, steps_walked: int) -> str:
     """'kept walking for 40 steps' or 'stopped after 5 steps (hip moving backwards: ...)'."""
     if status == "walking":
         return f"kept walking for {steps_walked} steps"
-    detail = reason.split(": ", 1)[1] if reason.startswith(f"{status}: ") else reason
-    return f"{status} after {steps_walked} steps ({detail})"
+    return f"{status} after {steps_walked} steps ({reason_detail(status, reason)})"
 
 
 def reproduce(out_dir, progress=print, experiments: dict | None = None) -> dict:
