@@ -130,7 +130,9 @@ def test_simulate_on_compliant_ground(capsys):
     assert data["status"] == "walking" and len(data["steps"]) == 2
     # Compliant ground has no impulses; the rate is that of the step record, as on rigid ground.
     assert data["steps"][1]["impulse_normal"] == 0.0
-    assert 0.28 < data["steps"][1]["rate"] < 0.40
+    # From the rigid orbit (0.30 m/s) the compliant ground speeds the robot up towards its 0.35 m/s
+    # (paper; 0.3465 here): 0.3076 in step 2, the same to 1e-5 at accuracy 1e-6.
+    assert 0.30 < data["steps"][1]["rate"] < 0.33
     with pytest.raises(SystemExit) as exit_info:  # argparse: "invalid choice: 'ice'"
         main(["simulate", "--gait", "wgk2003-0.30", "--ground", "ice"])
     assert exit_info.value.code == 2 and "invalid choice" in capsys.readouterr().err
