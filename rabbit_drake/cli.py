@@ -158,15 +158,22 @@ JSON_HELP = "print the result as JSON on stdout instead of a table"
 
 
 def add_run_options(p: argparse.ArgumentParser) -> None:
-    """The options that define a closed-loop run (shared by simulate and animate)."""
+    """The options that define a closed-loop run, a `Scenario` (shared by simulate and animate).
+
+    Every default is None here, so that options given on the command line can override the
+    fields of a `--scenario FILE`; the Scenario's own defaults apply otherwise.
+    """
+    from .scenario import MAX_STEPS
+
     p.add_argument(
-        "--gait", required=True, help="a shipped gait name (see `rabbit-drake gaits`) or a gait JSON file"
+        "--scenario", metavar="FILE", help="run the scenario in this JSON file (options override it)"
     )
-    p.add_argument("--steps", type=int, default=10, help="number of steps to walk (default 10)")
+    p.add_argument("--save-scenario", metavar="FILE", help="write the run's scenario as JSON (then run it)")
+    p.add_argument("--gait", help="a shipped gait name (see `rabbit-drake gaits`) or a gait JSON file")
+    p.add_argument("--steps", type=int, help=f"number of steps to walk, 1 to {MAX_STEPS} (default 10)")
     p.add_argument(
         "--stabiliser",
         choices=["pd", "finite-time"],
-        default="pd",
         help="how the controller drives y to zero off Z: pd, or the paper's finite-time stabiliser "
         "(default pd; `reproduce` uses finite-time)",
     )
@@ -189,29 +196,209 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         "--force-from-step", type=int, help="first step with the hip force, >= 1 (default 1; needs --force)"
     )
     p.add_argument(
+        "--push",
+        type=float,
+        metavar="P",
+        help="a horizontal push on the hips of P N s (negative: backwards), as a short force pulse",
+    )
+    p.add_argument(
+        "--push-phase", type=float, help="phase s in (0, 1) of the step where the push starts (default 0.5)"
+    )
+    p.add_argument("--push-step", type=int, help="the step with the push, >= 1 (default 2)")
+    p.add_argument("--push-duration", type=float, help="duration of the force pulse, s (default 0.05)")
+    p.add_argument(
         "--mismatch",
         metavar="torso=X,femur=Y,tibia=Z",
         help="scale mass and inertia of the simulated robot's links; the controller keeps the design model",
     )
     p.add_argument(
+        "--ground",
+        choices=["rigid", "compliant"],
+        help="rigid impacts (the design model, default) or compliant ground with LuGre friction",
+    )
+    p.add_argument(
+        "--torque-limit",
+        type=float,
+        metavar="NM",
+        help="saturate every joint torque at +-NM N m (default: none)",
+    )
+    p.add_argument(
+        "--control-period",
+        type=float,
+        metavar="S",
+        help="run the controller digitally every S seconds with a zero-order hold (default: continuous)",
+    )
+    p.add_argument(
+        "--control-delay", type=int, metavar="N", help="torques applied N samples late (default 0)"
+    )
+    p.add_argument(
+        "--encoder-resolution", type=float, metavar="RAD", help="round measured angles to multiples of RAD"
+    )
+    p.add_argument(
+        "--sensor-noise", type=float, metavar="RAD", help="std of Gaussian noise on measured angles"
+    )
+    p.add_argument("--seed", type=int, help="seed of the sensor noise (default 0): same seed, same numbers")
+    p.add_argument(
         "--start-zeta",
         type=float,
-        default=1.0,
         help="start on S cap Z with zeta- = this times zeta* (default 1: the fixed point)",
     )
     p.add_argument(
         "--accuracy",
         type=float,
-        default=None,
         help=f"integrator accuracy (default: {DEFAULT_ACCURACY:g} on rigid ground, which holds the rate to "
         "1e-6 m/s; 1e-4 on compliant ground)",
     )
     p.add_argument(
-        "--ground",
-        choices=["rigid", "compliant"],
-        default="rigid",
-        help="rigid impacts (the design model) or compliant ground with LuGre friction",
+        "--integrator",
+        choices=["rk3", "rk5", "bs3"],
+        help="error-controlled integrator (default: the plant's)",
     )
+    p.add_argument(
+        "--progress",
+        action="store_true",
+        help="show a progress bar on stderr (default: when stderr is a terminal)",
+    )
+
+
+def scenario_from_args(args):
+    """The Scenario the run options describe (a --scenario file, overridden by options given)."""
+    from .scenario import Scenario
+    from .supervisor import PiGains, SetpointSchedule
+
+    base = Scenario.load(args.scenario) if args.scenario else None
+    if base is None and args.gait is None:
+        raise CliError("give --gait NAME (a shipped gait or a gait JSON file) or --scenario FILE")
+    changes = {}
+    for option, field in (
+        ("gait", "gait"),
+        ("steps", "steps"),
+        ("stabiliser", "stabiliser"),
+        ("ground", "ground"),
+        ("torque_limit", "torque_limit"),
+        ("control_period", "control_period"),
+        ("control_delay", "control_delay"),
+        ("encoder_resolution", "encoder_resolution"),
+        ("sensor_noise", "sensor_noise"),
+        ("seed", "seed"),
+        ("start_zeta", "start_zeta"),
+        ("accuracy", "accuracy"),
+        ("integrator", "integrator"),
+        ("push_phase", "push_phase"),
+        ("push_step", "push_step"),
+        ("push_duration", "push_duration"),
+    ):
+        value = getattr(args, option)
+        if value is not None:
+            changes[field] = value
+    if args.push is not None:
+        changes["push_impulse"] = args.push
+    pi_given = args.pi is not None or (base is not None and base.has_pi)
+    force_given = args.force is not None or (base is not None and (base.force_x or base.force_z))
+    if args.pi_from_step is not None:
+        changes["pi_from_step"] = _parse_from_step(
+            "--pi-from-step", args.pi_from_step, "--pi KP,KI", pi_given
+        )
+    if args.force_from_step is not None:
+        changes["force_from_step"] = _parse_from_step(
+            "--force-from-step", args.force_from_step, "--force FX[,FZ]", force_given
+        )
+    if args.setpoint is not None:
+        if not pi_given:
+            raise CliError("--setpoint needs --pi KP,KI")
+        _parsed("--setpoint", SetpointSchedule.parse, args.setpoint)
+        changes["setpoint"] = args.setpoint
+    if args.pi is not None:
+        gains = _parsed("--pi", PiGains.parse, args.pi)
+        changes.update(kp=gains.Kp, ki=gains.KI, k3=gains.K3)
+    if args.force is not None:
+        changes["force_x"], changes["force_z"] = _parse_force(args.force)
+    if args.mismatch is not None:
+        factors = _parse_mismatch(args.mismatch)
+        changes.update({f"mismatch_{link}": factor for link, factor in factors.items()})
+    option_of = {
+        "steps": "--steps",
+        "start_zeta": "--start-zeta",
+        "torque_limit": "--torque-limit",
+        "control_period": "--control-period",
+        "control_delay": "--control-delay",
+        "encoder_resolution": "--encoder-resolution",
+        "sensor_noise": "--sensor-noise",
+        "seed": "--seed",
+        "accuracy": "--accuracy",
+        "push_phase": "--push-phase",
+        "push_step": "--push-step",
+        "push_duration": "--push-duration",
+        "push_impulse": "--push",
+    }
+    try:
+        return (base or Scenario(gait=args.gait)).replace(**changes)
+    except ValueError as err:
+        # "scenario steps: must be >= 1" -> "--steps: must be >= 1"
+        text = str(err)
+        for field, option in option_of.items():
+            text = text.replace(f"scenario {field}: ", f"{option} ")
+        raise CliError(text) from None
+
+
+def build_run(args):
+    """The Scenario of the run options, written if asked, with the CLI's warnings on stderr."""
+    from .step_map import check_gains, linearise
+    from .supervisor import PiGains, SetpointSchedule
+
+    scenario = scenario_from_args(args)
+    if args.save_scenario:
+        scenario.save(check_output_file("--save-scenario", args.save_scenario))
+    from .gaits import load_gait
+
+    gait = load_gait(scenario.gait)
+    if scenario.has_pi:
+        if scenario.setpoint is not None:
+            _warn_unreachable_setpoints(gait, SetpointSchedule.parse(scenario.setpoint))
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            check_gains(linearise(gait), PiGains(scenario.kp, scenario.ki, scenario.k3))
+        for w in caught:
+            warn(str(w.message))
+    return scenario
+
+
+def run_with_progress(args, scenario, trajectory: bool = False):
+    """run_scenario with a progress bar on stderr when asked for or when stderr is a terminal."""
+    from .scenario import run_scenario
+
+    bar = ProgressBar(scenario.steps, "steps") if args.progress or sys.stderr.isatty() else None
+    try:
+        return run_scenario(scenario, trajectory=trajectory, progress=bar.update if bar else None)
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+class ProgressBar:
+    """tqdm on stderr when installed (the `progress` extra), else a plain counter line."""
+
+    def __init__(self, total: int, unit: str):
+        self.total, self.unit, self.done = total, unit, 0
+        try:
+            from tqdm import tqdm
+
+            self._tqdm = tqdm(total=total, unit=unit, file=sys.stderr, leave=False)
+        except ImportError:
+            self._tqdm = None
+
+    def update(self, done: int) -> None:
+        if self._tqdm is not None:
+            self._tqdm.update(done - self.done)
+        else:
+            print(f"\r{done}/{self.total} {self.unit}", end="", file=sys.stderr, flush=True)
+        self.done = done
+
+    def close(self) -> None:
+        if self._tqdm is not None:
+            self._tqdm.close()
+        elif self.done:
+            print(file=sys.stderr)
 
 
 def _warn_unreachable_setpoints(gait, schedule) -> None:
@@ -234,67 +421,6 @@ def _warn_unreachable_setpoints(gait, schedule) -> None:
                 f"set-point {value:g} m/s (from step {step}) is out of reach: {span}; the robot cannot "
                 "settle there and will slow to a stop, fall or the run will fail"
             )
-
-
-def build_run(args, trajectory: bool = False):
-    """(ClosedLoop, initial state) from run options."""
-    from .closed_loop import HipForce, PiSettings, build_closed_loop
-    from .controller import PD, FiniteTime
-    from .gaits import load_gait
-    from .supervisor import PiGains, SetpointSchedule
-    from .zero_dynamics import ZeroDynamics
-
-    if args.steps < 1:
-        raise CliError(f"--steps must be >= 1, got {args.steps}")
-    pi_from_step = _parse_from_step("--pi-from-step", args.pi_from_step, "--pi KP,KI", args.pi is not None)
-    force_from_step = _parse_from_step(
-        "--force-from-step", args.force_from_step, "--force FX[,FZ]", args.force is not None
-    )
-    if args.setpoint is not None and args.pi is None:
-        raise CliError("--setpoint needs --pi KP,KI")
-    force = HipForce(_parse_force(args.force), force_from_step) if args.force is not None else None
-    mismatch = _parse_mismatch(args.mismatch) if args.mismatch is not None else None
-    gains = _parsed("--pi", PiGains.parse, args.pi)
-    setpoint = _parsed("--setpoint", SetpointSchedule.parse, args.setpoint)
-    if not (math.isfinite(args.start_zeta) and args.start_zeta > 0):
-        raise CliError(f"--start-zeta must be a positive number, got {args.start_zeta}")
-    gait = load_gait(args.gait)
-    zd = ZeroDynamics.of(gait)
-    if not zd.has_fixed_point:
-        raise CliError(f"gait {gait.name!r} has no periodic orbit; nothing to start from")
-    zeta_minus = args.start_zeta * float(zd.zeta_star)
-    low, _ = zd.domain_of_attraction()
-    if math.isfinite(low) and zeta_minus <= low:
-        raise CliError(
-            f"--start-zeta {args.start_zeta} is outside the domain of attraction on S cap Z "
-            f"(needs > {low / float(zd.zeta_star):.3f})"
-        )
-    pi = None
-    if gains is not None:
-        if setpoint is None:
-            setpoint = SetpointSchedule.constant(float(zd.rate(zd.zeta_star)))
-        else:
-            _warn_unreachable_setpoints(gait, setpoint)
-        pi = PiSettings(gains, setpoint, pi_from_step)
-        from .step_map import check_gains, linearise
-
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            check_gains(linearise(gait), gains)
-        for w in caught:
-            warn(str(w.message))
-    plant_params = gait.params.scaled(**mismatch) if mismatch else None
-    stabiliser = PD() if args.stabiliser == "pd" else FiniteTime()
-    loop = build_closed_loop(
-        gait,
-        plant_params=plant_params,
-        ground=args.ground,
-        pi=pi,
-        hip_force=force,
-        stabiliser=stabiliser,
-        trajectory=trajectory,
-    )
-    return loop, zd.post_impact_state(zeta_minus)
 
 
 def resolve_params(text: str) -> RabbitParams:
@@ -351,19 +477,6 @@ def cmd_plot(args) -> int:
     for name, path in paths.items():
         print(f"wrote {path}: {gait_figures.FILES[name]}")
     return 0
-
-
-def warn_if_simulation_failed(result) -> None:
-    """A run that ended because the integrator gave up says so on stderr, with the w of that step."""
-    if result.status != "numerical_failure":
-        return
-    step = len(result.steps) + 1
-    pi = result.logs.get("pi_state")
-    w = f" with w = {pi[1][1, -1]:.3g} rad" if pi is not None and pi[1].size else ""
-    warn(
-        f"the simulation failed in step {step}{w}: the integrator could not continue, which usually "
-        "means the robot was driven far outside the gait's reach (set-point, gains or force)"
-    )
 
 
 def cmd_gaits(args) -> int:
@@ -466,16 +579,21 @@ def print_steps(result, pi: bool) -> None:
 
 
 def cmd_simulate(args) -> int:
-    from .closed_loop import walk
-
-    loop, x0 = build_run(args)
-    result = walk(loop, args.steps, initial_state=x0, accuracy=args.accuracy)
-    warn_if_simulation_failed(result)
+    scenario = build_run(args)
+    run = run_with_progress(args, scenario)
     if args.json:
-        print(json.dumps(result.to_dict(), indent=2))
+        print(json.dumps({"scenario": scenario.to_dict(), **run.walk.to_dict()}, indent=2))
     else:
-        print_steps(result, loop.supervisor is not None)
-    return 0
+        print_steps(run.walk, scenario.has_pi)
+    return failed(run.walk)
+
+
+def failed(result) -> int:
+    """0 for a run that is a result (walking, or a fall), 1 with the message for a numerical failure."""
+    if result.status != "numerical_failure":
+        return 0
+    print(f"rabbit-drake: error: {' '.join(result.reason.split())}", file=sys.stderr)
+    return 1
 
 
 def cmd_analyze(args) -> int:
@@ -560,7 +678,6 @@ def cmd_analyze(args) -> int:
 
 def cmd_animate(args) -> int:
     from .animation import animate
-    from .closed_loop import walk
 
     if not (args.fps > 0 and args.fps <= 60):
         raise CliError(f"--fps must be in (0, 60], got {args.fps}")
@@ -568,9 +685,10 @@ def cmd_animate(args) -> int:
         raise CliError(f"--gif {args.gif}: give a file name ending in .gif")
     check_output_file("--gif", args.gif)
     check_output_file("--html", args.html)
-    loop, x0 = build_run(args, trajectory=True)
-    result = walk(loop, args.steps, initial_state=x0, accuracy=args.accuracy)
-    warn_if_simulation_failed(result)
+    run = run_with_progress(args, build_run(args), trajectory=True)
+    result, loop = run.walk, run.loop
+    if failed(result):
+        return 1
     if not result.steps:
         raise CliError(f"nothing to animate: the run ended before its first step ({result.reason})")
     files = animate(result, loop.plant.model.params, gif_path=args.gif, html_path=args.html, fps=args.fps)

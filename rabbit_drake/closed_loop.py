@@ -7,12 +7,19 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import (
+    BasicVector,
+    DiagramBuilder,
+    EventStatus,
+    LeafSystem,
+    UnrestrictedUpdateEvent,
+    WitnessFunctionDirection,
+)
 from pydrake.systems.primitives import LogVectorOutput
 
 from .controller import PD, FiniteTime, HzdController, SampledData
 from .impact import rigid_impact
-from .model import NQ
+from .model import NQ, c
 from .params import RabbitParams
 from .plant import RabbitPlant
 from .simulation import DEFAULT_ACCURACY, DEFAULT_INTEGRATOR, advance, make_simulator
@@ -48,29 +55,110 @@ class PiSettings:
     from_step: int = 1
 
 
-class HipForceSchedule(LeafSystem):
-    """Outputs a constant hip force from a given step on, zero before.
+@dataclass(frozen=True)
+class HipPush:
+    """A push at the hips: `impulse` (P_x, P_z) in N s, delivered as the constant force
+    impulse / `duration` for `duration` seconds from the moment the phase s = (theta - theta+) /
+    (theta- - theta+) reaches `phase` in step `step`."""
 
-    Input ports: ``step_record`` (19). Output ports: ``force`` (2), N.
+    impulse: tuple[float, float]
+    phase: float
+    step: int = 2
+    duration: float = 0.05
+
+    def __post_init__(self):
+        p = tuple(float(x) for x in self.impulse)
+        if len(p) != 2 or not all(math.isfinite(x) for x in p):
+            raise ValueError(
+                f"push impulse must be two finite numbers (P_x, P_z) in N s, got {self.impulse!r}"
+            )
+        object.__setattr__(self, "impulse", p)
+        if not (isinstance(self.phase, (int, float)) and 0 < self.phase < 1):
+            raise ValueError(f"push phase must be strictly between 0 and 1, got {self.phase!r}")
+        if isinstance(self.step, bool) or not isinstance(self.step, int) or self.step < 1:
+            raise ValueError(f"push step must be an integer >= 1, got {self.step!r}")
+        if not (isinstance(self.duration, (int, float)) and 0 < self.duration <= 1):
+            raise ValueError(f"push duration must be in (0, 1] s, got {self.duration!r}")
+
+
+class HipForceSchedule(LeafSystem):
+    """The external force on the hips: a constant force from a given step on, and a push.
+
+    Input ports: ``step_record`` (19), ``state`` (10, for the push's phase).
+    State (discrete): the time the push started (NaN before).
+    Output ports: ``force`` (2), N.
+
+    The push starts at a witness on the phase variable (an unrestricted update records the
+    time) and ends at a second witness on the time, so integrator steps end at both edges of
+    the force pulse.
     """
 
-    def __init__(self, hip_force: HipForce):
+    def __init__(self, hip_force: HipForce | None, push: HipPush | None = None, gait: Gait | None = None):
         super().__init__()
-        self.hip_force = hip_force
+        if push is not None and gait is None:
+            raise ValueError("a push needs the gait (its phase variable)")
+        self.hip_force, self.push = hip_force, push
         self._record = self.DeclareVectorInputPort("step_record", StepRecord.SIZE)
+        self._state = self.DeclareVectorInputPort("state", 2 * NQ)
+        self._started = self.DeclareDiscreteState(np.array([np.nan]))
         self.DeclareVectorOutputPort("force", 2, self._calc)
+        self._witnesses = []
+        if push is not None:
+            self._theta_push = gait.theta_plus + push.phase * (gait.theta_minus - gait.theta_plus)
+            self._witnesses = [
+                self.MakeWitnessFunction(
+                    "push_start",
+                    WitnessFunctionDirection.kNegativeThenNonNegative,
+                    self._push_phase,
+                    UnrestrictedUpdateEvent(self._start_push),
+                ),
+                self.MakeWitnessFunction(
+                    "push_end", WitnessFunctionDirection.kPositiveThenNonPositive, self._push_left
+                ),
+            ]
 
     def get_step_record_input_port(self):
         return self._record
 
+    def get_state_input_port(self):
+        return self._state
+
     def get_force_output_port(self):
         return self.GetOutputPort("force")
 
+    def DoGetWitnessFunctions(self, context):
+        return self._witnesses
+
+    def push_start(self, context) -> float:
+        """When the push started in this context (NaN: not yet)."""
+        return float(context.get_discrete_state(0).GetAtIndex(0))
+
+    def force_at(self, step: int, t: float, push_start: float) -> np.ndarray:
+        """The force during step `step` at time t, for a push that started at `push_start`."""
+        F = np.zeros(2)
+        if self.hip_force is not None and step >= self.hip_force.from_step:
+            F += self.hip_force.force
+        if self.push is not None and push_start <= t < push_start + self.push.duration:
+            F += np.array(self.push.impulse) / self.push.duration
+        return F
+
     def _calc(self, context, output: BasicVector):
         step = int(self._record.Eval(context)[StepRecord.STEP_COUNT]) + 1
-        output.SetFromVector(
-            np.array(self.hip_force.force) if step >= self.hip_force.from_step else np.zeros(2)
-        )
+        output.SetFromVector(self.force_at(step, context.get_time(), self.push_start(context)))
+
+    def _push_phase(self, context) -> float:
+        step = int(self._record.Eval(context)[StepRecord.STEP_COUNT]) + 1
+        if step != self.push.step or not np.isnan(self.push_start(context)):
+            return -1.0
+        return float(c @ self._state.Eval(context)[:NQ] - self._theta_push)
+
+    def _push_left(self, context) -> float:
+        started = self.push_start(context)
+        return 1.0 if np.isnan(started) else started + self.push.duration - context.get_time()
+
+    def _start_push(self, context, event, state):
+        state.get_mutable_discrete_state().get_mutable_vector(0).SetAtIndex(0, context.get_time())
+        return EventStatus.Succeeded()
 
 
 @dataclass
@@ -107,6 +195,7 @@ def build_closed_loop(
     ground: str = "rigid",
     pi: PiSettings | None = None,
     hip_force: HipForce | None = None,
+    push: HipPush | None = None,
     stabiliser: FiniteTime | PD | None = None,
     delta_alpha=None,
     torque_limit: float | None = None,
@@ -167,9 +256,10 @@ def build_closed_loop(
         builder.Connect(supervisor.get_w_output_port(), controller.get_w_input_port())
         loggers["pi_state"] = LogVectorOutput(supervisor.get_pi_state_output_port(), builder)
     force = None
-    if hip_force is not None:
-        force = builder.AddNamedSystem("hip_force", HipForceSchedule(hip_force))
+    if hip_force is not None or push is not None:
+        force = builder.AddNamedSystem("hip_force", HipForceSchedule(hip_force, push, gait))
         builder.Connect(plant.get_step_record_output_port(), force.get_step_record_input_port())
+        builder.Connect(plant.get_state_output_port(), force.get_state_input_port())
         builder.Connect(force.get_force_output_port(), plant.get_hip_force_input_port())
     for name, logger in loggers.items():
         logger.set_name(f"{name}_logger")
@@ -211,6 +301,16 @@ class WalkResult:
 
     def rates(self) -> np.ndarray:
         return np.array([s.rate for s in self.steps])
+
+    def steady_rate(self, last: int = 5) -> float:
+        """Mean rate of the last `last` steps of a run that walked all its steps; 0 otherwise."""
+        if self.status != WalkStatus.WALKING.value or len(self.steps) < last:
+            return 0.0
+        return float(np.mean(self.rates()[-last:]))
+
+    def peak_torque(self) -> float:
+        """The largest joint torque over the run, N m (NaN before a first step)."""
+        return float(max((s.peak_torque for s in self.steps), default=float("nan")))
 
     def to_dict(self) -> dict:
         return {
@@ -301,17 +401,22 @@ def walk(
         name: (logger.FindLog(context).sample_times().copy(), logger.FindLog(context).data().copy())
         for name, logger in loop.loggers.items()
     }
+    push_start = float("nan")
+    if loop.hip_force is not None:
+        push_start = loop.hip_force.push_start(loop.hip_force.GetMyContextFromRoot(context))
     return WalkResult(
         WalkStatus.from_reason(reason).value,
         reason,
-        tuple(_per_step(logs, loop, np.concatenate([q0, v0]))),
+        tuple(_per_step(logs, loop, np.concatenate([q0, v0]), push_start)),
         context.get_time(),
         logs,
     )
 
 
-def _evaluator(loop: ClosedLoop, w: float, hip_force: np.ndarray | None):
-    """(u, stance force, q'') at a state during a step with parameter w and hip force (rigid plant)."""
+def _evaluator(loop: ClosedLoop, w: float, hip_force_at):
+    """evaluate(x, t, u_held) -> (u, stance force, q'') during a step with parameter w (rigid plant).
+
+    `hip_force_at(t)` gives the hip force in effect (None: there is none)."""
     if not isinstance(loop.plant, RabbitPlant):
         return None
     controller = loop.controller
@@ -319,23 +424,23 @@ def _evaluator(loop: ClosedLoop, w: float, hip_force: np.ndarray | None):
     same = plant_model.params == controller.model.params
     controller_model = plant_model if same else controller.model.fork()
     curves = Bezier(loop.gait.alpha + w * controller.delta_alpha)
-    hip = hip_force is not None and bool(np.any(hip_force))
 
-    def evaluate(x, u_held=None):
-        X = plant_model.support_solve(x, hip_force=hip)
+    def evaluate(x, t, u_held=None):
+        F = hip_force_at(t)
+        X = plant_model.support_solve(x, hip_force=F is not None)
         if u_held is None:
             u = controller.clip(controller.law(x, X if same else controller_model.support_solve(x), curves))
         else:
             u = u_held
         qdd = X[:, :4] @ u - X[:, 4]
-        if hip:
-            qdd = qdd + X[:, 5:] @ hip_force
-        return u, plant_model.ground_reaction(x, qdd, hip_force if hip else None), qdd
+        if F is not None:
+            qdd = qdd + X[:, 5:] @ F
+        return u, plant_model.ground_reaction(x, qdd, F), qdd
 
     return evaluate
 
 
-def _per_step(logs: dict, loop: ClosedLoop, x_start: np.ndarray) -> list[StepResult]:
+def _per_step(logs: dict, loop: ClosedLoop, x_start: np.ndarray, push_start: float) -> list[StepResult]:
     t_rec, rec = logs["step_record"]
     counts = rec[StepRecord.STEP_COUNT]
     t_x, x_log = logs["state"]
@@ -362,10 +467,12 @@ def _per_step(logs: dict, loop: ClosedLoop, x_start: np.ndarray) -> list[StepRes
             e, w = x_pi[:2, k]
             sup = loop.supervisor
             setpoint = sup.setpoint.at(seen) if seen >= sup.from_step else None
-        hip_force = None
-        if loop.hip_force is not None and seen >= loop.hip_force.hip_force.from_step:
-            hip_force = np.array(loop.hip_force.hip_force.force)
-        evaluate = _evaluator(loop, float(w), hip_force)
+        schedule = loop.hip_force
+
+        def hip_force_at(t, step=seen, schedule=schedule):
+            return None if schedule is None else schedule.force_at(step, t, push_start)
+
+        evaluate = _evaluator(loop, float(w), hip_force_at)
         inside = (t_x > last) & (t_x <= t_imp)
         samples = StepSamples(
             t_x[inside],
@@ -378,7 +485,7 @@ def _per_step(logs: dict, loop: ClosedLoop, x_start: np.ndarray) -> list[StepRes
             samples = StepSamples(samples.t, samples.x, qdd_log[:, inside], samples.u, samples.force)
             # The state the step starts from is not logged (the impact is applied after the log).
             u_before = u_log[:, max(np.searchsorted(t_x, last, side="right") - 1, 0)] if held else None
-            u0, f0, qdd0 = evaluate(x_start, u_before)
+            u0, f0, qdd0 = evaluate(x_start, last, u_before)
             samples = StepSamples(
                 np.concatenate([[last], samples.t]),
                 np.column_stack([x_start, samples.x]),
@@ -426,6 +533,7 @@ __all__ = [
     "ClosedLoop",
     "HipForce",
     "HipForceSchedule",
+    "HipPush",
     "PiSettings",
     "StepResult",
     "WalkResult",

@@ -20,9 +20,9 @@ from .model import NQ
 
 REFINE_POINTS = 7
 
-# evaluate(x, u_held) -> (u, stance force (F_T, F_N), q''), at state x during the step; u_held is the
-# torque held by a sampled-data controller over the interval (None: the continuous law decides).
-Evaluate = Callable[[np.ndarray, np.ndarray | None], tuple[np.ndarray, np.ndarray, np.ndarray]]
+# evaluate(x, t, u_held) -> (u, stance force (F_T, F_N), q''), at state x at time t during the step;
+# u_held is the torque held by a sampled-data controller over the interval (None: the law decides).
+Evaluate = Callable[[np.ndarray, float, np.ndarray | None], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
 @dataclass(frozen=True)
@@ -107,7 +107,11 @@ def step_figures(samples: StepSamples, evaluate: Evaluate | None = None, held: b
                     xdot[:, a + 1],
                     tau[1:-1],
                 )
-                inner = [evaluate(xs[:, m], samples.u[:, a] if held else None) for m in range(xs.shape[1])]
+                times = samples.t[a] + tau[1:-1] * (samples.t[a + 1] - samples.t[a])
+                inner = [
+                    evaluate(xs[:, m], times[m], samples.u[:, a] if held else None)
+                    for m in range(xs.shape[1])
+                ]
                 u_in = np.column_stack([r[0] for r in inner])
                 f_in = np.column_stack([r[1] for r in inner])
                 segment = np.concatenate([[q[row, a]], _quantities(u_in, f_in)[row], [q[row, a + 1]]])
