@@ -298,6 +298,8 @@ class WalkResult:
     steps: tuple[StepResult, ...]
     duration: float
     logs: dict = field(repr=False)
+    # The integrator's work: derivative_evaluations, steps_taken, integrator, accuracy.
+    stats: dict = field(default_factory=dict, repr=False)
 
     def rates(self) -> np.ndarray:
         return np.array([s.rate for s in self.steps])
@@ -401,6 +403,13 @@ def walk(
         name: (logger.FindLog(context).sample_times().copy(), logger.FindLog(context).data().copy())
         for name, logger in loop.loggers.items()
     }
+    integration = simulator.get_integrator()
+    stats = {
+        "derivative_evaluations": integration.get_num_derivative_evaluations(),
+        "steps_taken": integration.get_num_steps_taken(),
+        "integrator": integrator or getattr(loop.plant, "default_integrator", DEFAULT_INTEGRATOR),
+        "accuracy": integration.get_target_accuracy(),
+    }
     push_start = float("nan")
     if loop.hip_force is not None:
         push_start = loop.hip_force.push_start(loop.hip_force.GetMyContextFromRoot(context))
@@ -410,6 +419,7 @@ def walk(
         tuple(_per_step(logs, loop, np.concatenate([q0, v0]), push_start)),
         context.get_time(),
         logs,
+        stats,
     )
 
 
