@@ -365,6 +365,7 @@ def build_run(args):
 
 def run_with_progress(args, scenario, trajectory: bool = False):
     """run_scenario with a progress bar on stderr when asked for or when stderr is a terminal."""
+    from .progress import ProgressBar
     from .scenario import run_scenario
 
     bar = ProgressBar(scenario.steps, "steps") if args.progress or sys.stderr.isatty() else None
@@ -373,32 +374,6 @@ def run_with_progress(args, scenario, trajectory: bool = False):
     finally:
         if bar is not None:
             bar.close()
-
-
-class ProgressBar:
-    """tqdm on stderr when installed (the `progress` extra), else a plain counter line."""
-
-    def __init__(self, total: int, unit: str):
-        self.total, self.unit, self.done = total, unit, 0
-        try:
-            from tqdm import tqdm
-
-            self._tqdm = tqdm(total=total, unit=unit, file=sys.stderr, leave=False)
-        except ImportError:
-            self._tqdm = None
-
-    def update(self, done: int) -> None:
-        if self._tqdm is not None:
-            self._tqdm.update(done - self.done)
-        else:
-            print(f"\r{done}/{self.total} {self.unit}", end="", file=sys.stderr, flush=True)
-        self.done = done
-
-    def close(self) -> None:
-        if self._tqdm is not None:
-            self._tqdm.close()
-        elif self.done:
-            print(file=sys.stderr)
 
 
 def _warn_unreachable_setpoints(gait, schedule) -> None:
@@ -722,6 +697,106 @@ def cmd_reproduce(args) -> int:
     return 0 if report["experiments"] else 1
 
 
+def cmd_sweep(args) -> int:
+    from .sweep import SweepSpec, steps_path, sweep_to_file
+
+    spec = SweepSpec.load(args.spec)
+    out = check_output_file("--out", args.out)
+    if out.suffix not in (".parquet", ".csv"):
+        raise CliError(f"--out {out}: give a .parquet or .csv file")
+    scenarios = spec.scenarios()
+    result = sweep_to_file(
+        scenarios, out, scheduler=args.scheduler, workers=args.workers, progress=not args.quiet
+    )
+    counts = {}
+    for row in result.rows:
+        counts[row["status"]] = counts.get(row["status"], 0) + 1
+    summary = {"runs": len(result.rows), "statuses": counts, "out": str(out), "steps": str(steps_path(out))}
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"{len(result.rows)} runs ({', '.join(f'{k} {v}' for k, v in sorted(counts.items()))})")
+        print(f"wrote {out} and {steps_path(out)}")
+    return 0
+
+
+def cmd_envelope(args) -> int:
+    from . import figures
+    from .envelopes import Runner, envelope, gait_rate
+    from .gaits import load_gait
+    from .supervisor import PiGains
+
+    load_gait(args.gait)
+    if args.figure:
+        check_figure_path("--figure", args.figure)
+    options = {}
+    if args.gains is not None:
+        gains = _parsed("--gains", PiGains.parse, args.gains)
+        if gains.K3:
+            raise CliError("--gains takes KP,KI for the envelopes")
+        options["gains"] = (gains.Kp, gains.KI)
+    if args.samples is not None:
+        if args.kind != "mismatch":
+            raise CliError("--samples is for the mismatch envelope")
+        if args.samples < 1:
+            raise CliError(f"--samples must be >= 1, got {args.samples}")
+        options["samples"] = args.samples
+    runner = Runner(args.scheduler, args.workers, progress=not args.quiet)
+    result = envelope(args.kind, args.gait, runner=runner, **options)
+    if args.figure:
+        draw = {
+            "speed-range": lambda: figures.speed_range_figure(args.figure, result),
+            "hip-force": lambda: figures.hip_force_figure(args.figure, result),
+            "mismatch": lambda: figures.mismatch_figure(args.figure, result, gait_rate(args.gait)),
+            "push": lambda: figures.push_figure(args.figure, result),
+        }
+        draw[args.kind]()
+        result["figure"] = str(args.figure)
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(envelope_summary(result))
+    if args.figure:
+        print(f"figure: {args.figure}")
+    return 0
+
+
+def envelope_summary(result: dict) -> str:
+    """Two or three lines saying what an envelope found."""
+    kind = result["kind"]
+    if kind == "speed-range":
+        sim, pred = result["simulated"], result["predicted"]
+        fmt = lambda band: "none" if band is None else f"{band[0]:.3f} to {band[1]:.3f} m/s"  # noqa: E731
+        return f"{result['gait']}: set-points reached {fmt(sim)}; predicted by the zero dynamics {fmt(pred)}"
+    if kind == "hip-force":
+        w, p = result["without_pi"], result["with_pi"]
+        return (
+            f"{result['gait']}: largest hip force survived without PI {w['backward']:.1f} N backward, "
+            f"{w['forward']:.1f} N forward; held with PI {p['backward']:.1f} N backward, "
+            f"{p['forward']:.1f} N forward"
+        )
+    if kind == "mismatch":
+        spread = result["spread"]
+        lines = [
+            f"{result['gait']}: {result['samples']} draws of link factors in [{1 - spread:g}, {1 + spread:g}]"
+        ]
+        for key in ("without_pi", "with_pi"):
+            r = result[key]
+            p95 = "-" if r["rate_error_p95"] is None else f"{r['rate_error_p95']:.3g} m/s"
+            walking = f"{100 * r['walking_fraction']:.1f} % walk 40 steps"
+            lines.append(f"  {key.replace('_', ' ')}: {walking}, rate error p95 {p95}")
+        return "\n".join(lines)
+    lines = [
+        f"{result['gait']}: largest push recovered at each phase (N s over {result['duration'] * 1000:g} ms)"
+    ]
+    for key in ("without_pi", "with_pi"):
+        largest = result[key]["largest_recovered"]
+        for direction in ("backward", "forward"):
+            cells = ", ".join(f"s={s}: {v:g}" for s, v in largest[direction].items())
+            lines.append(f"  {key.replace('_', ' ')}, {direction}: {cells}")
+    return "\n".join(lines)
+
+
 PARAMS_HELP = (
     "parameter set: wgk2003 (default) or as_built, or a parameter file: .json (RabbitParams.save) or .urdf"
 )
@@ -781,6 +856,32 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--html", default="walk.html", help="self-contained Meshcat HTML file (default walk.html)")
     p.add_argument("--fps", type=float, default=25.0, help="frames per second (default 25)")
     p.set_defaults(func=cmd_animate)
+
+    schedulers = "processes (default: a local process pool), serial, dask-local, or tcp://HOST:PORT"
+    p = sub.add_parser("sweep", help="run a sweep of scenarios on this machine's cores or a Dask cluster")
+    p.add_argument("spec", help="sweep JSON file: a base scenario plus grid and random variations")
+    p.add_argument(
+        "--out",
+        required=True,
+        help="table of runs to write, .parquet or .csv (runs already in it are skipped)",
+    )
+    p.add_argument("--scheduler", default="processes", help=f"where the runs go: {schedulers}")
+    p.add_argument("--workers", type=int, help="number of worker processes (default: all cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
+    p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("envelope", help="robustness envelopes: speed-range, hip-force, mismatch, push")
+    p.add_argument("kind", choices=["speed-range", "hip-force", "mismatch", "push"], help="which envelope")
+    p.add_argument("--gait", default="wgk2003-0.50", help="a shipped gait name or a gait JSON file")
+    p.add_argument("--gains", metavar="KP,KI", help="PI gains (default: the paper's 5,2)")
+    p.add_argument("--samples", type=int, help="Monte Carlo draws of the mismatch envelope (default 200)")
+    p.add_argument("--figure", help="write the envelope's figure to this image file")
+    p.add_argument("--scheduler", default="processes", help=f"where the runs go: {schedulers}")
+    p.add_argument("--workers", type=int, help="number of worker processes (default: all cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
+    p.set_defaults(func=cmd_envelope)
 
     p = sub.add_parser("diagram", help="write Graphviz pictures of the closed loop and its subsystems")
     p.add_argument("--out", default="diagrams", help="output directory (default diagrams)")

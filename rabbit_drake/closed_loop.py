@@ -22,7 +22,7 @@ from .impact import rigid_impact
 from .model import NQ, c
 from .params import RabbitParams
 from .plant import RabbitPlant
-from .simulation import DEFAULT_ACCURACY, DEFAULT_INTEGRATOR, advance, make_simulator
+from .simulation import DEFAULT_ACCURACY, DEFAULT_INTEGRATOR, advance, check_integration, make_simulator
 from .step_figures import StepSamples, step_figures
 from .supervisor import EventPiSupervisor, PiGains, SetpointSchedule
 from .virtual_constraints import Bezier, Gait
@@ -228,6 +228,8 @@ def build_closed_loop(
     )
     builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
     builder.Connect(controller.get_u_output_port(), plant.get_u_input_port())
+    if sampled is not None:
+        builder.Connect(plant.get_step_record_output_port(), controller.GetInputPort("step_record"))
     if isinstance(plant, RabbitPlant) and plant.model.params == controller.model.params and sampled is None:
         # The controller's model is the plant's: share its one plant update per evaluation.
         builder.Connect(plant.get_dynamics_output_port(), controller.get_dynamics_input_port())
@@ -361,14 +363,13 @@ def walk(
         if loop.supervisor is not None:
             raise ValueError("w cannot be fixed when the PI supervisor sets it")
         loop.controller.get_w_input_port().FixValue(loop.controller.GetMyMutableContextFromRoot(context), [w])
-    simulator = make_simulator(
-        loop.diagram,
-        context,
-        accuracy=accuracy
-        if accuracy is not None
-        else getattr(loop.plant, "default_accuracy", DEFAULT_ACCURACY),
-        integrator=integrator or getattr(loop.plant, "default_integrator", DEFAULT_INTEGRATOR),
-    )
+    accuracy = accuracy if accuracy is not None else getattr(loop.plant, "default_accuracy", DEFAULT_ACCURACY)
+    if integrator is None and loop.controller.sampled is not None:
+        # Torques are held between samples, so the integrator steps at most one period at a time:
+        # a third-order method is then accurate to far below the default accuracy, at half the cost.
+        integrator = "rk3"
+    integrator = integrator or getattr(loop.plant, "default_integrator", DEFAULT_INTEGRATOR)
+    check_integration(accuracy, integrator)
 
     record_port = loop.plant.get_step_record_output_port()
     seen = [0]
@@ -386,7 +387,10 @@ def walk(
         impact_port = loop.plant.get_time_to_impact_output_port()
         time_to_event = lambda root_context: impact_port.Eval(plant_context)[0]  # noqa: E731
     t_final = steps * loop.plant.max_step_time + 1.0
+    simulator = None
     try:
+        # Initialize evaluates the systems too: a failure there is a numerical failure as well.
+        simulator = make_simulator(loop.diagram, context, accuracy=accuracy, integrator=integrator)
         ended = advance(simulator, t_final, stop=stop, time_to_event=time_to_event)
         reason = (
             ended.reason
@@ -403,13 +407,10 @@ def walk(
         name: (logger.FindLog(context).sample_times().copy(), logger.FindLog(context).data().copy())
         for name, logger in loop.loggers.items()
     }
-    integration = simulator.get_integrator()
-    stats = {
-        "derivative_evaluations": integration.get_num_derivative_evaluations(),
-        "steps_taken": integration.get_num_steps_taken(),
-        "integrator": integrator or getattr(loop.plant, "default_integrator", DEFAULT_INTEGRATOR),
-        "accuracy": integration.get_target_accuracy(),
-    }
+    stats = {"integrator": integrator, "accuracy": accuracy}
+    if simulator is not None:
+        stats["derivative_evaluations"] = simulator.get_integrator().get_num_derivative_evaluations()
+        stats["steps_taken"] = simulator.get_integrator().get_num_steps_taken()
     push_start = float("nan")
     if loop.hip_force is not None:
         push_start = loop.hip_force.push_start(loop.hip_force.GetMyContextFromRoot(context))

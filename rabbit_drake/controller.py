@@ -10,10 +10,12 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 from scipy.linalg import lapack
 
-from .model import H0, NQ, NU, B, H_inv, RabbitModel, c
+from .impact import rigid_impact
+from .model import H0, NQ, NU, B, H_inv, R, RabbitModel, c
 from .params import RabbitParams
 from .plant import SupportSolve
 from .virtual_constraints import Bezier, Gait, default_delta_alpha, validate_delta_alpha
+from .walking import StepRecord
 
 
 @dataclass(frozen=True)
@@ -64,9 +66,11 @@ class SampledData:
       (computation and communication latency); 0 applies them at once.
     - ``encoder_resolution`` (rad): measured angles are rounded to multiples of it.
     - ``sensor_noise`` (rad): standard deviation of Gaussian noise added to the measured angles
-      before rounding; the noise of sample k comes from ``numpy.random.default_rng((seed, k))``,
-      so a run is the same whatever else runs beside it.
-    - Velocities are backward differences of the measured angles, as on the real robot.
+      before rounding; the noise of sample k (k = 1, 2, ...; 0: the reading before the run) comes
+      from ``numpy.random.default_rng((seed, k))``, so a run is the same whatever runs beside it.
+    - Velocities are backward differences of the measured angles, as on the real robot, except
+      across an impact: the first sample after one maps the last estimate through the
+      controller's impact model (a difference spanning the jump in velocity would be meaningless).
     """
 
     period: float
@@ -111,6 +115,8 @@ class HzdController(LeafSystem):
     Input ports:
       - ``state`` (10): (q, q') of the plant.
       - ``w`` (1): the event-based parameter of eq. (13); zero when unconnected.
+      - ``step_record`` (19, with `sampled` only): the walker's step record, whose step count
+        tells the digital controller when the legs were relabelled.
       - ``dynamics`` (abstract `SupportSolve`, optional): D^-1 [B, C q' + G] of the
         controller's model at the measured state. Connect it to the plant's ``dynamics``
         output only when the plant's model is the controller's; unconnected, the
@@ -221,17 +227,26 @@ class HzdController(LeafSystem):
                 )
         else:
             self._n_delay = sampled.delay + 1
-            # Layout: delay line (n_delay x 4, oldest first), previous measured q (5), sample count,
-            # saturated time.
+            # Layout: delay line (n_delay x 4, oldest first), previous measured q (5) and velocity
+            # estimate (5), sample count, saturated time, the walker's step count the state above is
+            # labelled for.
+            n = NU * self._n_delay
             self._layout = {
-                "line": slice(0, NU * self._n_delay),
-                "q_prev": slice(NU * self._n_delay, NU * self._n_delay + NQ),
-                "count": NU * self._n_delay + NQ,
-                "saturated": NU * self._n_delay + NQ + 1,
+                "line": slice(0, n),
+                "q_prev": slice(n, n + NQ),
+                "v_prev": slice(n + NQ, n + 2 * NQ),
+                "count": n + 2 * NQ,
+                "saturated": n + 2 * NQ + 1,
+                "steps": n + 2 * NQ + 2,
+                "impact": n + 2 * NQ + 3,  # 1 after an impact, until the next sample
             }
-            self._digital = self.DeclareDiscreteState(NU * self._n_delay + NQ + 2)
+            self._digital = self.DeclareDiscreteState(n + 2 * NQ + 4)
+            self._record = self.DeclareVectorInputPort("step_record", StepRecord.SIZE)
             self.DeclareInitializationDiscreteUpdateEvent(self._initialise_sampling)
             self.DeclarePeriodicDiscreteUpdateEvent(sampled.period, 0.0, self._sample)
+            # At an impact the legs are relabelled (q+ = R q-): the held torques stay on the same
+            # physical motors, and the previous reading is relabelled for the next difference.
+            self.DeclarePerStepDiscreteUpdateEvent(self._follow_relabelling)
             self.DeclareVectorOutputPort(
                 "u",
                 NU,
@@ -371,20 +386,53 @@ class HzdController(LeafSystem):
         # As if the controller had already sampled one period earlier along the initial velocity.
         x = self._state.Eval(context)
         xd = discrete_state.get_mutable_vector(0).get_mutable_value()
-        xd[self._layout["q_prev"]] = self.sampled.measure(x[:NQ] - self.sampled.period * x[NQ:], -1)
+        xd[self._layout["q_prev"]] = self.sampled.measure(x[:NQ] - self.sampled.period * x[NQ:], 0)
+        xd[self._layout["v_prev"]] = x[NQ:]
         xd[self._layout["count"]] = 0
         xd[self._layout["saturated"]] = 0.0
         xd[self._layout["line"]] = 0.0
+        xd[self._layout["steps"]] = self._step_count(context)
+        return EventStatus.Succeeded()
+
+    def _step_count(self, context) -> int:
+        return int(self._record.Eval(context)[StepRecord.STEP_COUNT]) if self._record.HasValue(context) else 0
+
+    def _relabelled(self, xd: np.ndarray, steps: int) -> np.ndarray:
+        """The digital state relabelled for `steps` impacts (R once per impact since it was labelled)."""
+        L = self._layout
+        xd = xd.copy()
+        if steps != int(xd[L["steps"]]):
+            xd[L["impact"]] = 1.0
+        if (steps - int(xd[L["steps"]])) % 2:
+            xd[L["line"]] = xd[L["line"]].reshape(self._n_delay, NU)[:, [1, 0, 3, 2]].reshape(-1)
+            xd[L["q_prev"]] = R @ xd[L["q_prev"]]
+        xd[L["steps"]] = steps
+        return xd
+
+    def _follow_relabelling(self, context, discrete_state):
+        steps = self._step_count(context)
+        current = discrete_state.get_vector(0).get_value()
+        if steps == int(current[self._layout["steps"]]):
+            return EventStatus.DidNothing()
+        discrete_state.get_mutable_vector(0).SetFromVector(self._relabelled(current, steps))
         return EventStatus.Succeeded()
 
     def _sample(self, context, discrete_state):
         L = self._layout
-        old = context.get_discrete_state(0).get_value()
+        old = self._relabelled(context.get_discrete_state(0).get_value(), self._step_count(context))
         new = discrete_state.get_mutable_vector(0).get_mutable_value()
+        new[L["steps"]] = old[L["steps"]]
+        new[L["impact"]] = 0.0
         k = int(old[L["count"]])
         q_true = self._state.Eval(context)[:NQ]
-        q = self.sampled.measure(q_true, k)
-        x = np.concatenate([q, (q - old[L["q_prev"]]) / self.sampled.period])
+        q = self.sampled.measure(q_true, k + 1)
+        if old[L["impact"]]:
+            # The difference would span an impact: map the last estimate through the controller's
+            # impact model instead (pre-impact labels are R q), as a model-based controller would.
+            v = rigid_impact(self._workspace.Eval(context), R @ q, old[L["v_prev"]]).v_plus
+        else:
+            v = (q - old[L["q_prev"]]) / self.sampled.period
+        x = np.concatenate([q, v])
         u = self.law(x, self._workspace.Eval(context).support_solve(x), self._curves.Eval(context))
         if not np.all(np.isfinite(u)):
             u = np.zeros(NU)  # a singular measurement: the digital controller applies no torque
@@ -392,6 +440,7 @@ class HzdController(LeafSystem):
         line = np.vstack([line[1:], self.clip(u)]) if self._n_delay > 1 else self.clip(u)[None, :]
         new[L["line"]] = line.reshape(-1)
         new[L["q_prev"]] = q
+        new[L["v_prev"]] = v
         new[L["count"]] = k + 1
         new[L["saturated"]] = old[L["saturated"]] + (self.sampled.period if self._saturated(u) else 0.0)
         return EventStatus.Succeeded()

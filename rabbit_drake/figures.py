@@ -219,3 +219,119 @@ def torque_figure(path, result, title: str, limit: float = 150.0) -> Path:
     fig.savefig(path)
     plt.close(fig)
     return Path(path)
+
+
+# ------------------------------------------------------------------ envelopes
+def speed_range_figure(path, result: dict) -> Path:
+    """Set-point against the steady rate reached; the simulated and predicted bands."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    pts = result["points"]
+    x = np.array([p["setpoint"] for p in pts])
+    y = np.array([p["steady_rate"] or 0.0 for p in pts])
+    ok = np.array([p["reached"] for p in pts])
+    lo, hi = min(x.min(), y.min()), max(x.max(), y.max())
+    ax.plot([lo, hi], [lo, hi], color="0.7", lw=1, label="rate = set-point")
+    if result["predicted"] is not None:
+        a, b = result["predicted"]
+        ax.axvspan(
+            a, b, color="tab:blue", alpha=0.12, label=f"predicted by the zero dynamics {a:.3f}-{b:.3f} m/s"
+        )
+    if result["simulated"] is not None:
+        a, b = result["simulated"]
+        for v in (a, b):
+            ax.axvline(v, color="tab:green", ls="--", lw=1.2)
+        ax.plot([], [], color="tab:green", ls="--", label=f"reached in simulation {a:.3f}-{b:.3f} m/s")
+    ax.scatter(x[ok], y[ok], color="tab:green", zorder=3, label="reached (last steps within 1e-3 m/s)")
+    ax.scatter(
+        x[~ok], y[~ok], color="tab:red", marker="x", zorder=3, label="not reached (0: fell or stopped)"
+    )
+    ax.set_xlabel("set-point eta* (m/s)")
+    ax.set_ylabel("mean rate of the last 5 of 40 steps (m/s)")
+    kp, ki = result["gains"]
+    ax.set_title(f"{result['gait']}: speeds event-based PI reaches (Kp = {kp:g}, KI = {ki:g})")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=2, fontsize=8, frameon=False)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def hip_force_figure(path, result: dict) -> Path:
+    """The largest hip forces survived (without PI) and held (with PI), backward and forward."""
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    labels = ["backward", "forward"]
+    x = np.arange(2)
+    for k, (key, text, colour) in enumerate(
+        (
+            ("without_pi", "survived 40 steps, no PI", "tab:gray"),
+            ("with_pi", "rate held within 0.01 m/s, PI", "tab:blue"),
+        )
+    ):
+        values = [result[key][d] for d in labels]
+        bars = ax.bar(x + (k - 0.5) * 0.38, values, 0.38, color=colour, label=text)
+        ax.bar_label(bars, fmt="%.1f N", padding=2, fontsize=8)
+    ax.set_xticks(x, [f"{d} force" for d in labels])
+    ax.set_ylabel("largest constant hip force (N)")
+    ax.set_title(f"{result['gait']}: hip force from step {result['from_step']}")
+    ax.set_ylim(0, 1.2 * max(max(result["without_pi"].values()), max(result["with_pi"].values()), 1.0))
+    ax.legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def mismatch_figure(path, result: dict, gait_rate: float) -> Path:
+    """Histograms of the steady rate error with and without PI over the Monte Carlo draws."""
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    errors = {}
+    for key in ("without_pi", "with_pi"):
+        errors[key] = [abs(r["steady_rate"] - gait_rate) for r in result[key]["runs"] if r["passed"]]
+    top = max([max(v) for v in errors.values() if v] + [1e-6])
+    bins = np.logspace(-7, np.log10(top) + 0.1, 40)
+    for key, text, colour in (("without_pi", "without PI", "tab:gray"), ("with_pi", "with PI", "tab:blue")):
+        r = result[key]
+        label = (
+            f"{text}: {100 * r['walking_fraction']:.0f} % walk, p95 error {r['rate_error_p95'] or 0:.2g} m/s"
+        )
+        ax.hist(np.maximum(errors[key], 1e-7), bins=bins, color=colour, alpha=0.6, label=label)
+    ax.set_xscale("log")
+    ax.set_xlabel("|steady rate - gait rate| (m/s), runs that passed")
+    ax.set_ylabel("runs")
+    f = result["spread"]
+    ax.set_title(
+        f"{result['gait']}: link masses and inertias x U[{1 - f:g}, {1 + f:g}], {result['samples']} draws"
+    )
+    ax.legend(loc="upper center", fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def push_figure(path, result: dict) -> Path:
+    """Recovered or not over impulse x phase, without and with PI."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), sharey=True)
+    impulses, phases = result["impulses"], result["phases"]
+    for ax, (key, text) in zip(axes, (("without_pi", "without PI"), ("with_pi", "with PI"))):
+        grid = np.zeros((len(impulses), len(phases)))
+        for cell in result[key]["grid"]:
+            grid[impulses.index(cell["impulse"]), phases.index(cell["phase"])] = cell["recovered"]
+        ax.imshow(
+            grid,
+            origin="lower",
+            aspect="auto",
+            cmap="RdYlGn",
+            vmin=0,
+            vmax=1,
+            extent=(-0.5, len(phases) - 0.5, -0.5, len(impulses) - 0.5),
+        )
+        ax.set_xticks(range(len(phases)), [f"{p:g}" for p in phases])
+        ax.set_yticks(range(len(impulses)), [f"{p:+g}" for p in impulses])
+        ax.set_xlabel(f"phase s of step {result['push_step']} at the push")
+        ax.set_title(f"{text}: green = back within 0.01 m/s in 15 steps")
+    axes[0].set_ylabel(f"impulse (N s) over {result['duration'] * 1000:g} ms (+ forward)")
+    fig.suptitle(f"{result['gait']}: horizontal pushes on the hips")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _save(fig, path) -> Path:
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -343,10 +343,9 @@ class RabbitPlant(WalkerPorts, LeafSystem):
 
     def _stance_violation(self, context):
         F_T, F_N = self._stance.Eval(context)
-        lifted, slipped = self._stance_margins(context)
         step = int(context.get_discrete_state(0).GetAtIndex(StepRecord.STEP_COUNT)) + 1
         forces = f"F_N = {F_N:.4g} N, F_T = {F_T:.4g} N"
-        if lifted <= slipped:
+        if F_N <= 0:
             return terminate(
                 self, context, WalkStatus.FOOT_LIFTED, f"stance foot lifts off in step {step} ({forces})"
             )

@@ -258,12 +258,16 @@ class RunResult:
             values = [v for v in values if math.isfinite(v)]
             return f(values) if values else None
 
+        last = self.walk.rates()[-STEADY_WINDOW:]
         return {
             "status": self.walk.status,
             "reason": self.walk.reason,
             "steps_walked": self.steps_walked,
             "steady_rate": self.steady_rate(),
             "final_rate": steps[-1].rate if steps else None,
+            # The spread of the last steps' rates (all of them when fewer were walked).
+            "last_rate_min": float(last.min()) if last.size else None,
+            "last_rate_max": float(last.max()) if last.size else None,
             "peak_torque": extreme([s.peak_torque for s in steps], max),
             "min_normal_force": extreme([s.min_normal_force for s in steps], min),
             "max_friction_ratio": extreme([s.max_friction_ratio for s in steps], max),

@@ -50,10 +50,7 @@ def make_simulator(
       re-cross zero inside one step.
     Set the context's state before calling this.
     """
-    if integrator not in INTEGRATORS:
-        raise ValueError(f"integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
-    if isinstance(accuracy, bool) or not isinstance(accuracy, (int, float)) or not (0 < accuracy < 1):
-        raise ValueError(f"accuracy must be a number in (0, 1), got {accuracy!r}")
+    check_integration(accuracy, integrator)
     if not (0 < event_time_tolerance < 1e-2):
         raise ValueError(f"event_time_tolerance must be in (0, 0.01) s, got {event_time_tolerance!r}")
     if not (0 < max_step <= 0.1):
@@ -64,6 +61,14 @@ def make_simulator(
     simulator.Initialize()
     simulator.get_mutable_integrator().set_target_accuracy(accuracy)
     return simulator
+
+
+def check_integration(accuracy: float, integrator: str) -> None:
+    """ValueError unless `integrator` is one of INTEGRATORS and `accuracy` a number in (0, 1)."""
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
+    if isinstance(accuracy, bool) or not isinstance(accuracy, (int, float)) or not (0 < accuracy < 1):
+        raise ValueError(f"accuracy must be a number in (0, 1), got {accuracy!r}")
 
 
 @dataclass(frozen=True)

@@ -200,6 +200,35 @@ class ReachableRates:
     w_high: float
 
 
+def admissible_orbit(gait: Gait, w: float, delta_alpha, model: RabbitModel) -> tuple[float | None, str]:
+    """(eta*, "") if alpha + w delta_alpha has a periodic orbit that the robot can walk, else (None, why).
+
+    The orbit must exist (a fixed point of the restricted Poincare map, eq. 14) and its motion on Z
+    must need torques within REACH_TORQUE_LIMIT, a positive normal force inside the friction cone
+    REACH_FRICTION, keep the swing foot above ground, and end in a valid impact (the impact on
+    S cap Z does not move with w, eq. 13, but is checked all the same).
+    """
+    from .impact import impact_velocity_map
+
+    zd = ZeroDynamics.of(gait, model, w=w, delta_alpha=delta_alpha)
+    if not zd.has_fixed_point:
+        return None, "no periodic orbit"
+    prof = zd.along_step(zd.delta_zero_sq * zd.zeta_star)
+    F_T, F_N = prof.stance_force
+    impact = impact_velocity_map(model, zd.q_minus) @ zd.omega_minus
+    I_T, I_N = impact[NQ + 2 :]
+    for bad, why in (
+        (np.abs(prof.u).max() > REACH_TORQUE_LIMIT, f"torque above {REACH_TORQUE_LIMIT:g} N m"),
+        (not np.all(F_N > 0), "normal force <= 0"),
+        (not np.all(np.abs(F_T) <= REACH_FRICTION * F_N), f"friction ratio above {REACH_FRICTION:g}"),
+        (not np.all(prof.swing_foot[1][1:-1] > 0), "swing foot below the ground"),
+        (not (I_N > 0 and abs(I_T) <= REACH_FRICTION * I_N and impact[NQ + 1] > 0), "invalid impact"),
+    ):
+        if bad:
+            return None, why
+    return float(zd.rate(zd.zeta_star)), ""
+
+
 def reachable_rates(
     gait: Gait,
     delta_alpha=None,
@@ -210,11 +239,9 @@ def reachable_rates(
     """Rates of the periodic orbits the PI supervisor can move the gait to (paper section III).
 
     Scans w in [-w_max, w_max] on the zero dynamics of alpha + w delta_alpha
-    (eq. 12; default delta_alpha: the paper's) and keeps the w whose
-    restricted Poincare map has a fixed point (eq. 14) and whose motion on Z
-    needs torques within REACH_TORQUE_LIMIT, a positive normal force inside
-    the friction cone REACH_FRICTION and keeps the swing foot above ground.
-    The rate at a kept w is eta* = rate(zeta*) (eq. 11). None if no w is kept.
+    (eq. 12; default delta_alpha: the paper's) and keeps the w whose orbit is
+    admissible (`admissible_orbit`). The rate at a kept w is eta* = rate(zeta*)
+    (eq. 11). None if no w is kept.
     """
     model = model if model is not None else RabbitModel(gait.params)
     delta_alpha = validate_delta_alpha(
@@ -222,18 +249,9 @@ def reachable_rates(
     )
     kept = []
     for w in np.linspace(-w_max, w_max, samples):
-        zd = ZeroDynamics.of(gait, model, w=w, delta_alpha=delta_alpha)
-        if not zd.has_fixed_point:
-            continue
-        prof = zd.along_step(zd.delta_zero_sq * zd.zeta_star)
-        F_T, F_N = prof.stance_force
-        if (
-            np.abs(prof.u).max() <= REACH_TORQUE_LIMIT
-            and np.all(F_N > 0)
-            and np.all(np.abs(F_T) <= REACH_FRICTION * F_N)
-            and np.all(prof.swing_foot[1][1:-1] > 0)
-        ):
-            kept.append((float(zd.rate(zd.zeta_star)), float(w)))
+        rate, _ = admissible_orbit(gait, float(w), delta_alpha, model)
+        if rate is not None:
+            kept.append((rate, float(w)))
     if not kept:
         return None
     (low, w_low), (high, w_high) = min(kept), max(kept)

@@ -1,0 +1,398 @@
+"""Robustness envelopes of one gait and one event-based PI: how far they stretch (beyond the paper).
+
+Each envelope is a set of Scenarios run on the sweep engine (`rabbit_drake.sweep.run_sweep`, on
+this machine's cores or a Dask cluster), with bisection where an edge is wanted:
+
+- `speed_range`: the set-points the PI reaches from the gait's fixed point, simulated, beside the
+  band the zero dynamics predicts (the fixed-point rates over w under the orbit's constraints);
+- `hip_force`: the largest constant horizontal hip force, backward and forward, that the walker
+  survives without PI and holds its rate against with PI;
+- `mismatch`: Monte Carlo over the link masses and inertias;
+- `push`: short horizontal pushes on the hips over a grid of impulse and phase.
+
+A run passes only if every physical check of the plant held (the stance foot stayed on the
+ground inside the friction cone, every impact was valid: status ``walking``) and the peak torque
+stayed within RABBIT's 150 N m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .gaits import load_gait
+from .model import RabbitModel
+from .scenario import Scenario
+from .step_map import REACH_W_MAX, admissible_orbit, reachable_rates
+from .sweep import run_sweep
+from .virtual_constraints import default_delta_alpha
+from .zero_dynamics import ZeroDynamics
+
+KINDS = ("speed-range", "hip-force", "mismatch", "push")
+STEPS = 40  # steps of the speed-range, hip-force and mismatch runs
+TORQUE_LIMIT = 150.0  # N m
+REACH_TOLERANCE = 1e-3  # m/s: a set-point is reached when the last steps are this close to it
+HOLD_TOLERANCE = 0.01  # m/s: a rate held against a force, or recovered after a push
+RECOVERY_STEPS = 15
+PAPER_GAINS = (5.0, 2.0)
+
+
+@dataclass(frozen=True)
+class Runner:
+    """Where an envelope's runs go (see `rabbit_drake.sweep.run_sweep`)."""
+
+    scheduler: str = "processes"
+    workers: int | None = None
+    progress: bool = True
+
+    def __call__(self, scenarios: list[Scenario]) -> list[dict]:
+        if not scenarios:
+            return []
+        return run_sweep(
+            scenarios, scheduler=self.scheduler, workers=self.workers, progress=self.progress
+        ).rows
+
+
+def passed(row: dict) -> bool:
+    """Walked every step with every physical check holding, and within RABBIT's torque limit."""
+    return (
+        row["status"] == "walking" and row["peak_torque"] is not None and row["peak_torque"] <= TORQUE_LIMIT
+    )
+
+
+def holds(row: dict, rate: float, tolerance: float) -> bool:
+    """Passed, and the last steps' rates all within `tolerance` of `rate`."""
+    return (
+        passed(row)
+        and abs(row["last_rate_min"] - rate) <= tolerance
+        and abs(row["last_rate_max"] - rate) <= tolerance
+    )
+
+
+def why(row: dict) -> str:
+    """Why a run did not pass, or its steady rate."""
+    if row["status"] != "walking":
+        return row["reason"]
+    if row["peak_torque"] is None or row["peak_torque"] > TORQUE_LIMIT:
+        return f"peak torque {row['peak_torque']:.1f} N m > {TORQUE_LIMIT:g} N m"
+    return f"walking at {row['last_rate_min']:.4f}-{row['last_rate_max']:.4f} m/s over the last steps"
+
+
+def gait_rate(gait: str) -> float:
+    """The rate of the gait's own periodic orbit (w = 0), m/s."""
+    zd = ZeroDynamics.of(load_gait(gait))
+    return float(zd.rate(zd.zeta_star))
+
+
+def bisect(runner: Runner, brackets: dict, make, passes, tolerance: float) -> dict:
+    """Bisect each bracket (passing value, failing value) until it is narrower than `tolerance`.
+
+    All brackets advance together, one sweep per round, so their runs share the workers.
+    Returns key -> (last passing value, first failing value).
+    """
+    brackets = dict(brackets)
+    while True:
+        keys = [k for k, (a, b) in brackets.items() if abs(b - a) > tolerance]
+        if not keys:
+            return brackets
+        mids = {k: 0.5 * (brackets[k][0] + brackets[k][1]) for k in keys}
+        for k, row in zip(keys, runner([make(k, mids[k]) for k in keys])):
+            a, b = brackets[k]
+            brackets[k] = (mids[k], b) if passes(k, row) else (a, mids[k])
+
+
+# ------------------------------------------------------------------ speed range
+def predicted_speed_band(
+    gait_name: str, delta_alpha=None, tolerance: float = 1e-4
+) -> tuple[float, float] | None:
+    """The fixed-point rates eta*(w) over the admissible w (`step_map.admissible_orbit`): a scan,
+    then each edge refined by bisection on w to `tolerance` rad (near the existence boundary
+    the rate falls quickly, so a coarse scan would miss the lower edge)."""
+    gait = load_gait(gait_name)
+    model = RabbitModel(gait.params)
+    delta_alpha = default_delta_alpha(gait.order) if delta_alpha is None else np.asarray(delta_alpha)
+    scan = reachable_rates(gait, delta_alpha, model)
+    if scan is None:
+        return None
+    spacing = 2 * REACH_W_MAX / 60  # the scan's
+
+    def refine(w_in: float, w_out: float) -> float:
+        rate, _ = admissible_orbit(gait, w_in, delta_alpha, model)
+        while abs(w_out - w_in) > tolerance:
+            mid = 0.5 * (w_in + w_out)
+            r, _ = admissible_orbit(gait, mid, delta_alpha, model)
+            w_in, w_out, rate = (mid, w_out, r) if r is not None else (w_in, mid, rate)
+        return rate
+
+    ends = [refine(w, w + direction * spacing) for w, direction in ((scan.w_low, -1.0), (scan.w_high, 1.0))]
+    return (min(ends), max(ends))
+
+
+def ramp(start: float, end: float, steps: int) -> str:
+    """A set-point schedule moving linearly from `start` to `end` over steps 1..`steps`, then held."""
+    if steps <= 1:
+        return repr(float(end))
+    values = np.linspace(start, end, steps + 1)[1:]
+    return ",".join(f"{k}:{v:.6f}" for k, v in enumerate(values, start=1))
+
+
+def speed_range(
+    gait: str = "wgk2003-0.50",
+    *,
+    gains=PAPER_GAINS,
+    stabiliser: str = "pd",
+    points: int = 9,
+    tolerance: float = 0.005,
+    ramp_steps: int = 20,
+    runner: Runner | None = None,
+) -> dict:
+    """The set-points event-based PI reaches from the gait's fixed point, simulated and predicted.
+
+    The set-point moves linearly from the gait's rate to the target over the first `ramp_steps`
+    steps (1: a step change), so that the question is where PI can hold the walk rather than
+    how large a jump its first correction survives. A set-point is reached when the last steps
+    of STEPS are within REACH_TOLERANCE of it and the run passed (`passed`). A grid of `points`
+    set-points around the predicted band, then bisection at both edges to `tolerance` m/s.
+    """
+    runner = runner or Runner()
+    predicted = predicted_speed_band(gait)
+    own = gait_rate(gait)
+    low, high = predicted if predicted is not None else (own, own)
+    base = Scenario(gait=gait, steps=STEPS, kp=gains[0], ki=gains[1], stabiliser=stabiliser)
+    tried = {}
+
+    def scenario(v: float) -> Scenario:
+        return base.replace(setpoint=ramp(own, v, ramp_steps))
+
+    def run(values):
+        rows = runner([scenario(v) for v in values])
+        tried.update({float(v): row for v, row in zip(values, rows)})
+        return rows
+
+    def reached(v: float) -> bool:
+        return holds(tried[v], v, REACH_TOLERANCE)
+
+    run(sorted({*np.linspace(max(0.05, low - 0.1), high + 0.1, points).round(6), round(own, 6)}))
+    inside = [v for v in sorted(tried) if reached(v)]
+    simulated = None
+    if inside:
+        lo, hi = inside[0], inside[-1]
+        brackets = {}
+        below = [v for v in tried if v < lo]
+        above = [v for v in tried if v > hi]
+        if below:
+            brackets["low"] = (lo, max(below))
+        if above:
+            brackets["high"] = (hi, min(above))
+
+        def passes(_, row):
+            v = float(row["setpoint"].rsplit(":", 1)[-1])  # the schedule's last value: the target
+            tried[v] = row
+            return reached(v)
+
+        edges = bisect(runner, brackets, lambda _, v: scenario(v), passes, tolerance)
+        simulated = [edges["low"][0] if "low" in edges else lo, edges["high"][0] if "high" in edges else hi]
+    return {
+        "kind": "speed-range",
+        "gait": gait,
+        "gains": list(gains),
+        "stabiliser": stabiliser,
+        "ramp_steps": ramp_steps,
+        "simulated": simulated,
+        "predicted": None if predicted is None else [float(predicted[0]), float(predicted[1])],
+        "points": [
+            {
+                "setpoint": v,
+                "reached": reached(v),
+                "steady_rate": tried[v]["steady_rate"],
+                "reason": why(tried[v]),
+            }
+            for v in sorted(tried)
+        ],
+    }
+
+
+# ------------------------------------------------------------------ hip force
+def hip_force(
+    gait: str = "wgk2003-0.50",
+    *,
+    gains=PAPER_GAINS,
+    stabiliser: str = "pd",
+    from_step: int = 2,
+    tolerance: float = 0.1,
+    start: float = 2.0,
+    limit: float = 200.0,
+    runner: Runner | None = None,
+) -> dict:
+    """The largest constant horizontal hip force (from step `from_step`) the walker survives for
+    STEPS steps without PI, and holds its rate against (within HOLD_TOLERANCE) with PI, backward
+    and forward, to `tolerance` N: doubling from `start` N to the first failure, then bisection."""
+    runner = runner or Runner()
+    own = gait_rate(gait)
+    cases = {(pi, d): None for pi in (False, True) for d in ("backward", "forward")}
+    base = Scenario(gait=gait, steps=STEPS, stabiliser=stabiliser, force_from_step=from_step)
+
+    def make(case, magnitude):
+        pi, direction = case
+        s = base.replace(force_x=(-1.0 if direction == "backward" else 1.0) * magnitude)
+        return s.replace(kp=gains[0], ki=gains[1]) if pi else s
+
+    def passes(case, row):
+        return holds(row, own, HOLD_TOLERANCE) if case[0] else passed(row)
+
+    # Doubling: all cases advance together.
+    brackets = {}
+    magnitude = {case: start for case in cases}
+    last_ok = {case: 0.0 for case in cases}
+    while len(brackets) < len(cases):
+        open_cases = [c for c in cases if c not in brackets]
+        for case, row in zip(open_cases, runner([make(c, magnitude[c]) for c in open_cases])):
+            if passes(case, row):
+                last_ok[case] = magnitude[case]
+                magnitude[case] *= 2
+                if magnitude[case] > limit:
+                    brackets[case] = (limit, limit)  # survives everything tried
+            else:
+                brackets[case] = (last_ok[case], magnitude[case])
+    edges = bisect(runner, brackets, make, passes, tolerance)
+    result = {
+        "kind": "hip-force",
+        "gait": gait,
+        "gains": list(gains),
+        "stabiliser": stabiliser,
+        "from_step": from_step,
+    }
+    for pi in (False, True):
+        result["with_pi" if pi else "without_pi"] = {
+            d: float(edges[(pi, d)][0]) for d in ("backward", "forward")
+        }
+    result["limit_tried"] = limit
+    return result
+
+
+# ------------------------------------------------------------------ mismatch
+def mismatch(
+    gait: str = "wgk2003-0.50",
+    *,
+    gains=PAPER_GAINS,
+    stabiliser: str = "pd",
+    samples: int = 200,
+    seed: int = 0,
+    spread: float = 0.2,
+    runner: Runner | None = None,
+) -> dict:
+    """Monte Carlo of independent factors on the torso's, femurs' and tibias' masses and inertias,
+    uniform in [1 - spread, 1 + spread] (draw i from ``default_rng((seed, i))``): the fraction of
+    runs that pass STEPS steps, and the 95th percentile of |steady rate - gait rate| over them,
+    with and without PI."""
+    runner = runner or Runner()
+    own = gait_rate(gait)
+    draws = []
+    for i in range(samples):
+        f = np.random.default_rng((seed, i)).uniform(1 - spread, 1 + spread, 3)
+        draws.append(
+            {"mismatch_torso": float(f[0]), "mismatch_femur": float(f[1]), "mismatch_tibia": float(f[2])}
+        )
+    base = Scenario(gait=gait, steps=STEPS, stabiliser=stabiliser)
+    with_pi = base.replace(kp=gains[0], ki=gains[1])
+    rows = runner([base.replace(**d) for d in draws] + [with_pi.replace(**d) for d in draws])
+    result = {
+        "kind": "mismatch",
+        "gait": gait,
+        "gains": list(gains),
+        "samples": samples,
+        "seed": seed,
+        "spread": spread,
+    }
+    for label, part in (("without_pi", rows[:samples]), ("with_pi", rows[samples:])):
+        ok = [r for r in part if passed(r)]
+        errors = np.array([abs(r["steady_rate"] - own) for r in ok])
+        result[label] = {
+            "walking_fraction": len(ok) / samples,
+            "rate_error_p95": float(np.percentile(errors, 95)) if errors.size else None,
+            "runs": [
+                {**d, "passed": passed(r), "steady_rate": r["steady_rate"], "reason": why(r)}
+                for d, r in zip(draws, part)
+            ],
+        }
+    return result
+
+
+# ------------------------------------------------------------------ push
+def push(
+    gait: str = "wgk2003-0.50",
+    *,
+    gains=PAPER_GAINS,
+    stabiliser: str = "pd",
+    impulses=(2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0),
+    phases=(0.1, 0.3, 0.5, 0.7, 0.9),
+    push_step: int = 2,
+    duration: float = 0.05,
+    runner: Runner | None = None,
+) -> dict:
+    """Horizontal pushes on the hips (each impulse both ways, N s, as a `duration` s pulse) at
+    phases of step `push_step`: recovered when the run passed and its last steps are within
+    HOLD_TOLERANCE of the gait's rate RECOVERY_STEPS steps after the push, with and without PI."""
+    runner = runner or Runner()
+    own = gait_rate(gait)
+    base = Scenario(
+        gait=gait,
+        steps=push_step + RECOVERY_STEPS,
+        stabiliser=stabiliser,
+        push_step=push_step,
+        push_duration=duration,
+    )
+    signed = [-p for p in sorted(impulses, reverse=True)] + sorted(impulses)
+    grid = [(p, s) for p in signed for s in phases]
+    result = {
+        "kind": "push",
+        "gait": gait,
+        "gains": list(gains),
+        "push_step": push_step,
+        "duration": duration,
+        "impulses": signed,
+        "phases": list(phases),
+    }
+    for label, pi in (("without_pi", False), ("with_pi", True)):
+        scenarios = [base.replace(push_impulse=p, push_phase=s) for p, s in grid]
+        if pi:
+            scenarios = [sc.replace(kp=gains[0], ki=gains[1]) for sc in scenarios]
+        rows = runner(scenarios)
+        cells = [
+            {"impulse": p, "phase": s, "recovered": holds(r, own, HOLD_TOLERANCE), "reason": why(r)}
+            for (p, s), r in zip(grid, rows)
+        ]
+        largest = {}
+        for s in phases:
+            for direction, sign in (("backward", -1.0), ("forward", 1.0)):
+                best = 0.0
+                for p in sorted(impulses):  # the largest impulse up to which every one is recovered
+                    cell = next(c for c in cells if c["impulse"] == sign * p and c["phase"] == s)
+                    if not cell["recovered"]:
+                        break
+                    best = p
+                largest.setdefault(direction, {})[str(s)] = best
+        result[label] = {"grid": cells, "largest_recovered": largest}
+    return result
+
+
+def envelope(kind: str, gait: str = "wgk2003-0.50", runner: Runner | None = None, **options) -> dict:
+    """One envelope by name (`KINDS`)."""
+    functions = {"speed-range": speed_range, "hip-force": hip_force, "mismatch": mismatch, "push": push}
+    if kind not in functions:
+        raise ValueError(f"unknown envelope {kind!r}; valid: {', '.join(KINDS)}")
+    load_gait(gait)  # a clear error for an unknown gait before any run
+    return functions[kind](gait, runner=runner, **options)
+
+
+__all__ = [
+    "KINDS",
+    "Runner",
+    "envelope",
+    "hip_force",
+    "mismatch",
+    "predicted_speed_band",
+    "push",
+    "speed_range",
+]

@@ -1,0 +1,428 @@
+"""Sweeps: many Scenarios on a laptop's cores or a Dask cluster, giving the same rows whichever.
+
+A worker receives plain data (a Scenario as a dict), builds its own diagram and returns plain
+data (one row of figures and the run's per-step table): pydrake Diagrams do not pickle, and a
+System is never shared between threads. Every number of a run comes from its Scenario (noise
+from its `seed`), so rows do not depend on where or in which order they ran.
+
+Schedulers:
+- ``"serial"``: in this process;
+- ``"processes"`` (default): a local process pool over `workers` processes (default: all cores);
+- ``"dask-local"``: a Dask ``LocalCluster`` of `workers` single-threaded processes (the
+  ``cluster`` extra: dask and distributed);
+- ``"tcp://HOST:PORT"``: a running Dask distributed scheduler. Start its workers with one
+  thread each (``dask worker tcp://HOST:PORT --nthreads 1``) and this package installed.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import itertools
+import json
+import math
+import multiprocessing
+import os
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .progress import ProgressBar
+from .scenario import Scenario, field_names, run_scenario
+
+SWEEP_FORMAT = "rabbit-drake-sweep"
+SWEEP_VERSION = 1
+SCHEDULERS = ("serial", "processes", "dask-local")
+ROW_FIGURES = (
+    "status",
+    "reason",
+    "steps_walked",
+    "steady_rate",
+    "final_rate",
+    "last_rate_min",
+    "last_rate_max",
+    "peak_torque",
+    "min_normal_force",
+    "max_friction_ratio",
+    "saturated_time",
+    "duration",
+)
+STEP_COLUMNS = (
+    "step",
+    "t_impact",
+    "step_length",
+    "step_time",
+    "rate",
+    "peak_torque",
+    "min_normal_force",
+    "max_friction_ratio",
+    "saturated_time",
+    "setpoint",
+    "w",
+    "e",
+)
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A base Scenario and its variations: a grid (every combination of the listed values), and
+    `samples` random draws of fields uniformly in [low, high], seeded by `seed` (draw i uses
+    ``numpy.random.default_rng((seed, i))``). With both, every grid point gets every draw. A random
+    integer field (such as ``seed``, the noise seed) is drawn as an integer in [low, high]."""
+
+    base: Scenario
+    grid: tuple[tuple[str, tuple], ...] = ()
+    random: tuple[tuple[str, float, float], ...] = ()
+    samples: int = 0
+    seed: int = 0
+
+    def __post_init__(self):
+        if not isinstance(self.base, Scenario):
+            raise ValueError(f"sweep base must be a Scenario, got {type(self.base).__name__}")
+        names = set(field_names())
+        grid = self.grid.items() if isinstance(self.grid, dict) else self.grid
+        object.__setattr__(self, "grid", tuple((str(k), tuple(v)) for k, v in grid))
+        random = (
+            self.random.items() if isinstance(self.random, dict) else ((r[0], r[1:]) for r in self.random)
+        )
+        try:
+            random = tuple((str(k), float(lo), float(hi)) for k, (lo, hi) in random)
+        except (TypeError, ValueError):
+            raise ValueError("sweep random fields need [low, high] pairs of numbers") from None
+        object.__setattr__(self, "random", random)
+        for name, values in self.grid:
+            if name not in names:
+                raise ValueError(f"sweep grid: unknown scenario field {name!r}; valid: {sorted(names)}")
+            if not values:
+                raise ValueError(f"sweep grid: {name} has no values")
+        for name, lo, hi in self.random:
+            if name not in names:
+                raise ValueError(f"sweep random: unknown scenario field {name!r}; valid: {sorted(names)}")
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+                raise ValueError(f"sweep random: {name} needs finite low <= high, got [{lo}, {hi}]")
+        if isinstance(self.samples, bool) or not isinstance(self.samples, int) or self.samples < 0:
+            raise ValueError(f"sweep samples must be an integer >= 0, got {self.samples!r}")
+        if self.random and self.samples == 0:
+            raise ValueError("sweep random fields need samples >= 1")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"sweep seed must be an integer >= 0, got {self.seed!r}")
+
+    def scenarios(self) -> list[Scenario]:
+        """Every run of the sweep, in a fixed order (grid in the order given, then the draws)."""
+        points = [
+            dict(zip([k for k, _ in self.grid], combo))
+            for combo in itertools.product(*[v for _, v in self.grid])
+        ]
+        integer = {f.name for f in dataclasses.fields(Scenario) if f.type in ("int", int)}
+        draws = [{}]
+        if self.random:
+            draws = []
+            for i in range(self.samples):
+                rng = np.random.default_rng((self.seed, i))
+                draw = {}
+                for name, lo, hi in self.random:
+                    draw[name] = (
+                        int(rng.integers(int(lo), int(hi) + 1))
+                        if name in integer
+                        else float(rng.uniform(lo, hi))
+                    )
+                draws.append(draw)
+        return [self.base.replace(**point, **draw) for point in points for draw in draws]
+
+    def to_json(self) -> dict:
+        return {
+            "format": SWEEP_FORMAT,
+            "version": SWEEP_VERSION,
+            "base": self.base.to_dict(),
+            "grid": {k: list(v) for k, v in self.grid},
+            "random": {k: [lo, hi] for k, lo, hi in self.random},
+            "samples": self.samples,
+            "seed": self.seed,
+        }
+
+    @classmethod
+    def from_json(cls, data, source: str = "sweep") -> SweepSpec:
+        if not isinstance(data, dict) or data.get("format") != SWEEP_FORMAT:
+            raise ValueError(f"{source}: not a rabbit-drake sweep (format {SWEEP_FORMAT!r} expected)")
+        if data.get("version") != SWEEP_VERSION:
+            raise ValueError(
+                f"{source}: unsupported sweep version {data.get('version')!r}; this package reads 1"
+            )
+        unknown = set(data) - {"format", "version", "base", "grid", "random", "samples", "seed"}
+        if unknown:
+            raise ValueError(f"{source}: unknown sweep fields {sorted(unknown)}")
+        base = data.get("base", {})
+        if not isinstance(base, dict):
+            raise ValueError(f"{source}: base must be an object of scenario fields")
+        try:
+            scenario = Scenario.from_json(
+                {"format": "rabbit-drake-scenario", "version": 1, **base}, f"{source}: base"
+            )
+            grid = data.get("grid", {})
+            random = data.get("random", {})
+            if not isinstance(grid, dict) or not all(isinstance(v, list) for v in grid.values()):
+                raise ValueError("grid must map scenario fields to lists of values")
+            if not isinstance(random, dict) or not all(
+                isinstance(v, list) and len(v) == 2 for v in random.values()
+            ):
+                raise ValueError("random must map scenario fields to [low, high]")
+            return cls(scenario, grid, random, data.get("samples", 0), data.get("seed", 0))
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"{source}: {err}") from None
+
+    @classmethod
+    def load(cls, path) -> SweepSpec:
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text())
+        except OSError as err:
+            raise ValueError(f"{path}: cannot read sweep file ({err.strerror})") from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            raise ValueError(f"{path}: not valid JSON ({err})") from None
+        return cls.from_json(data, str(path))
+
+
+def run_one(scenario: dict) -> tuple[dict, list[dict]]:
+    """One run, plain data in and out (what a worker does): its row and its per-step rows."""
+    s = Scenario(**scenario)
+    try:
+        run = run_scenario(s)
+        summary = run.summary()
+        steps = [{k: getattr(step, k) for k in STEP_COLUMNS} for step in run.walk.steps]
+    except ValueError as err:  # a scenario the package refuses (e.g. no periodic orbit)
+        summary = {k: None for k in ROW_FIGURES}
+        summary.update(status="invalid_scenario", reason=str(err), steps_walked=0)
+        steps = []
+    key = s.key()
+    row = {"run_id": key, **s.to_dict(), **{k: summary[k] for k in ROW_FIGURES}}
+    return row, [{"run_id": key, **step} for step in steps]
+
+
+def _worker_init() -> None:
+    # One BLAS thread per worker: the machine's cores are the pool's, and sums stay in one order.
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.environ.setdefault("MKL_NUM_THREADS", "1")
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    rows: list[dict]
+    steps: list[dict]
+
+    def by_id(self) -> dict:
+        return {r["run_id"]: r for r in self.rows}
+
+
+def _scheduler_name(scheduler: str) -> str:
+    if scheduler in SCHEDULERS or (isinstance(scheduler, str) and scheduler.startswith("tcp://")):
+        return scheduler
+    raise ValueError(
+        f"scheduler must be one of {', '.join(SCHEDULERS)} or tcp://HOST:PORT, got {scheduler!r}"
+    )
+
+
+def run_sweep(
+    scenarios: Iterable[Scenario],
+    *,
+    scheduler: str = "processes",
+    workers: int | None = None,
+    progress: bool = True,
+    done: dict | None = None,
+    on_result: Callable[[dict, list[dict]], None] | None = None,
+) -> SweepResult:
+    """Run every Scenario; rows in the order given (identical whichever scheduler ran them).
+
+    `done` maps run ids already computed to (row, steps): those are not run again (a rerun of a
+    sweep into an existing output skips what it has). `on_result(row, steps)` is called as each
+    run finishes (in completion order), e.g. to save partial results.
+    """
+    scheduler = _scheduler_name(scheduler)
+    scenarios = list(scenarios)
+    for s in scenarios:
+        if not isinstance(s, Scenario):
+            raise ValueError(f"run_sweep takes Scenarios, got {type(s).__name__}")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    done = dict(done or {})
+    keys = [s.key() for s in scenarios]
+    todo = {}
+    for s, key in zip(scenarios, keys):
+        if key not in done and key not in todo:
+            todo[key] = s.to_dict()
+    results = dict(done)
+    bar = ProgressBar(len(todo), "runs", enabled=progress and bool(todo))
+
+    def finished(key, value):
+        results[key] = value
+        bar.update(bar.done + 1)
+        if on_result is not None:
+            on_result(*value)
+
+    try:
+        if not todo:
+            pass
+        elif scheduler == "serial" or (scheduler == "processes" and (workers == 1 or len(todo) == 1)):
+            for key, data in todo.items():
+                finished(key, run_one(data))
+        elif scheduler == "processes":
+            n = workers or os.cpu_count() or 1
+            _worker_init()
+            context = multiprocessing.get_context("spawn")
+            with concurrent.futures.ProcessPoolExecutor(
+                max_workers=n, mp_context=context, initializer=_worker_init
+            ) as pool:
+                futures = {pool.submit(run_one, data): key for key, data in todo.items()}
+                for future in concurrent.futures.as_completed(futures):
+                    finished(futures[future], future.result())
+        else:
+            _run_on_dask(scheduler, workers, todo, finished)
+    finally:
+        bar.close()
+    rows, steps = [], []
+    seen = set()
+    for key in keys:
+        if key in seen:
+            continue
+        seen.add(key)
+        row, run_steps = results[key]
+        rows.append(row)
+        steps.extend(run_steps)
+    return SweepResult(rows, steps)
+
+
+def _run_on_dask(scheduler: str, workers: int | None, todo: dict, finished) -> None:
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise ValueError(
+            f"scheduler {scheduler!r} needs dask and distributed: pip install 'rabbit-drake[cluster]'"
+        ) from None
+    cluster = None
+    if scheduler == "dask-local":
+        _worker_init()
+        cluster = LocalCluster(
+            n_workers=workers or os.cpu_count() or 1,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+        )
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    try:
+        futures = {
+            client.submit(run_one, data, key=f"rabbit-drake-{key}", pure=False): key
+            for key, data in todo.items()
+        }
+        for future in as_completed(futures):
+            finished(futures[future], future.result())
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+# ------------------------------------------------------------------ tables on disk
+def steps_path(path) -> Path:
+    """The per-step table beside a runs table: runs.parquet -> runs.steps.parquet."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}.steps{path.suffix}")
+
+
+def _check_table_path(path) -> Path:
+    path = Path(path)
+    if path.suffix not in (".parquet", ".csv"):
+        raise ValueError(f"{path}: give a .parquet or .csv file for the sweep's table")
+    if path.suffix == ".parquet":
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError:
+            raise ValueError(
+                f"{path}: Parquet needs pyarrow: pip install 'rabbit-drake[parquet]', or use .csv"
+            ) from None
+    return path
+
+
+def write_table(path, records: list[dict], columns: list[str]) -> Path:
+    """Records as a Parquet or CSV table (by the file's extension), columns in the given order."""
+    path = _check_table_path(path)
+    if path.suffix == ".parquet":
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        data = {c: [r.get(c) for r in records] for c in columns}
+        pq.write_table(pa.table(data), path)
+    else:
+        import csv
+
+        with path.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=columns)
+            writer.writeheader()
+            for r in records:
+                writer.writerow({c: "" if r.get(c) is None else r.get(c) for c in columns})
+    return path
+
+
+def read_table(path) -> list[dict]:
+    """A table written by `write_table`, as records (CSV values parsed back to numbers and None)."""
+    path = _check_table_path(path)
+    if path.suffix == ".parquet":
+        import pyarrow.parquet as pq
+
+        return pq.read_table(path).to_pylist()
+    import csv
+
+    def value(text: str):
+        if text == "":
+            return None
+        for kind in (int, float):
+            try:
+                return kind(text)
+            except ValueError:
+                pass
+        return text
+
+    with path.open(newline="") as f:
+        return [{k: value(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+ROW_COLUMNS = ["run_id", *field_names(), *ROW_FIGURES]
+STEP_TABLE_COLUMNS = ["run_id", *STEP_COLUMNS]
+
+
+def sweep_to_file(
+    spec_or_scenarios, out, *, scheduler="processes", workers=None, progress=True
+) -> SweepResult:
+    """Run a sweep into `out` (.parquet or .csv) and its per-step table; skip runs already there."""
+    out = _check_table_path(out)
+    scenarios = (
+        spec_or_scenarios.scenarios() if isinstance(spec_or_scenarios, SweepSpec) else list(spec_or_scenarios)
+    )
+    done = {}
+    if out.exists():
+        old_rows = read_table(out)
+        old_steps = read_table(steps_path(out)) if steps_path(out).exists() else []
+        by_run = {}
+        for step in old_steps:
+            by_run.setdefault(step["run_id"], []).append(step)
+        for row in old_rows:
+            done[row["run_id"]] = (row, by_run.get(row["run_id"], []))
+    result = run_sweep(scenarios, scheduler=scheduler, workers=workers, progress=progress, done=done)
+    write_table(out, result.rows, ROW_COLUMNS)
+    write_table(steps_path(out), result.steps, STEP_TABLE_COLUMNS)
+    return result
+
+
+__all__ = [
+    "SweepResult",
+    "SweepSpec",
+    "read_table",
+    "run_one",
+    "run_sweep",
+    "steps_path",
+    "sweep_to_file",
+    "write_table",
+]

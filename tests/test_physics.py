@@ -1,0 +1,169 @@
+"""The physics watched through the whole step: the stance foot, torque limits, a digital controller."""
+
+import numpy as np
+import pytest
+from numpy.polynomial import chebyshev
+from pydrake.multibody.tree import MultibodyForces
+
+from rabbit_drake.closed_loop import HipForce, build_closed_loop, fixed_point_state, walk
+from rabbit_drake.controller import FiniteTime
+from rabbit_drake.gaits import load_gait
+from rabbit_drake.model import NQ, RabbitModel, build_rabbit_plant, coordinate_map
+from rabbit_drake.plant import RabbitPlant
+from rabbit_drake.scenario import Scenario, run_scenario
+from rabbit_drake.simulation import make_simulator
+from rabbit_drake.zero_dynamics import ZeroDynamics
+
+
+@pytest.fixture(scope="module")
+def gait():
+    return load_gait("wgk2003-0.50")
+
+
+def test_upward_hip_force_above_the_weight_lifts_the_stance_foot(gait):
+    weight = gait.params.total_mass * gait.params.gravity
+    run = run_scenario(Scenario(steps=2, force_z=1.5 * weight))
+    assert run.status == "foot_lifted" and run.steps_walked == 0
+    assert "step 1" in run.walk.reason and "t = 0.0000 s" in run.walk.reason
+    # Just below the weight the foot stays down for the start of the step.
+    assert run_scenario(Scenario(steps=1, force_z=0.5 * weight)).walk.duration > 0
+
+
+def ground_force_by_inverse_dynamics(params, x, qdd, u, hip_force):
+    """(F_T, F_N) on the stance foot from the floating 7-DOF plant: an independent computation.
+
+    M v' + C v = tau_g + B u + J_hip' F_hip + J_foot' F_ground; the two prismatic joints move the
+    whole robot, so their rows give F_ground = ID(q, v, v')[prismatic] - F_hip, with ID the inverse
+    dynamics with gravity and u (which act on the revolute joints only).
+    """
+    plant = build_rabbit_plant(params, floating=True)
+    T = coordinate_map(plant)
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, T @ np.concatenate([x[:NQ], [0.0, 0.0]]))
+    plant.SetVelocities(ctx, T @ np.concatenate([x[NQ:], [0.0, 0.0]]))
+    forces = MultibodyForces(plant)
+    plant.CalcForceElementsContribution(ctx, forces)
+    tau = plant.CalcInverseDynamics(ctx, T @ np.concatenate([qdd, [0.0, 0.0]]), forces)
+    rows = [plant.GetJointByName(n).velocity_start() for n in ("foot_x", "foot_z")]
+    return tau[rows] - hip_force
+
+
+def test_hip_force_that_leaves_the_friction_cone_ends_with_foot_slipped(gait):
+    """The slip time of the witness, against the stance force of an unchecked run, recomputed by
+    floating-base inverse dynamics just before and just after it."""
+    force = HipForce((200.0, 0.0), from_step=1)
+    result = walk(build_closed_loop(gait, hip_force=force), 2)
+    assert result.status == "foot_slipped" and "step 1" in result.reason
+    t_slip = float(result.reason.rsplit("t = ", 1)[1].split()[0])
+    assert 0.1 < t_slip < 0.6  # in the middle of the first step, not at its start
+
+    unchecked = build_closed_loop(gait, hip_force=force, plant=RabbitPlant(gait.params, stance_checks=False))
+    context = unchecked.diagram.CreateDefaultContext()
+    plant_context = unchecked.plant.GetMyMutableContextFromRoot(context)
+    unchecked.plant.set_state(plant_context, *fixed_point_state(gait))
+    simulator = make_simulator(unchecked.diagram, context)
+    ratios = []
+    for t in (t_slip - 2e-4, t_slip + 2e-4):
+        simulator.AdvanceTo(t)
+        x = plant_context.get_continuous_state_vector().CopyToVector()
+        qdd = unchecked.plant.GetOutputPort("accelerations").Eval(plant_context)
+        u = unchecked.plant.get_u_input_port().Eval(plant_context)
+        F_T, F_N = ground_force_by_inverse_dynamics(gait.params, x, qdd, u, np.array(force.force))
+        # The plant's own stance force agrees with the independent computation.
+        assert np.allclose(
+            unchecked.plant.get_stance_force_output_port().Eval(plant_context), (F_T, F_N), atol=1e-6
+        )
+        ratios.append(abs(F_T) / F_N)
+    assert ratios[0] < 0.6 < ratios[1]
+
+
+def test_slip_on_a_slippery_floor_at_the_time_the_zero_dynamics_predict(gait):
+    """The gait's own orbit needs |F_T| / F_N up to 0.295: on a floor with mu = 0.25 the foot slips
+    where the orbit's friction ratio (from the zero dynamics, no simulation) first reaches 0.25."""
+    mu = 0.25
+    zd = ZeroDynamics.of(gait, nodes=64)
+    prof = zd.along_step(zd.delta_zero_sq * zd.zeta_star)
+    ratio = np.abs(prof.stance_force[0]) / prof.stance_force[1]
+    # The crossing, on the spectral interpolant of the ratio in the phase s.
+    s = np.linspace(0, 1, 20001)
+    fit = chebyshev.chebfit(2 * zd.s - 1, ratio, len(zd.s) - 1)
+    first = s[np.argmax(chebyshev.chebval(2 * s - 1, fit) > mu)]
+    t_fit = chebyshev.chebfit(2 * zd.s - 1, prof.time, len(zd.s) - 1)
+    t_predicted = float(chebyshev.chebval(2 * first - 1, t_fit))
+    result = walk(build_closed_loop(gait, plant=RabbitPlant(gait.params, friction_coefficient=mu)), 2)
+    assert result.status == "foot_slipped" and "step 1" in result.reason
+    t_slip = float(result.reason.rsplit("t = ", 1)[1].split()[0])
+    assert t_slip == pytest.approx(t_predicted, abs=2e-4)
+
+
+def test_no_torque_exceeds_the_limit_and_saturation_is_timed(gait):
+    # The finite-time stabiliser from off the surface Z asks for large torques at first.
+    zd = ZeroDynamics.of(gait)
+    q0, v0 = zd.post_impact_state(zd.zeta_star)
+    # Joint rates off Z, with the angular momentum about the stance foot (zeta) kept.
+    gamma0 = RabbitModel(gait.params).mass_matrix(q0)[NQ - 1]
+    dv = np.array([0.6, -0.6, 0.4, 0.4, 0.0])
+    dv[NQ - 1] = -(gamma0[: NQ - 1] @ dv[: NQ - 1]) / gamma0[NQ - 1]
+    v0 = v0 + dv
+    limit = 40.0
+    loop = build_closed_loop(gait, stabiliser=FiniteTime(), torque_limit=limit, trajectory=True)
+    free = walk(build_closed_loop(gait, stabiliser=FiniteTime()), 2, initial_state=(q0, v0))
+    assert free.steps[0].peak_torque > 1.5 * limit  # the limit does bind
+    result = walk(loop, 2, initial_state=(q0, v0))
+    t, u = result.logs["u"]
+    assert np.abs(u).max() <= limit + 1e-12
+    assert result.steps[0].peak_torque == pytest.approx(limit, abs=1e-9)
+    saturated = result.steps[0].saturated_time
+    # Against the logged samples: the time between samples at which a torque sat at the limit.
+    at_limit = np.abs(u).max(axis=0) >= limit - 1e-9
+    in_step = t <= result.steps[0].t_impact
+    dt = np.diff(t[in_step])
+    sampled = float(np.sum(dt * at_limit[in_step][1:]))
+    assert 0.005 < saturated < 0.5 * result.steps[0].step_time
+    assert saturated == pytest.approx(sampled, abs=0.02)
+
+
+def test_digital_controller_converges_to_the_continuous_one_as_the_period_shrinks(gait):
+    """A zero-order hold and backward-difference velocities lag the state by about one period, which
+    shifts the orbit by an amount proportional to the period: 4.1e-3 m/s at 1 kHz over 20 steps
+    (1.1e-3 of it from the hold alone, measured with true velocities), half that at 2 kHz; 8 steps
+    here (3.6e-3 at 1 kHz)."""
+    continuous = run_scenario(Scenario(steps=8)).walk.rates()
+    errors = {}
+    for period in (1e-3, 5e-4):
+        run = run_scenario(Scenario(steps=8, control_period=period))
+        assert run.status == "walking"
+        errors[period] = np.abs(run.walk.rates() - continuous).max()
+    assert errors[1e-3] < 5e-3
+    assert errors[5e-4] == pytest.approx(errors[1e-3] / 2, rel=0.2)
+    # A coarse sampling period no longer holds the gait's rate (or the robot falls).
+    coarse = run_scenario(Scenario(steps=8, control_period=0.02))
+    assert coarse.status != "walking" or np.abs(coarse.walk.rates() - continuous).max() > 5e-2
+
+
+def test_sensor_noise_same_seed_same_numbers(gait):
+    base = Scenario(steps=3, control_period=2e-3, sensor_noise=1e-4, encoder_resolution=1e-5)
+    a = run_scenario(base.replace(seed=1)).walk.rates()
+    b = run_scenario(base.replace(seed=1)).walk.rates()
+    c = run_scenario(base.replace(seed=2)).walk.rates()
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_delay_and_quantisation_act(gait):
+    ideal = run_scenario(Scenario(steps=3, control_period=1e-3)).walk.rates()
+    delayed = run_scenario(Scenario(steps=3, control_period=1e-3, control_delay=2)).walk.rates()
+    quantised = run_scenario(Scenario(steps=3, control_period=1e-3, encoder_resolution=1e-3)).walk.rates()
+    assert not np.array_equal(ideal, delayed) and not np.array_equal(ideal, quantised)
+
+
+def test_integrator_failure_is_a_numerical_failure_not_a_fall(gait, monkeypatch):
+    from rabbit_drake import controller
+
+    def broken(self, context):
+        raise FloatingPointError("a model evaluation failed")
+
+    monkeypatch.setattr(controller.HzdController, "_demand_now", broken)
+    result = walk(build_closed_loop(gait), 1)
+    assert result.status == "numerical_failure"
+    assert "FloatingPointError" in result.reason and "\n" not in result.reason

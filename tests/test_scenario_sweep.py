@@ -1,0 +1,160 @@
+"""Scenario (one description of a run) and the sweep engine (many runs, same rows wherever they run)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from rabbit_drake.cli import main
+from rabbit_drake.closed_loop import HipForce, PiSettings, build_closed_loop, walk
+from rabbit_drake.controller import FiniteTime
+from rabbit_drake.gaits import load_gait
+from rabbit_drake.scenario import Scenario, run_scenario
+from rabbit_drake.supervisor import PiGains, SetpointSchedule
+from rabbit_drake.sweep import SweepSpec, read_table, run_sweep, steps_path, sweep_to_file
+
+
+def test_scenario_json_round_trip_and_validation(tmp_path):
+    s = Scenario(gait="wgk2003-0.50", steps=7, kp=5, ki=2, setpoint="6:0.45,10:0.5", force_x=-3, seed=4)
+    assert Scenario.from_json(json.loads(json.dumps(s.to_json()))) == s
+    assert Scenario.load(s.save(tmp_path / "s.json")) == s
+    assert s.key() == Scenario.load(tmp_path / "s.json").key() != s.replace(seed=5).key()
+    for changes, message in (
+        ({"steps": 0}, "scenario steps: must be >= 1"),
+        ({"kp": 5.0}, "give both PI gains or neither"),
+        ({"setpoint": "0.5"}, "need the PI gains"),
+        ({"ground": "ice"}, "scenario ground: must be one of rigid, compliant"),
+        ({"control_delay": 2}, "need a control_period"),
+        ({"push_phase": 1.0}, "strictly between 0 and 1"),
+        ({"mismatch_femur": -1.0}, "must be positive"),
+        ({"integrator": "euler"}, "scenario integrator"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            Scenario(**changes)
+    with pytest.raises(ValueError, match="unknown scenario fields"):
+        Scenario.from_json({"format": "rabbit-drake-scenario", "version": 1, "gaits": "x"})
+    with pytest.raises(ValueError, match="unsupported scenario version"):
+        Scenario.from_json({"format": "rabbit-drake-scenario", "version": 9})
+
+
+def test_run_scenario_is_the_closed_loop_it_describes():
+    """The one path from a description to a result gives what the parts give when wired by hand."""
+    s = Scenario(steps=4, kp=5.0, ki=2.0, setpoint="0.52", pi_from_step=2, force_x=-3.0, force_from_step=2)
+    s = s.replace(stabiliser="finite-time")
+    gait = load_gait("wgk2003-0.50")
+    loop = build_closed_loop(
+        gait,
+        pi=PiSettings(PiGains(5.0, 2.0), SetpointSchedule.constant(0.52), 2),
+        hip_force=HipForce((-3.0, 0.0), 2),
+        stabiliser=FiniteTime(),
+    )
+    by_hand = walk(loop, 4)
+    assert [st.to_dict() for st in run_scenario(s).walk.steps] == [st.to_dict() for st in by_hand.steps]
+
+
+def test_cli_saves_and_runs_scenarios(tmp_path, capsys):
+    path = tmp_path / "a.json"
+    args = [
+        "simulate",
+        "--gait",
+        "wgk2003-0.50",
+        "--steps",
+        "3",
+        "--pi",
+        "5,2",
+        "--setpoint",
+        "0.52",
+        "--json",
+    ]
+    assert main([*args, "--save-scenario", str(path)]) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert Scenario.load(path).to_dict() == first["scenario"]
+    assert main(["simulate", "--scenario", str(path), "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again == first
+    # Options override the file's fields.
+    assert main(["simulate", "--scenario", str(path), "--steps", "2", "--json"]) == 0
+    assert len(json.loads(capsys.readouterr().out)["steps"]) == 2
+
+
+def test_sweep_spec_grid_and_seeded_draws():
+    spec = SweepSpec(
+        Scenario(steps=2),
+        grid={"force_x": [-1.0, 0.0]},
+        random={"mismatch_torso": (0.9, 1.1), "seed": (0, 1000)},
+        samples=3,
+        seed=7,
+    )
+    runs = spec.scenarios()
+    assert len(runs) == 6 and [r.force_x for r in runs] == [-1.0] * 3 + [0.0] * 3
+    torso = [r.mismatch_torso for r in runs[:3]]
+    assert [r.mismatch_torso for r in runs[3:]] == torso  # the same draws at every grid point
+    assert all(0.9 <= t <= 1.1 for t in torso) and len(set(torso)) == 3
+    assert all(isinstance(r.seed, int) for r in runs)
+    assert SweepSpec.from_json(spec.to_json()).scenarios() == runs
+    other = SweepSpec(spec.base, spec.grid, spec.random, spec.samples, seed=8).scenarios()
+    assert [r.mismatch_torso for r in other[:3]] != torso
+    with pytest.raises(ValueError, match="unknown scenario field 'forcex'"):
+        SweepSpec(Scenario(), grid={"forcex": [1.0]})
+
+
+def test_sweep_rows_are_the_same_serially_on_a_pool_and_on_dask():
+    scenarios = [
+        Scenario(steps=2, kp=5.0, ki=2.0, setpoint="0.48"),
+        Scenario(steps=2, mismatch_torso=1.1),
+        Scenario(steps=2, control_period=2e-3, sensor_noise=1e-4, seed=3),
+    ]
+    serial = run_sweep(scenarios, scheduler="serial", progress=False)
+    pool = run_sweep(scenarios, scheduler="processes", workers=2, progress=False)
+    dask = run_sweep(scenarios, scheduler="dask-local", workers=2, progress=False)
+    assert serial.rows == pool.rows == dask.rows
+    assert serial.steps == pool.steps == dask.steps
+    assert [r["status"] for r in serial.rows] == ["walking"] * 3
+    assert serial.rows[0]["run_id"] == scenarios[0].key()
+
+
+def test_sweep_to_file_writes_tables_and_skips_runs_done(tmp_path, monkeypatch):
+    import rabbit_drake.sweep as sweep
+
+    runs = [Scenario(steps=1), Scenario(steps=1, force_x=-2.0)]
+    for name in ("runs.csv", "runs.parquet"):
+        out = tmp_path / name
+        first = sweep_to_file(runs, out, scheduler="serial", progress=False)
+        rows = read_table(out)
+        assert [r["run_id"] for r in rows] == [s.key() for s in runs]
+        assert rows[1]["force_x"] == -2.0 and rows[0]["status"] == "walking"
+        assert len(read_table(steps_path(out))) == 2
+        calls = []
+        more = runs + [Scenario(steps=1, force_x=-1.0)]
+        monkeypatch.setattr(sweep, "run_one", _counting(calls))
+        again = sweep_to_file(more, out, scheduler="serial", progress=False)
+        monkeypatch.undo()
+        assert len(calls) == 1  # only the new run ran
+        assert [r["run_id"] for r in again.rows] == [s.key() for s in more]
+        assert np.isclose(again.rows[0]["final_rate"], first.rows[0]["final_rate"])
+
+
+def _counting(calls):
+    from rabbit_drake.sweep import run_one
+
+    def counted(data):
+        calls.append(data)
+        return run_one(data)
+
+    return counted
+
+
+def test_sweep_cli(tmp_path, capsys):
+    spec = SweepSpec(Scenario(steps=1), grid={"force_x": [0.0, -1.0]})
+    path = tmp_path / "sweep.json"
+    path.write_text(json.dumps(spec.to_json()))
+    out = tmp_path / "runs.csv"
+    assert main(["sweep", str(path), "--out", str(out), "--scheduler", "serial", "--quiet", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["runs"] == 2 and summary["statuses"] == {"walking": 2}
+    code = main(["sweep", str(path), "--out", str(tmp_path / "runs.txt")])
+    assert code == 2 and ".parquet or .csv" in capsys.readouterr().err
+    path.write_text('{"format": "rabbit-drake-sweep", "version": 1, "grid": {"nope": [1]}}')
+    assert main(["sweep", str(path), "--out", str(out)]) == 2
+    assert "unknown scenario field 'nope'" in capsys.readouterr().err
+    assert main(["sweep", str(path), "--out", str(out), "--scheduler", "moon"]) == 2
