@@ -38,6 +38,8 @@ FOLLOW_WIDTH = 4.0  # m: walks wider than this are shown by a camera that follow
 TICK_SPACING = 0.5  # m between the marks on the ground (so a following camera shows the motion)
 TICK_SIZE = (0.02, 0.03)  # m, width and height of a mark, standing on the ground
 TICK_COLOUR = (0.25, 0.25, 0.25, 1.0)
+LIVE_FPS = 30.0  # frames per second of simulated time drawn by the live view
+LIVE_GROUND = (-1.0, 40.0)  # m of ground drawn by the live view (about 100 steps of 0.4 m)
 
 
 @dataclass(frozen=True)
@@ -173,49 +175,20 @@ def _following_camera(xlim, hip_track):
 def _play(
     params, times, positions, frame_times, fps, xlim, ylim, gif: Path | None, html: Path | None, camera
 ):
-    from pydrake.geometry import Box, SceneGraph
-    from pydrake.math import RigidTransform
-    from pydrake.multibody.plant import MultibodyPlant
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import TrajectorySource
-    from pydrake.systems.rendering import MultibodyPositionToGeometryPose
     from pydrake.trajectories import PiecewisePolynomial
 
-    from .model import build_rabbit_plant
-
     builder = DiagramBuilder()
-    scene_graph = builder.AddSystem(SceneGraph())
-    plant = MultibodyPlant(0.0)
-    plant.RegisterAsSourceForSceneGraph(scene_graph)
-    length = xlim[1] - xlim[0] + 2.0
-    plant.RegisterVisualGeometry(
-        plant.world_body(),
-        RigidTransform([0.5 * (xlim[0] + xlim[1]), 0.0, -0.5 * GROUND_DEPTH]),
-        Box(length, 0.8, GROUND_DEPTH),
-        "ground",
-        np.array(GROUND_COLOUR),
-    )
-    first = TICK_SPACING * math.ceil((xlim[0] - 1.0) / TICK_SPACING)
-    for j, x in enumerate(np.arange(first, xlim[1] + 1.0, TICK_SPACING)):
-        plant.RegisterVisualGeometry(
-            plant.world_body(),
-            RigidTransform([float(x), 0.0, 0.5 * TICK_SIZE[1]]),
-            Box(TICK_SIZE[0], 0.8, TICK_SIZE[1]),
-            f"ground_mark_{j}",
-            np.array(TICK_COLOUR),
-        )
-    build_rabbit_plant(params, floating=True, scene_graph=scene_graph, plant=plant)
     source = builder.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold(times, positions)))
-    to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(plant))
-    builder.Connect(source.get_output_port(), to_pose.get_input_port())
-    builder.Connect(to_pose.get_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
+    scene_graph = add_scene(builder, source.get_output_port(), params, xlim)
 
     planar = _add_planar(builder, scene_graph, fps, xlim, ylim, camera) if gif is not None else None
     meshcat = visualizer = None
     if html is not None:
-        from pydrake.geometry import Meshcat, MeshcatParams, MeshcatVisualizer, MeshcatVisualizerParams
+        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 
-        meshcat = _quiet_meshcat(Meshcat, MeshcatParams(host="localhost", show_stats_plot=False))
+        meshcat = start_meshcat()
         visualizer = MeshcatVisualizer.AddToBuilder(
             builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1.0 / fps)
         )
@@ -238,19 +211,85 @@ def _play(
         _save_gif(planar, gif, fps)
 
 
-def _quiet_meshcat(meshcat_class, params):
-    """A Meshcat server, without Drake's "Meshcat listening for connections at ..." line on stderr.
+def add_scene(builder, positions_port, params: RabbitParams, x_range: tuple[float, float]):
+    """Adds the scene of the animations to `builder`, posed from `positions_port`; returns its SceneGraph.
+
+    `positions_port` gives the 7 positions of the floating plant
+    (`build_rabbit_plant(params, floating=True)`): a TrajectorySource when a finished walk is
+    played back, the closed loop's ``floating_positions`` for the live view. The ground (its top
+    at z = 0) with a mark every TICK_SPACING m spans `x_range` (m) and a metre more on each side.
+    """
+    from pydrake.geometry import Box, SceneGraph
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+
+    from .model import build_rabbit_plant
+
+    x_lo, x_hi = (float(x) for x in x_range)
+    scene_graph = builder.AddSystem(SceneGraph())
+    plant = MultibodyPlant(0.0)
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    plant.RegisterVisualGeometry(
+        plant.world_body(),
+        RigidTransform([0.5 * (x_lo + x_hi), 0.0, -0.5 * GROUND_DEPTH]),
+        Box(x_hi - x_lo + 2.0, 0.8, GROUND_DEPTH),
+        "ground",
+        np.array(GROUND_COLOUR),
+    )
+    first = TICK_SPACING * math.ceil((x_lo - 1.0) / TICK_SPACING)
+    for j, x in enumerate(np.arange(first, x_hi + 1.0, TICK_SPACING)):
+        plant.RegisterVisualGeometry(
+            plant.world_body(),
+            RigidTransform([float(x), 0.0, 0.5 * TICK_SIZE[1]]),
+            Box(TICK_SIZE[0], 0.8, TICK_SIZE[1]),
+            f"ground_mark_{j}",
+            np.array(TICK_COLOUR),
+        )
+    build_rabbit_plant(params, floating=True, scene_graph=scene_graph, plant=plant)
+    to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(plant))
+    builder.Connect(positions_port, to_pose.get_input_port())
+    builder.Connect(to_pose.get_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
+    return scene_graph
+
+
+def start_meshcat():
+    """A Meshcat server on localhost, without Drake's "Meshcat listening for connections at ..." line.
 
     pydrake sends the C++ log to Python's "drake" logger (its level also sets spdlog's); that
-    INFO line is only for interactive use, and we write a file instead. Warnings still show.
+    INFO line is only for interactive use: callers that show the view say where themselves
+    (`meshcat.web_url()`). Warnings still show.
     """
+    from pydrake.geometry import Meshcat, MeshcatParams
+
     logger = logging.getLogger("drake")
     level = logger.level
     logger.setLevel(max(logging.WARNING, logger.getEffectiveLevel()))
     try:
-        return meshcat_class(params)
+        return Meshcat(MeshcatParams(host="localhost", show_stats_plot=False))
     finally:
         logger.setLevel(level)
+
+
+def add_live_view(builder, positions_port, params: RabbitParams, meshcat, fps: float = LIVE_FPS):
+    """Draws the simulated robot in `meshcat` while the diagram of `builder` simulates.
+
+    `positions_port` is the walker's ``floating_positions`` output (7). The MeshcatVisualizer
+    publishes every 1 / `fps` s of simulated time, as fast as the simulation runs (no real-time
+    pacing): the simulator ends an integrator step at each of those times, so the run's numbers
+    agree with a run without the view to the integrator's accuracy, not to the last digit.
+    The ground spans LIVE_GROUND; the camera looks at the start from the side. Returns the
+    visualiser (for `StartRecording` / `PublishRecording`).
+    """
+    from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
+
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not (math.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive number, got {fps!r}")
+    scene_graph = add_scene(builder, positions_port, params, LIVE_GROUND)
+    meshcat.SetCameraPose(np.array([0.5, -4.0, 1.0]), np.array([0.5, 0.0, 0.6]))
+    return MeshcatVisualizer.AddToBuilder(
+        builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1.0 / fps)
+    )
 
 
 def _add_planar(builder, scene_graph, fps, xlim, ylim, camera):
@@ -298,4 +337,13 @@ def _save_gif(planar, path: Path, fps: float) -> None:
     animation.save(str(path), writer=PillowWriter(fps=fps))
 
 
-__all__ = ["AnimationFiles", "animate", "floating_positions", "SAGITTAL_T_VW"]
+__all__ = [
+    "AnimationFiles",
+    "LIVE_FPS",
+    "SAGITTAL_T_VW",
+    "add_live_view",
+    "add_scene",
+    "animate",
+    "floating_positions",
+    "start_meshcat",
+]
