@@ -172,6 +172,7 @@ class ClosedLoop:
     hip_force: HipForceSchedule | None
     loggers: dict
     gait: Gait
+    live_view: object | None = None  # the MeshcatVisualizer of `meshcat`, if any
 
 
 GROUNDS = ("rigid", "compliant")
@@ -202,6 +203,7 @@ def build_closed_loop(
     sampled: SampledData | None = None,
     plant: RabbitPlant | None = None,
     trajectory: bool = False,
+    meshcat=None,
 ) -> ClosedLoop:
     """Plant, HZD controller (on the gait's design model), optional supervisor and hip force, loggers.
 
@@ -214,7 +216,8 @@ def build_closed_loop(
     the stance force and the supervisor's state are logged at the end of every
     integrator step (the per-step figures come from them); `trajectory=True`
     also logs the outputs y and the floating positions (for figures,
-    animations and trajectory files).
+    animations and trajectory files). `meshcat` (a pydrake.geometry.Meshcat) draws
+    the robot there while it simulates (`rabbit_drake.animation.add_live_view`).
     """
     builder = DiagramBuilder()
     if plant is None:
@@ -261,11 +264,18 @@ def build_closed_loop(
         builder.Connect(plant.get_step_record_output_port(), force.get_step_record_input_port())
         builder.Connect(plant.get_state_output_port(), force.get_state_input_port())
         builder.Connect(force.get_force_output_port(), plant.get_hip_force_input_port())
+    live_view = None
+    if meshcat is not None:
+        from .animation import add_live_view
+
+        live_view = add_live_view(
+            builder, plant.get_floating_positions_output_port(), plant.model.params, meshcat
+        )
     for name, logger in loggers.items():
         logger.set_name(f"{name}_logger")
     diagram = builder.Build()
     diagram.set_name("rabbit_closed_loop")
-    return ClosedLoop(diagram, plant, controller, supervisor, force, loggers, gait)
+    return ClosedLoop(diagram, plant, controller, supervisor, force, loggers, gait, live_view)
 
 
 @dataclass(frozen=True)
