@@ -272,8 +272,8 @@ class RunResult:
         }
 
 
-def build(scenario: Scenario, trajectory: bool = False):
-    """(ClosedLoop, initial state, set-point schedule) of a scenario."""
+def build(scenario: Scenario, trajectory: bool = False, meshcat=None):
+    """(ClosedLoop, initial state, set-point schedule) of a scenario; `meshcat` draws it live."""
     from .zero_dynamics import ZeroDynamics
 
     gait = _gait(scenario.gait)
@@ -328,15 +328,19 @@ def build(scenario: Scenario, trajectory: bool = False):
         torque_limit=scenario.torque_limit,
         sampled=sampled,
         trajectory=trajectory,
+        meshcat=meshcat,
     )
     return loop, zd.post_impact_state(zeta_minus), schedule
 
 
-def run_scenario(scenario: Scenario, *, trajectory: bool = False, progress=None) -> RunResult:
-    """Build the closed loop a Scenario describes and walk it: the one path from description to result."""
+def run_scenario(scenario: Scenario, *, trajectory: bool = False, progress=None, meshcat=None) -> RunResult:
+    """Build the closed loop a Scenario describes and walk it: the one path from description to result.
+
+    `meshcat` (a pydrake.geometry.Meshcat) draws the robot there while it walks.
+    """
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
-    loop, x0, schedule = build(scenario, trajectory=trajectory)
+    loop, x0, schedule = build(scenario, trajectory=trajectory, meshcat=meshcat)
     result = walk(
         loop,
         scenario.steps,
