@@ -363,13 +363,15 @@ def build_run(args):
     return scenario
 
 
-def run_with_progress(args, scenario, trajectory: bool = False):
+def run_with_progress(args, scenario, trajectory: bool = False, meshcat=None):
     """run_scenario with a progress bar on stderr when asked for or when stderr is a terminal."""
     from .scenario import run_scenario
 
     bar = ProgressBar(scenario.steps, "steps") if args.progress or sys.stderr.isatty() else None
     try:
-        return run_scenario(scenario, trajectory=trajectory, progress=bar.update if bar else None)
+        return run_scenario(
+            scenario, trajectory=trajectory, progress=bar.update if bar else None, meshcat=meshcat
+        )
     finally:
         if bar is not None:
             bar.close()
@@ -578,13 +580,57 @@ def print_steps(result, pi: bool) -> None:
     print(f"status: {status_line(result)}")
 
 
+MESHCAT_HELP = (
+    "draw the run in Meshcat while it simulates (localhost only; the URL is printed on stderr; "
+    "no real-time pacing, and the server closes when the command ends)"
+)
+
+
+def check_trajectory_file(path) -> Path:
+    """--trajectory: a writable file of a known format (pyarrow present for Parquet), before the work."""
+    from .trajectory import TrajectoryFormatError, trajectory_format
+
+    try:
+        trajectory_format(path)
+    except TrajectoryFormatError as err:
+        raise CliError(f"--trajectory {err}") from None
+    return check_output_file("--trajectory", path)
+
+
+def live_view(args, command: str):
+    """With --meshcat, a Meshcat server on localhost for the run, its URL in one line on stderr."""
+    if not args.meshcat:
+        return None
+    from .animation import start_meshcat
+
+    meshcat = start_meshcat()
+    print(f"rabbit-drake {command}: Meshcat live view at {meshcat.web_url()}", file=sys.stderr, flush=True)
+    return meshcat
+
+
 def cmd_simulate(args) -> int:
+    if args.trajectory is not None:
+        check_trajectory_file(args.trajectory)
     scenario = build_run(args)
-    run = run_with_progress(args, scenario)
+    run = run_with_progress(
+        args, scenario, trajectory=args.trajectory is not None, meshcat=live_view(args, "simulate")
+    )
+    written = None
+    if args.trajectory is not None:
+        from .trajectory import write_trajectory
+
+        meta = {"gait": run.loop.gait.name, "scenario": scenario.to_dict()}
+        written = write_trajectory(args.trajectory, run.walk, meta)
     if args.json:
-        print(json.dumps({"scenario": scenario.to_dict(), **run.walk.to_dict()}, indent=2))
+        data = {"scenario": scenario.to_dict(), **run.walk.to_dict()}
+        if written is not None:
+            data["trajectory"] = {"file": str(args.trajectory), "samples": len(written)}
+        print(json.dumps(data, indent=2))
     else:
         print_steps(run.walk, scenario.has_pi)
+        if written is not None:
+            where = "header" if Path(args.trajectory).suffix.lower() == ".csv" else "metadata"
+            print(f"wrote {args.trajectory}: {len(written)} samples (columns and units in its {where})")
     return failed(run.walk)
 
 
@@ -685,7 +731,8 @@ def cmd_animate(args) -> int:
         raise CliError(f"--gif {args.gif}: give a file name ending in .gif")
     check_output_file("--gif", args.gif)
     check_output_file("--html", args.html)
-    run = run_with_progress(args, build_run(args), trajectory=True)
+    scenario = build_run(args)
+    run = run_with_progress(args, scenario, trajectory=True, meshcat=live_view(args, "animate"))
     result, loop = run.walk, run.loop
     if failed(result):
         return 1
@@ -773,6 +820,13 @@ def make_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="walk a gait in closed loop and print one row per step")
     add_run_options(p)
     p.add_argument("--json", action="store_true", help=JSON_HELP)
+    p.add_argument(
+        "--trajectory",
+        metavar="FILE",
+        help="write the whole time series (t, q, q', u, y, y', w, stance foot, ground force, step) to "
+        "FILE: .csv (units in the header), .npz or .parquet (units in the metadata; needs pyarrow)",
+    )
+    p.add_argument("--meshcat", action="store_true", help=MESHCAT_HELP)
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("animate", help="walk as `simulate` does and write a GIF and a Meshcat HTML animation")
@@ -780,6 +834,7 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--gif", default="walk.gif", help="GIF file to write (default walk.gif)")
     p.add_argument("--html", default="walk.html", help="self-contained Meshcat HTML file (default walk.html)")
     p.add_argument("--fps", type=float, default=25.0, help="frames per second (default 25)")
+    p.add_argument("--meshcat", action="store_true", help=MESHCAT_HELP)
     p.set_defaults(func=cmd_animate)
 
     p = sub.add_parser("diagram", help="write Graphviz pictures of the closed loop and its subsystems")

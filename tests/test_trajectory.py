@@ -178,7 +178,7 @@ def test_cli_writes_the_trajectory_of_the_run_it_prints(capsys, tmp_path):
     assert code == 0 and data["status"] == "walking"
     traj = read_trajectory(path)
     assert data["trajectory"] == {"file": str(path), "samples": len(traj)}
-    assert traj.metadata["gait"] == "wgk2003-0.50" and traj.metadata["simulate"]["steps"] == 2
+    assert traj.metadata["gait"] == "wgk2003-0.50" and traj.metadata["scenario"] == data["scenario"]
     for step in data["steps"]:
         last = np.flatnonzero(traj.step == step["step"])[-1]
         assert traj.t[last] == step["t_impact"]
@@ -186,7 +186,7 @@ def test_cli_writes_the_trajectory_of_the_run_it_prints(capsys, tmp_path):
         ["simulate", "--gait", "wgk2003-0.50", "--steps", "1", "--trajectory", str(tmp_path / "w.csv")]
     )
     out = capsys.readouterr().out
-    assert code == 0 and f"wrote {tmp_path / 'w.csv'}: " in out and (tmp_path / "w.csv").exists()
+    assert code == 0 and "units in its header" in out and (tmp_path / "w.csv").exists()
 
 
 def test_cli_checks_the_trajectory_file_before_the_run(capsys, tmp_path, monkeypatch):
