@@ -6,8 +6,8 @@ plain_baseline.py (sympy model, the same HZD controller, solve_ivp DOP853, heel 
 terminal event) at a few rtol. Each run is repeated (interleaved, package and baseline in turn)
 and the medians of wall and CPU time are reported; evaluations and rates must repeat exactly.
 
-Columns: simulated seconds per wall (and CPU) second, derivative evaluations per step, wall
-microseconds per evaluation, and max over the steps of |rate - HZD| (the rate of the restricted
+Columns: simulated seconds per wall (and CPU) second, derivative evaluations per step, wall (and
+CPU) microseconds per evaluation, and max over the steps of |rate - HZD| (the rate of the restricted
 Poincare map at its fixed point, zd.rate(zd.zeta_star)); for the compliant plant, which has no
 HZD rate, the steady rate (mean of the last 5 steps). Ratios: each baseline run against the
 fastest package run of the same stabiliser at equal or smaller rate error (speed = baseline time /
@@ -174,8 +174,8 @@ def measure(args) -> dict:
 def ratios(table: list[dict]) -> list[dict]:
     """Each baseline run against the fastest package run (same stabiliser) with rate error <= its own.
 
-    speed = baseline time / package time (> 1: the package is faster), CPU and wall; evaluations and
-    us per evaluation are package / baseline.
+    speed = baseline time / package time (> 1: the package is faster), CPU and wall; evaluations per
+    step and CPU us per evaluation are package / baseline.
     """
     out = []
     for b in (r for r in table if r["kind"] == "baseline"):
@@ -194,7 +194,7 @@ def ratios(table: list[dict]) -> list[dict]:
                 speed_cpu=b["cpu"] / p["cpu"],
                 speed_wall=b["wall"] / p["wall"],
                 evaluations=p["evaluations_per_step"] / b["evaluations_per_step"],
-                us_per_evaluation=p["us_per_evaluation"] / b["us_per_evaluation"],
+                us_per_evaluation_cpu=p["us_per_evaluation_cpu"] / b["us_per_evaluation_cpu"],
             )
         out.append(entry)
     return out
@@ -214,7 +214,7 @@ def print_report(data: dict) -> None:
     print(f"gait {data['gait']}, HZD rate {data['hzd_rate']:.6f} m/s\n")
     head = (
         f"{'run':<46}{'method':>13}{'sim s/wall s':>13}{'sim s/CPU s':>12}{'evals/step':>11}"
-        f"{'us/eval':>9}  max |rate - HZD| m/s"
+        f"{'us/eval':>9}{'CPU us/eval':>12}  max |rate - HZD| m/s"
     )
     print(head)
     print("-" * len(head))
@@ -227,11 +227,12 @@ def print_report(data: dict) -> None:
         flag = "" if r["repeatable"] else "  (NOT repeatable)"
         print(
             f"{r['run']:<46}{method:>13}{r['sim_per_wall']:>13.1f}{r['sim_per_cpu']:>12.1f}"
-            f"{r['evaluations_per_step']:>11.0f}{r['us_per_evaluation']:>9.0f}  {err}{flag}"
+            f"{r['evaluations_per_step']:>11.0f}{r['us_per_evaluation']:>9.0f}{r['us_per_evaluation_cpu']:>12.0f}"
+            f"  {err}{flag}"
         )
     print("\npackage / baseline: each baseline run vs the fastest package run with rate error <= its own")
     head = f"{'baseline run':<46}{'package run':<38}{'speed CPU':>10}{'speed wall':>11}"
-    head += f"{'evals':>7}{'us/eval':>8}"
+    head += f"{'evals':>7}{'CPU us/eval':>12}"
     print(head)
     print("-" * len(head))
     for r in data["ratios"]:
@@ -240,7 +241,7 @@ def print_report(data: dict) -> None:
             continue
         print(
             f"{r['baseline']:<46}{r['package']:<38}{r['speed_cpu']:>10.2f}{r['speed_wall']:>11.2f}"
-            f"{r['evaluations']:>7.2f}{r['us_per_evaluation']:>8.2f}"
+            f"{r['evaluations']:>7.2f}{r['us_per_evaluation_cpu']:>12.2f}"
         )
 
 
