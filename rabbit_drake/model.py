@@ -20,6 +20,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import (
     JacobianWrtVariable,
+    MultibodyForces,
     PrismaticJoint,
     RevoluteJoint,
     RotationalInertia,
@@ -219,6 +220,13 @@ class _Scalar:
             plant.GetFrameByName("stance_tibia_foot_frame").GetFixedPoseInBodyFrame().translation()[:, None]
         )
         self._rhs = {}
+        # The hot path's (q, q') as bytes while the context holds it (None after any other setter), so
+        # that the calls of one state share one plant update and the plant's own kinematics cache.
+        self.key = None
+        self.v = None  # the plant velocities at `key`
+        if isinstance(plant, MultibodyPlant):  # float: buffers of the inverse dynamics
+            self.forces = MultibodyForces(plant)
+            self.zero_v = np.zeros(plant.num_velocities())
 
     def rhs(self, first_columns: np.ndarray, extra: int) -> np.ndarray:
         """A right-hand side buffer [first_columns, one free column, `extra` free columns], kept."""
@@ -264,12 +272,14 @@ class RabbitModel:
         self._T_inv_T_B = self._T_inv.T @ B  # joint torques as plant generalized forces
         self._foot = np.array([0.0, 0.0, -self.params.tibia_length])
         self._scratch = {}
+        self._hot = None  # scratch("pinned") for the hot path, once made
 
     def fork(self) -> RabbitModel:
         """A RabbitModel on the same (immutable) plants with its own scratch contexts."""
         other = object.__new__(RabbitModel)
         other.__dict__.update(self.__dict__)
         other._scratch = {}
+        other._hot = None
         return other
 
     def _plant(self, kind: str, scalar) -> MultibodyPlant:
@@ -299,6 +309,7 @@ class RabbitModel:
         if q.dtype != object and (v is None or np.asarray(v).dtype != object):
             return self._set_float(table[float], T, q, v)
         s = table[object]
+        s.key = None
         if q.shape != (T.shape[1],):
             raise ValueError(f"q must have shape ({T.shape[1]},), got {q.shape}")
         s.plant.SetPositions(s.context, as_autodiff(matmul(T, q)))
@@ -311,6 +322,7 @@ class RabbitModel:
 
     @staticmethod
     def _set_float(s: _Scalar, T, q, v) -> _Scalar:
+        s.key = None
         if q.shape != (T.shape[1],):
             raise ValueError(f"q must have shape ({T.shape[1]},), got {q.shape}")
         if v is None:
@@ -362,64 +374,73 @@ class RabbitModel:
     # Float states x = (q, q') only, no validation, one plant update per call, and NaN (never an
     # exception) where the model is undefined, so an integrator's wild trial state makes it shrink
     # the step instead of aborting the run.
+    def _at(self, x: np.ndarray) -> _Scalar:
+        """The float pinned scratch with its context at x = (q, q'), set only when x changed."""
+        s = self._hot
+        if s is None:
+            s = self._hot = self.scratch("pinned")
+        key = x.tobytes()
+        if key != s.key:
+            pv = self._T2 @ x
+            s.plant.SetPositionsAndVelocities(s.context, pv)
+            s.key, s.v = key, pv[NQ:]
+        return s
+
     def support_solve(self, x: np.ndarray, hip_force: bool = False) -> np.ndarray:
         """D^-1 [B, C q' + G] (5 x 5) at x = (q, q'), with D^-1 J_hip' (5 x 2) appended if asked.
 
-        One Cholesky solve in the plant's own coordinates: D = T' M T, so D^-1 T' = T^-1 M^-1.
+        One Cholesky solve in the plant's own coordinates: D = T' M T, so D^-1 T' = T^-1 M^-1; C q' + G
+        is the inverse dynamics at zero acceleration with gravity applied (one call).
         """
-        s = self.scratch("pinned")
+        s = self._at(x)
         plant, ctx = s.plant, s.context
-        plant.SetPositionsAndVelocities(ctx, self._T2 @ x)
         rhs = s.rhs(self._T_inv_T_B, 2 if hip_force else 0)
-        rhs[:, NU] = plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx)
+        plant.CalcForceElementsContribution(ctx, s.forces)
+        rhs[:, NU] = plant.CalcInverseDynamics(ctx, s.zero_v, s.forces)
         if hip_force:
             J = plant.CalcJacobianTranslationalVelocity(
                 ctx, JacobianWrtVariable.kV, s.torso, s.origin, s.world, s.world
             )
-            rhs[:, NU + 1 :] = J[[0, 2], :].T
+            rhs[:, NU + 1 :] = J[0:3:2].T
         _, X, info = lapack.dposv(plant.CalcMassMatrix(ctx), rhs)
         return self._T_inv @ X if info == 0 else np.full(rhs.shape, np.nan)
 
     def walking_kinematics(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Swing foot (p2h, p2v) and its velocity, hip position and velocity at x = (q, q')."""
-        s = self.scratch("pinned")
-        plant, ctx = s.plant, s.context
-        plant.SetPositionsAndVelocities(ctx, self._T2 @ x)
-        v = self.T @ x[NQ:]
+        s = self._at(x)
+        plant, ctx, world = s.plant, s.context, s.world
         J2 = plant.CalcJacobianTranslationalVelocity(
-            ctx, JacobianWrtVariable.kV, s.swing_tibia, s.foot, s.world, s.world
+            ctx, JacobianWrtVariable.kV, s.swing_tibia, s.foot, world, world
         )
         Jh = plant.CalcJacobianTranslationalVelocity(
-            ctx, JacobianWrtVariable.kV, s.torso, s.origin, s.world, s.world
+            ctx, JacobianWrtVariable.kV, s.torso, s.origin, world, world
         )
-        foot = plant.CalcPointsPositions(ctx, s.swing_tibia, s.foot, s.world)[[0, 2], 0]
-        hip = plant.CalcPointsPositions(ctx, s.torso, s.origin, s.world)[[0, 2], 0]
-        return foot, (J2 @ v)[[0, 2]], hip, (Jh @ v)[[0, 2]]
+        foot = plant.CalcPointsPositions(ctx, s.swing_tibia, s.foot, world)
+        hip = plant.CalcPointsPositions(ctx, s.torso, s.origin, world)
+        return foot[0:3:2, 0], J2[0:3:2] @ s.v, hip[0:3:2, 0], Jh[0:3:2] @ s.v
 
     def swing_foot_acceleration(self, x: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """The swing foot's acceleration J2 q'' + J2' q' at x = (q, q')."""
-        s = self.scratch("pinned")
+        s = self._at(x)
         plant, ctx = s.plant, s.context
-        plant.SetPositionsAndVelocities(ctx, self._T2 @ x)
         J2 = plant.CalcJacobianTranslationalVelocity(
             ctx, JacobianWrtVariable.kV, s.swing_tibia, s.foot, s.world, s.world
         )
         bias = plant.CalcBiasTranslationalAcceleration(
             ctx, JacobianWrtVariable.kV, s.swing_tibia, s.foot, s.world, s.world
         )[:, 0]
-        return (J2 @ (self.T @ qdd) + bias)[[0, 2]]
+        return (J2 @ (self.T @ qdd) + bias)[0:3:2]
 
     def ground_reaction(self, x: np.ndarray, qdd: np.ndarray, hip_force=None) -> np.ndarray:
         """(F_T, F_N) on the stance foot at x = (q, q') with accelerations q'' (as `stance_force`)."""
-        s = self.scratch("pinned")
+        s = self._at(x)
         plant, ctx = s.plant, s.context
-        plant.SetPositionsAndVelocities(ctx, self._T2 @ x)
         J = plant.CalcJacobianCenterOfMassTranslationalVelocity(ctx, JacobianWrtVariable.kV, s.world, s.world)
         bias = plant.CalcBiasCenterOfMassTranslationalAcceleration(
             ctx, JacobianWrtVariable.kV, s.world, s.world
         )
         m, g = self.params.total_mass, self.params.gravity
-        F = m * (J @ (self.T @ qdd) + bias)[[0, 2]]
+        F = m * (J[0:3:2] @ (self.T @ qdd) + bias[0:3:2])
         F[1] += m * g
         if hip_force is not None:
             F -= hip_force
