@@ -105,6 +105,19 @@ class SampledData:
         return q
 
 
+class _LawMemo:
+    """The torques last computed in one Context, with the state and curves they belong to.
+
+    Drake re-evaluates the torques whenever the time changes, also at the same state (the first
+    stage of an integrator step is the last stage of the previous one); the state is the key.
+    """
+
+    __slots__ = ("key", "curves", "u")
+
+    def __init__(self):
+        self.key = self.curves = self.u = None
+
+
 class HzdController(LeafSystem):
     """Drives y = H0 q - hd(s(q), alpha + w delta_alpha) to zero by computed torque.
 
@@ -181,6 +194,11 @@ class HzdController(LeafSystem):
         self._workspace = self.DeclareCacheEntry(
             "workspace (per-context scratch model)",
             ValueProducer(allocate=lambda: AbstractValue.Make(self.model.fork()), calc=lambda c, v: None),
+            prerequisites_of_calc={self.nothing_ticket()},
+        )
+        self._memo = self.DeclareCacheEntry(
+            "torques last computed (per-context memo)",
+            ValueProducer(allocate=lambda: AbstractValue.Make(_LawMemo()), calc=lambda c, v: None),
             prerequisites_of_calc={self.nothing_ticket()},
         )
         # The Bezier curves at alpha + w delta_alpha: w changes once per step.
@@ -364,7 +382,13 @@ class HzdController(LeafSystem):
     # ------------------------------------------------------- continuous mode
     def _demand_now(self, context) -> np.ndarray:
         support = self._support(context)
-        return self.law(support.x, support.solve, self._curves.Eval(context))
+        curves = self._curves.Eval(context)
+        memo = self._memo.Eval(context)
+        key = support.x.tobytes()
+        if key != memo.key or curves is not memo.curves:
+            memo.u = self.law(support.x, support.solve, curves)
+            memo.key, memo.curves = key, curves
+        return memo.u
 
     def _calc_demand(self, context, value):
         value.set_value(self._demand_now(context))

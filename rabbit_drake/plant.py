@@ -27,20 +27,29 @@ class SupportSolve:
     dynamics and the computed-torque controller need, from one plant update (the ``dynamics`` port).
 
     With ``X = solve``: q'' = X[:, :4] u - X[:, 4] (+ X[:, 5:7] F_hip when the hip force is applied).
+    `fill` at the state it was last filled at returns at once: Drake re-evaluates a cache entry
+    whenever the time changes, also at the same state (the first stage of an integrator step is the
+    last stage of the previous one), and the state itself is the key, whatever the tickets say.
     """
 
-    __slots__ = ("x", "solve", "has_hip_jacobian", "model")
+    __slots__ = ("x", "solve", "has_hip_jacobian", "model", "_key")
 
     def __init__(self, model: RabbitModel | None = None):
         self.x = np.zeros(2 * NQ)
         self.solve = np.zeros((NQ, NU + 1))
         self.has_hip_jacobian = False
         self.model = model  # the scratch model that fills it (one per Context)
+        self._key = None
 
     def fill(self, x: np.ndarray, hip_force: bool = False) -> SupportSolve:
+        """The solve at x (kept, not copied), unless it already holds the one at x."""
+        key = x.tobytes()
+        if key == self._key and hip_force == self.has_hip_jacobian:
+            return self
         self.x = x
         self.solve = self.model.support_solve(x, hip_force)
         self.has_hip_jacobian = hip_force
+        self._key = key
         return self
 
     def accelerations(self, u: np.ndarray, hip_force: np.ndarray | None = None) -> np.ndarray:
@@ -53,12 +62,23 @@ class SupportSolve:
 
 
 class _Kinematics:
-    """Swing foot, hip and their velocities at one state (cache value of RabbitPlant)."""
+    """Swing foot, hip and their velocities at one state (cache value of RabbitPlant), kept with the
+    state they belong to (see `SupportSolve`)."""
 
-    __slots__ = ("swing_foot", "swing_foot_rate", "hip", "hip_velocity", "model")
+    __slots__ = ("swing_foot", "swing_foot_rate", "hip", "hip_velocity", "key")
 
-    def __init__(self, model: RabbitModel):
-        self.model = model
+    def __init__(self):
+        self.key = None
+
+
+class _StanceForce:
+    """The ground reaction (F_T, F_N) at one state, torque and hip force (cache value of RabbitPlant)."""
+
+    __slots__ = ("force", "key")
+
+    def __init__(self):
+        self.force = np.zeros(2)
+        self.key = None
 
 
 class RabbitPlant(WalkerPorts, LeafSystem):
@@ -159,15 +179,12 @@ class RabbitPlant(WalkerPorts, LeafSystem):
         )
         self._kinematics = self.DeclareCacheEntry(
             "kinematics",
-            ValueProducer(
-                allocate=lambda: AbstractValue.Make(_Kinematics(self.model.fork())),
-                calc=self._calc_kinematics,
-            ),
+            ValueProducer(allocate=lambda: AbstractValue.Make(_Kinematics()), calc=self._calc_kinematics),
             prerequisites_of_calc=state,
         )
         self._stance = self.DeclareCacheEntry(
             "stance force",
-            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(2)), calc=self._calc_stance),
+            ValueProducer(allocate=lambda: AbstractValue.Make(_StanceForce()), calc=self._calc_stance),
             prerequisites_of_calc=dynamic,
         )
 
@@ -185,7 +202,7 @@ class RabbitPlant(WalkerPorts, LeafSystem):
         self.DeclareVectorOutputPort(
             "stance_force",
             2,
-            lambda context, output: output.SetFromVector(self._stance.Eval(context)),
+            lambda context, output: output.SetFromVector(self._stance.Eval(context).force),
             prerequisites_of_calc=dynamic,
         )
         self.DeclareVectorOutputPort(
@@ -266,18 +283,33 @@ class RabbitPlant(WalkerPorts, LeafSystem):
         )
 
     def _calc_stance(self, context, value):
+        stance = value.get_mutable_value()
         support = self._support.Eval(context)
-        qdd = self._qdd_port.Eval(context)
-        value.set_value(support.model.ground_reaction(support.x, qdd, self._hip(context)))
+        u = self._u.Eval(context)
+        hip = self._hip(context)
+        key = (support.x.tobytes(), u.tobytes(), None if hip is None else hip.tobytes())
+        if key != stance.key:
+            qdd = support.accelerations(u, hip if support.has_hip_jacobian else None)
+            stance.force = support.model.ground_reaction(support.x, qdd, hip)
+            stance.key = key
 
     def _calc_kinematics(self, context, value):
         kin = value.get_mutable_value()
-        x = context.get_continuous_state_vector().CopyToVector()
-        kin.swing_foot, kin.swing_foot_rate, kin.hip, kin.hip_velocity = kin.model.walking_kinematics(x)
+        # On the support solve's scratch model, which holds this state already (one plant update).
+        support = self._support.Eval(context)
+        key = support.x.tobytes()
+        if key != kin.key:
+            kin.swing_foot, kin.swing_foot_rate, kin.hip, kin.hip_velocity = support.model.walking_kinematics(
+                support.x
+            )
+            kin.key = key
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        x = self._support.Eval(context).x
-        derivatives.get_mutable_vector().SetFromVector(np.concatenate((x[NQ:], self._qdd_port.Eval(context))))
+        support = self._support.Eval(context)
+        qdd = support.accelerations(
+            self._u.Eval(context), self._hip_force.Eval(context) if support.has_hip_jacobian else None
+        )
+        derivatives.get_mutable_vector().SetFromVector(np.concatenate((support.x[NQ:], qdd)))
 
     def accelerations(self, q, v, u, hip_force=None) -> np.ndarray:
         """q'' from D q'' + C q' + G = B u + J_hip' F (for analysis; the simulation uses the cache)."""
@@ -338,11 +370,11 @@ class RabbitPlant(WalkerPorts, LeafSystem):
 
     def _stance_margins(self, context) -> tuple[float, float]:
         """F_N / (m g) and (mu F_N - |F_T|) / (m g): both positive while the stance foot holds."""
-        F_T, F_N = self._stance.Eval(context)
+        F_T, F_N = self._stance.Eval(context).force
         return F_N / self.weight, (self.friction_coefficient * F_N - abs(F_T)) / self.weight
 
     def _stance_violation(self, context):
-        F_T, F_N = self._stance.Eval(context)
+        F_T, F_N = self._stance.Eval(context).force
         step = int(context.get_discrete_state(0).GetAtIndex(StepRecord.STEP_COUNT)) + 1
         forces = f"F_N = {F_N:.4g} N, F_T = {F_T:.4g} N"
         if F_N <= 0:
