@@ -25,7 +25,7 @@ from .plant import RabbitPlant
 from .simulation import DEFAULT_ACCURACY, DEFAULT_INTEGRATOR, advance, check_integration, make_simulator
 from .step_figures import StepSamples, step_figures
 from .supervisor import EventPiSupervisor, PiGains, SetpointSchedule
-from .virtual_constraints import Bezier, Gait
+from .virtual_constraints import Gait
 from .walking import StepRecord, WalkStatus
 from .zero_dynamics import ZeroDynamics
 
@@ -444,7 +444,7 @@ def _evaluator(loop: ClosedLoop, w: float, hip_force_at):
     plant_model = loop.plant.model.fork()
     same = plant_model.params == controller.model.params
     controller_model = plant_model if same else controller.model.fork()
-    curves = Bezier(loop.gait.alpha + w * controller.delta_alpha)
+    curves = controller.curves_at(w)
 
     def evaluate(x, t, u_held=None):
         F = hip_force_at(t)

@@ -105,17 +105,24 @@ class SampledData:
         return q
 
 
-class _LawMemo:
-    """The torques last computed in one Context, with the state and curves they belong to.
+class LawCurves:
+    """The virtual constraints at one alpha as the law evaluates them (`HzdController.curves_at`).
 
-    Drake re-evaluates the torques whenever the time changes, also at the same state (the first
-    stage of an integrator step is the last stage of the previous one); the state is the key.
+    hd, dhd/dtheta and d2hd/dtheta2 = ``power`` @ s^k (k = 0..M): the Bezier polynomials' power
+    basis with the rows of the derivatives scaled by ds/dtheta. As the controller's cache value it
+    also keeps the torques last computed on it with the state they belong to: Drake re-evaluates
+    the torques whenever the time changes, also at the same state (the first stage of an
+    integrator step is the last stage of the previous one), so the state is the key.
     """
 
-    __slots__ = ("key", "curves", "u")
+    __slots__ = ("bezier", "power", "exponents", "key", "u")
 
-    def __init__(self):
-        self.key = self.curves = self.u = None
+    def __init__(self, bezier: Bezier, rate: float):
+        self.bezier = bezier
+        n = bezier.alpha.shape[0]
+        self.power = bezier._power * np.repeat([1.0, rate, rate * rate], n)[:, None]
+        self.exponents = bezier._exponents
+        self.key = self.u = None
 
 
 class HzdController(LeafSystem):
@@ -185,7 +192,16 @@ class HzdController(LeafSystem):
             raise ValueError(f"sampled must be a SampledData or None, got {type(sampled).__name__}")
         self.sampled = sampled
         self._dtheta = gait.theta_minus - gait.theta_plus
+        self._rate = 1.0 / self._dtheta
         self.check_regular()
+        # (theta, theta') = (c q, c q') from x = (q, q').
+        self._phase = np.zeros((2, 2 * NQ))
+        self._phase[0, :NQ] = self._phase[1, NQ:] = c
+        if isinstance(self.stabiliser, PD):
+            # -kp q[:4] - kd q'[:4]: the stabiliser's part that does not depend on the curves.
+            self._pd_gain = np.zeros((NU, 2 * NQ))
+            self._pd_gain[:, :NU] = -self.stabiliser.kp * np.eye(NU)
+            self._pd_gain[:, NQ : NQ + NU] = -self.stabiliser.kd * np.eye(NU)
 
         self._state = self.DeclareVectorInputPort("state", 2 * NQ)
         self._w = self.DeclareVectorInputPort("w", 1)
@@ -196,15 +212,10 @@ class HzdController(LeafSystem):
             ValueProducer(allocate=lambda: AbstractValue.Make(self.model.fork()), calc=lambda c, v: None),
             prerequisites_of_calc={self.nothing_ticket()},
         )
-        self._memo = self.DeclareCacheEntry(
-            "torques last computed (per-context memo)",
-            ValueProducer(allocate=lambda: AbstractValue.Make(_LawMemo()), calc=lambda c, v: None),
-            prerequisites_of_calc={self.nothing_ticket()},
-        )
         # The Bezier curves at alpha + w delta_alpha: w changes once per step.
         self._curves = self.DeclareCacheEntry(
             "virtual constraints at w",
-            ValueProducer(allocate=lambda: AbstractValue.Make(Bezier(gait.alpha)), calc=self._calc_curves),
+            ValueProducer(allocate=lambda: AbstractValue.Make(self.curves_at(0.0)), calc=self._calc_curves),
             prerequisites_of_calc={self._w.ticket()},
         )
         self._own_support = self.DeclareCacheEntry(
@@ -324,7 +335,7 @@ class HzdController(LeafSystem):
         return float(self._w.Eval(context)[0]) if self._w.HasValue(context) else 0.0
 
     def _calc_curves(self, context, value):
-        value.set_value(Bezier(self.gait.alpha + self._w_value(context) * self.delta_alpha))
+        value.set_value(self.curves_at(self._w_value(context)))
 
     def _calc_own_support(self, context, value):
         value.get_mutable_value().fill(self._state.Eval(context).copy())
@@ -348,26 +359,36 @@ class HzdController(LeafSystem):
         theta_dot = c @ qdot
         return q[:NU] - b, qdot[:NU] - dhd * theta_dot, dhd, d2b * (theta_dot / self._dtheta) ** 2
 
-    def law(self, x: np.ndarray, X: np.ndarray, curves: Bezier) -> np.ndarray:
+    def curves_at(self, w: float) -> LawCurves:
+        """The virtual constraints at alpha + w delta_alpha, ready for `law`."""
+        return LawCurves(Bezier(self.gait.alpha + w * self.delta_alpha), self._rate)
+
+    def law(self, x: np.ndarray, X: np.ndarray, curves: Bezier | LawCurves) -> np.ndarray:
         """u = (J_y D^-1 B)^-1 (v + J_y D^-1 (C q' + G) + d2hd/dtheta2 (c q')^2), unclipped.
 
         `X` = D^-1 [B, C q' + G] at the state x = (q, q'); J_y = H0 - (dhd/dtheta) c. NaN where
-        LgLfh = J_y D^-1 B is singular.
+        LgLfh = J_y D^-1 B is singular. With PD, v = -kp (q[:4] - hd) - kd (q'[:4] - dhd/dtheta c q')
+        enters as -kp q[:4] - kd q'[:4] + (kp, kd c q', (c q')^2) applied to (hd, dhd, d2hd).
         """
-        q, qdot = x[:NQ], x[NQ:]
-        rate = 1.0 / self._dtheta
-        theta_dot = c @ qdot
-        b, db, d2b = curves((c @ q - self.gait.theta_plus) * rate)
-        dhd = db * rate
+        if not isinstance(curves, LawCurves):
+            curves = LawCurves(curves, self._rate)
+        theta, theta_dot = (self._phase @ x).tolist()
+        terms = curves.power @ ((theta - self.gait.theta_plus) * self._rate) ** curves.exponents
+        dhd = terms[NU : 2 * NU]
         J_y_X = X[:NU] - dhd[:, None] * (c @ X)
-        v = self.stabiliser(q[:NU] - b, qdot[:NU] - dhd * theta_dot)
-        _, _, u, info = lapack.dgesv(J_y_X[:, :NU], v + J_y_X[:, NU] + d2b * (theta_dot * rate) ** 2)
+        if isinstance(self.stabiliser, PD):
+            weights = np.array((self.stabiliser.kp, self.stabiliser.kd * theta_dot, theta_dot * theta_dot))
+            rhs = self._pd_gain @ x + weights @ terms.reshape(3, NU)
+        else:
+            v = self.stabiliser(x[:NU] - terms[:NU], x[NQ : NQ + NU] - dhd * theta_dot)
+            rhs = v + (theta_dot * theta_dot) * terms[2 * NU :]
+        _, _, u, info = lapack.dgesv(J_y_X[:, :NU], rhs + J_y_X[:, NU])
         return u if info == 0 else np.full(NU, np.nan)
 
     def torques(self, q, qdot, w: float = 0.0) -> np.ndarray:
         """The torques at a state, on the controller's own model (for analysis; clipped like `u`)."""
         x = np.concatenate([np.asarray(q, dtype=float), np.asarray(qdot, dtype=float)])
-        u = self.law(x, self.model.support_solve(x), Bezier(self.gait.alpha + w * self.delta_alpha))
+        u = self.law(x, self.model.support_solve(x), self.curves_at(w))
         return self.clip(u)
 
     def clip(self, u: np.ndarray) -> np.ndarray:
@@ -383,26 +404,25 @@ class HzdController(LeafSystem):
     def _demand_now(self, context) -> np.ndarray:
         support = self._support(context)
         curves = self._curves.Eval(context)
-        memo = self._memo.Eval(context)
         key = support.x.tobytes()
-        if key != memo.key or curves is not memo.curves:
-            memo.u = self.law(support.x, support.solve, curves)
-            memo.key, memo.curves = key, curves
-        return memo.u
+        if key != curves.key:
+            curves.u = self.law(support.x, support.solve, curves)
+            curves.key = key
+        return curves.u
 
     def _calc_demand(self, context, value):
         value.set_value(self._demand_now(context))
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         # The saturated time integrates the indicator of a clipped torque (torque_limit only).
-        if derivatives.size() == 0:
+        if self.torque_limit is None or self.sampled is not None:
             return
         saturated = self._saturated(self._demand.Eval(context))
         derivatives.get_mutable_vector().SetAtIndex(0, 1.0 if saturated else 0.0)
 
     def _calc_outputs(self, context, output: BasicVector):
         x = self._state.Eval(context)
-        y, ydot, _, _ = self.terms(x[:NQ], x[NQ:], curves=self._curves.Eval(context))
+        y, ydot, _, _ = self.terms(x[:NQ], x[NQ:], curves=self._curves.Eval(context).bezier)
         output.SetFromVector(np.concatenate([y, ydot]))
 
     # ---------------------------------------------------------- sampled mode

@@ -309,7 +309,7 @@ class RabbitPlant(WalkerPorts, LeafSystem):
         qdd = support.accelerations(
             self._u.Eval(context), self._hip_force.Eval(context) if support.has_hip_jacobian else None
         )
-        derivatives.get_mutable_vector().SetFromVector(np.concatenate((support.x[NQ:], qdd)))
+        derivatives.SetFromVector(np.concatenate((support.x[NQ:], qdd)))
 
     def accelerations(self, q, v, u, hip_force=None) -> np.ndarray:
         """q'' from D q'' + C q' + G = B u + J_hip' F (for analysis; the simulation uses the cache)."""

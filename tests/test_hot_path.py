@@ -1,0 +1,87 @@
+"""The simulation's hot path against plain formulas, and its cache values across contexts."""
+
+import numpy as np
+import pytest
+
+from rabbit_drake.closed_loop import build_closed_loop, fixed_point_state
+from rabbit_drake.controller import PD, FiniteTime, HzdController
+from rabbit_drake.gaits import load_gait
+from rabbit_drake.model import NQ, NU, B, RabbitModel
+from rabbit_drake.plant import SupportSolve
+from rabbit_drake.simulation import make_simulator
+from rabbit_drake.zero_dynamics import ZeroDynamics
+
+
+@pytest.fixture(scope="module")
+def gait():
+    return load_gait("wgk2003-0.50")
+
+
+def states_near_the_orbit(gait, n=5):
+    q0, v0 = fixed_point_state(gait)
+    rng = np.random.default_rng(7)
+    return [(q0 + 0.05 * rng.standard_normal(NQ), v0 + 0.3 * rng.standard_normal(NQ)) for _ in range(n)]
+
+
+@pytest.mark.parametrize("stabiliser", [PD(), FiniteTime()], ids=["pd", "finite-time"])
+def test_law_is_the_computed_torque_of_the_model(gait, stabiliser):
+    """u = (J_y D^-1 B)^-1 (v + J_y D^-1 (C q' + G) + d2hd/dtheta2 (c q')^2), with D, C q' and G from
+    the model's separate calls and y, y', dhd/dtheta from `terms`."""
+    controller = HzdController(gait, stabiliser=stabiliser)
+    model = RabbitModel(gait.params)
+    for w in (0.0, 0.7):
+        for q, v in states_near_the_orbit(gait):
+            y, ydot, dhd, d2 = controller.terms(q, v, w)
+            c = np.array([-1.0, 0.0, -0.5, 0.0, -1.0])
+            J_y = np.hstack([np.eye(NU), np.zeros((NU, 1))]) - np.outer(dhd, c)
+            D = model.mass_matrix(q)
+            h = model.bias(q, v) + model.gravity(q)
+            LgLfh = J_y @ np.linalg.solve(D, B)
+            expected = np.linalg.solve(LgLfh, stabiliser(y, ydot) + J_y @ np.linalg.solve(D, h) + d2)
+            assert controller.torques(q, v, w) == pytest.approx(expected, rel=1e-10, abs=1e-9)
+
+
+def test_support_solve_is_kept_for_its_state_and_recomputed_for_another(gait):
+    model = RabbitModel(gait.params)
+    support = SupportSolve(model.fork())
+    (q, v), (q2, v2) = states_near_the_orbit(gait, 2)
+    x = np.concatenate([q, v])
+    first = support.fill(x.copy()).solve
+    assert support.fill(x.copy()).solve is first  # the same state: kept
+    assert support.fill(x.copy(), hip_force=True).solve.shape == (NQ, NU + 3)  # asked for more: recomputed
+    x2 = np.concatenate([q2, v2])
+    assert support.fill(x2).solve == pytest.approx(model.support_solve(x2), rel=1e-12)
+    D, h = model.dynamics_terms(q2, v2)
+    assert support.solve == pytest.approx(np.linalg.solve(D, np.column_stack([B, h])), rel=1e-9, abs=1e-9)
+
+
+def test_one_diagram_two_contexts_interleaved_as_each_alone(gait):
+    """Every cache value lives in its Context: two runs of one diagram (different starts and
+    parameters w), advanced in turn, end where each ends alone on a diagram of its own (bit for
+    bit)."""
+    zd = ZeroDynamics.of(gait)
+    starts = [zd.post_impact_state(zd.zeta_star), zd.post_impact_state(0.9 * zd.zeta_star)]
+    ws = [0.0, 0.5]
+
+    def simulator(start, w, loop):
+        context = loop.diagram.CreateDefaultContext()
+        loop.plant.set_state(loop.plant.GetMyMutableContextFromRoot(context), *start)
+        loop.controller.get_w_input_port().FixValue(loop.controller.GetMyMutableContextFromRoot(context), [w])
+        return make_simulator(loop.diagram, context)
+
+    times = np.linspace(0.05, 1.0, 20)
+    alone = []
+    for start, w in zip(starts, ws):
+        sim = simulator(start, w, build_closed_loop(gait))
+        for t in times:  # the same stops as below (each AdvanceTo ends an integrator step)
+            sim.AdvanceTo(t)
+        alone.append(sim.get_context().get_continuous_state_vector().CopyToVector())
+    loop = build_closed_loop(gait)
+    together = [simulator(start, w, loop) for start, w in zip(starts, ws)]
+    for t in times:
+        for sim in together:
+            sim.AdvanceTo(t)
+    for sim, x in zip(together, alone):
+        assert np.array_equal(sim.get_context().get_continuous_state_vector().CopyToVector(), x)
+    # The two runs are different runs (the second starts off the orbit and has not converged).
+    assert not np.allclose(alone[0], alone[1], atol=1e-3)
