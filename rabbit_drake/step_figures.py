@@ -89,15 +89,10 @@ def step_figures(samples: StepSamples, evaluate: Evaluate | None = None, held: b
     if evaluate is not None and n >= 2:
         xdot = np.vstack([samples.x[NQ:], samples.qdd])
         tau = np.linspace(0.0, 1.0, REFINE_POINTS + 2)
-        for row in range(3):
-            if held and row == 0:
-                continue
-            if not np.isfinite(best[row]):
-                continue
-            j = int(np.argmax(q[row]))
-            for a in (j - 1, j):
-                if a < 0 or a + 1 >= n or samples.t[a + 1] <= samples.t[a]:
-                    continue
+        interior = {}  # interval -> (u, force) at its interior points, shared by the rows
+
+        def inside(a: int) -> tuple[np.ndarray, np.ndarray]:
+            if a not in interior:
                 xs = hermite(
                     samples.t[a],
                     samples.t[a + 1],
@@ -112,8 +107,19 @@ def step_figures(samples: StepSamples, evaluate: Evaluate | None = None, held: b
                     evaluate(xs[:, m], times[m], samples.u[:, a] if held else None)
                     for m in range(xs.shape[1])
                 ]
-                u_in = np.column_stack([r[0] for r in inner])
-                f_in = np.column_stack([r[1] for r in inner])
+                interior[a] = (np.column_stack([r[0] for r in inner]), np.column_stack([r[1] for r in inner]))
+            return interior[a]
+
+        for row in range(3):
+            if held and row == 0:
+                continue
+            if not np.isfinite(best[row]):
+                continue
+            j = int(np.argmax(q[row]))
+            for a in (j - 1, j):
+                if a < 0 or a + 1 >= n or samples.t[a + 1] <= samples.t[a]:
+                    continue
+                u_in, f_in = inside(a)
                 segment = np.concatenate([[q[row, a]], _quantities(u_in, f_in)[row], [q[row, a + 1]]])
                 best[row] = max(best[row], _vertex(segment))
     ratio = best[2]
