@@ -83,6 +83,17 @@ _APPROACH = "approaching a predicted event"
 _STOP_PREFIX = "stop: "
 
 
+def _sure_within(predicted: tuple[float, float, float], now: float, tau: float, error: float) -> bool:
+    """Whether the prediction `tau` made at `now` is good to `error` seconds, judged by how far the
+    previous one, `predicted` = (made at, event time, time to it), was off: the prediction is a
+    quadratic in time, so its error shrinks as the cube of the time to the event (10x margin)."""
+    made_at, event_time, tau_before = predicted
+    if not tau < tau_before:
+        return False
+    off = abs(event_time - (now + tau))
+    return 10.0 * off * (tau / tau_before) ** 3 < error
+
+
 def advance(
     simulator: Simulator,
     t_final: float,
@@ -103,6 +114,7 @@ def advance(
     horizon = integrator.get_maximum_step_size() if horizon is None else horizon
     tolerance = _ISOLATION_PER_ACCURACY * context.get_accuracy()
     approaching = False
+    predicted = None  # (time, predicted event time, time to it) of the last approach step
     tiny_steps = 0  # consecutive steps over a predicted zero that was not there
     quiet_until = -1.0  # after a false alarm, no approach before this time
 
@@ -126,8 +138,9 @@ def advance(
             target = t_final
             if approaching:
                 tau = time_to_event(context)
+                now = context.get_time()
                 if not tau < 2 * horizon:
-                    approaching = False  # the event happened, or is no longer near
+                    approaching, predicted = False, None  # the event happened, or is no longer near
                     continue
                 # Land just short of the predicted zero; once within the isolation window, step over it.
                 tiny_steps = tiny_steps + 1 if tau <= tolerance else 0
@@ -135,14 +148,20 @@ def advance(
                     approaching, tiny_steps = False, 0
                     quiet_until = context.get_time() + horizon
                     continue
-                step = tau * (1 - 1e-3) if tau > tolerance else 1.5 * tolerance
-                target = min(t_final, context.get_time() + step)
+                if tau <= tolerance:
+                    step = 1.5 * tolerance
+                elif predicted is not None and _sure_within(predicted, now, tau, 0.25 * tolerance):
+                    step = tau - 0.5 * tolerance  # into the isolation window at once
+                else:
+                    step = tau * (1 - 1e-3)
+                predicted = (now, now + tau, tau)
+                target = min(t_final, now + step)
             status = simulator.AdvanceTo(target)
             if status.reason() != SimulatorStatus.ReturnReason.kReachedTerminationCondition:
                 continue
             message = status.message()
             if message == _APPROACH:
-                approaching = True
+                approaching, predicted = True, None
                 continue
             if message.startswith(_STOP_PREFIX):
                 return Advanced(True, message[len(_STOP_PREFIX) :])

@@ -7,7 +7,8 @@ from rabbit_drake.closed_loop import build_closed_loop, fixed_point_state
 from rabbit_drake.controller import PD, FiniteTime, HzdController
 from rabbit_drake.gaits import load_gait
 from rabbit_drake.model import NQ, NU, B, RabbitModel
-from rabbit_drake.plant import SupportSolve
+from rabbit_drake.plant import StepRecord, SupportSolve
+from rabbit_drake.scenario import Scenario, run_scenario
 from rabbit_drake.simulation import make_simulator
 from rabbit_drake.zero_dynamics import ZeroDynamics
 
@@ -85,3 +86,18 @@ def test_one_diagram_two_contexts_interleaved_as_each_alone(gait):
         assert np.array_equal(sim.get_context().get_continuous_state_vector().CopyToVector(), x)
     # The two runs are different runs (the second starts off the orbit and has not converged).
     assert not np.allclose(alone[0], alone[1], atol=1e-3)
+
+
+@pytest.mark.parametrize("stabiliser", ["pd", "finite-time"])
+def test_each_impact_is_approached_in_two_steps_and_isolated(stabiliser):
+    """`simulation.advance` lands within Drake's isolation window from the step before the impact
+    (once its quadratic prediction is good to a fraction of the window), so the millisecond before
+    each impact holds two integrator step ends and the impact itself; the guard at every impact is
+    zero to the event tolerance (the swing foot's height, m)."""
+    result = run_scenario(Scenario(steps=6, stabiliser=stabiliser)).walk
+    assert result.status == "walking"
+    t, _ = result.logs["state"]
+    for step in result.steps:
+        assert np.count_nonzero((t > step.t_impact - 1e-3) & (t <= step.t_impact)) == 3
+    _, record = result.logs["step_record"]
+    assert np.abs(record[StepRecord.GUARD]).max() < 1e-9
