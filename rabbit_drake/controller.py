@@ -115,7 +115,7 @@ class LawCurves:
     integrator step is the last stage of the previous one), so the state is the key.
     """
 
-    __slots__ = ("bezier", "power", "exponents", "key", "u")
+    __slots__ = ("bezier", "power", "exponents", "key", "u", "shared")
 
     def __init__(self, bezier: Bezier, rate: float):
         self.bezier = bezier
@@ -123,6 +123,7 @@ class LawCurves:
         self.power = bezier._power * np.repeat([1.0, rate, rate * rate], n)[:, None]
         self.exponents = bezier._exponents
         self.key = self.u = None
+        self.shared = False  # the dynamics input has a value (once it has, it always has)
 
 
 class HzdController(LeafSystem):
@@ -160,6 +161,14 @@ class HzdController(LeafSystem):
     The default stabiliser is PD (smooth, so error-controlled integrators take long steps);
     `FiniteTime()` is the paper's choice.
     """
+
+    def __new__(cls, gait=None, *, torque_limit=None, sampled=None, **options):
+        # Only a continuous controller with a torque limit has a continuous state (the saturated
+        # time), so only it overrides DoCalcTimeDerivatives: Drake calls a Python override at every
+        # derivative evaluation, even for a system without continuous state.
+        if cls is HzdController and torque_limit is not None and sampled is None:
+            cls = _SaturatingHzdController
+        return super().__new__(cls)
 
     def __init__(
         self,
@@ -402,8 +411,13 @@ class HzdController(LeafSystem):
 
     # ------------------------------------------------------- continuous mode
     def _demand_now(self, context) -> np.ndarray:
-        support = self._support(context)
         curves = self._curves.Eval(context)
+        if curves.shared or self._dynamics.HasValue(context):
+            # A connected (or fixed) input port keeps its value: ask Drake only until it has one.
+            curves.shared = True
+            support = self._dynamics.Eval(context)
+        else:
+            support = self._own_support.Eval(context)
         key = support.x.tobytes()
         if key != curves.key:
             curves.u = self.law(support.x, support.solve, curves)
@@ -412,13 +426,6 @@ class HzdController(LeafSystem):
 
     def _calc_demand(self, context, value):
         value.set_value(self._demand_now(context))
-
-    def DoCalcTimeDerivatives(self, context, derivatives):
-        # The saturated time integrates the indicator of a clipped torque (torque_limit only).
-        if self.torque_limit is None or self.sampled is not None:
-            return
-        saturated = self._saturated(self._demand.Eval(context))
-        derivatives.get_mutable_vector().SetAtIndex(0, 1.0 if saturated else 0.0)
 
     def _calc_outputs(self, context, output: BasicVector):
         x = self._state.Eval(context)
@@ -488,3 +495,12 @@ class HzdController(LeafSystem):
         new[L["count"]] = k + 1
         new[L["saturated"]] = old[L["saturated"]] + (self.sampled.period if self._saturated(u) else 0.0)
         return EventStatus.Succeeded()
+
+
+class _SaturatingHzdController(HzdController):
+    """An `HzdController` with a torque limit in continuous mode (what `HzdController(...)` makes)."""
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        # The saturated time integrates the indicator of a clipped torque.
+        saturated = self._saturated(self._demand.Eval(context))
+        derivatives.get_mutable_vector().SetAtIndex(0, 1.0 if saturated else 0.0)
