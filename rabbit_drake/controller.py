@@ -121,7 +121,7 @@ class LawCurves:
         self.bezier = bezier
         n = bezier.alpha.shape[0]
         self.power = bezier._power * np.repeat([1.0, rate, rate * rate], n)[:, None]
-        self.exponents = bezier._exponents
+        self.exponents = bezier._exponents.astype(float)  # s ** float: no cast at every call
         self.key = self.u = None
         self.shared = False  # the dynamics input has a value (once it has, it always has)
 
@@ -381,13 +381,13 @@ class HzdController(LeafSystem):
         """
         if not isinstance(curves, LawCurves):
             curves = LawCurves(curves, self._rate)
-        theta, theta_dot = (self._phase @ x).tolist()
-        terms = curves.power @ ((theta - self.gait.theta_plus) * self._rate) ** curves.exponents
+        theta, theta_dot = self._phase.dot(x).tolist()
+        terms = curves.power.dot(((theta - self.gait.theta_plus) * self._rate) ** curves.exponents)
         dhd = terms[NU : 2 * NU]
-        J_y_X = X[:NU] - dhd[:, None] * (c @ X)
+        J_y_X = X[:NU] - dhd[:, None] * c.dot(X)
         if isinstance(self.stabiliser, PD):
             weights = np.array((self.stabiliser.kp, self.stabiliser.kd * theta_dot, theta_dot * theta_dot))
-            rhs = self._pd_gain @ x + weights @ terms.reshape(3, NU)
+            rhs = self._pd_gain.dot(x) + weights.dot(terms.reshape(3, NU))
         else:
             v = self.stabiliser(x[:NU] - terms[:NU], x[NQ : NQ + NU] - dhd * theta_dot)
             rhs = v + (theta_dot * theta_dot) * terms[2 * NU :]

@@ -373,7 +373,8 @@ class RabbitModel:
     # ------------------------------------------------- the simulation's hot path
     # Float states x = (q, q') only, no validation, one plant update per call, and NaN (never an
     # exception) where the model is undefined, so an integrator's wild trial state makes it shrink
-    # the step instead of aborting the run.
+    # the step instead of aborting the run. ndarray.dot, not @: on these small arrays it costs
+    # half as much (no generalized-ufunc dispatch).
     def _at(self, x: np.ndarray) -> _Scalar:
         """The float pinned scratch with its context at x = (q, q'), set only when x changed."""
         s = self._hot
@@ -381,7 +382,7 @@ class RabbitModel:
             s = self._hot = self.scratch("pinned")
         key = x.tobytes()
         if key != s.key:
-            pv = self._T2 @ x
+            pv = self._T2.dot(x)
             s.plant.SetPositionsAndVelocities(s.context, pv)
             s.key, s.v = key, pv[NQ:]
         return s
@@ -403,7 +404,7 @@ class RabbitModel:
             )
             rhs[:, NU + 1 :] = J[0:3:2].T
         _, X, info = lapack.dposv(plant.CalcMassMatrix(ctx), rhs)
-        return self._T_inv @ X if info == 0 else np.full(rhs.shape, np.nan)
+        return self._T_inv.dot(X) if info == 0 else np.full(rhs.shape, np.nan)
 
     def walking_kinematics(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Swing foot (p2h, p2v) and its velocity, hip position and velocity at x = (q, q')."""
@@ -417,7 +418,7 @@ class RabbitModel:
         )
         foot = plant.CalcPointsPositions(ctx, s.swing_tibia, s.foot, world)
         hip = plant.CalcPointsPositions(ctx, s.torso, s.origin, world)
-        return foot[0:3:2, 0], J2[0:3:2] @ s.v, hip[0:3:2, 0], Jh[0:3:2] @ s.v
+        return foot[0:3:2, 0], J2[0:3:2].dot(s.v), hip[0:3:2, 0], Jh[0:3:2].dot(s.v)
 
     def swing_foot_acceleration(self, x: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """The swing foot's acceleration J2 q'' + J2' q' at x = (q, q')."""
@@ -429,7 +430,7 @@ class RabbitModel:
         bias = plant.CalcBiasTranslationalAcceleration(
             ctx, JacobianWrtVariable.kV, s.swing_tibia, s.foot, s.world, s.world
         )[:, 0]
-        return (J2 @ (self.T @ qdd) + bias)[0:3:2]
+        return (J2.dot(self.T.dot(qdd)) + bias)[0:3:2]
 
     def ground_reaction(self, x: np.ndarray, qdd: np.ndarray, hip_force=None) -> np.ndarray:
         """(F_T, F_N) on the stance foot at x = (q, q') with accelerations q'' (as `stance_force`)."""
@@ -440,7 +441,7 @@ class RabbitModel:
             ctx, JacobianWrtVariable.kV, s.world, s.world
         )
         m, g = self.params.total_mass, self.params.gravity
-        F = m * (J[0:3:2] @ (self.T @ qdd) + bias[0:3:2])
+        F = m * (J[0:3:2].dot(self.T.dot(qdd)) + bias[0:3:2])
         F[1] += m * g
         if hip_force is not None:
             F -= hip_force

@@ -32,7 +32,7 @@ class SupportSolve:
     last stage of the previous one), and the state itself is the key, whatever the tickets say.
     """
 
-    __slots__ = ("x", "solve", "has_hip_jacobian", "model", "_key")
+    __slots__ = ("x", "solve", "has_hip_jacobian", "model", "_key", "_B", "_h", "_xdot")
 
     def __init__(self, model: RabbitModel | None = None):
         self.x = np.zeros(2 * NQ)
@@ -40,6 +40,8 @@ class SupportSolve:
         self.has_hip_jacobian = False
         self.model = model  # the scratch model that fills it (one per Context)
         self._key = None
+        self._B, self._h = self.solve[:, :NU], self.solve[:, NU]
+        self._xdot = np.zeros(2 * NQ)  # (q', q'') at x, for `time_derivatives`
 
     def fill(self, x: np.ndarray, hip_force: bool = False) -> SupportSolve:
         """The solve at x (kept, not copied), unless it already holds the one at x."""
@@ -47,18 +49,27 @@ class SupportSolve:
         if key == self._key and hip_force == self.has_hip_jacobian:
             return self
         self.x = x
-        self.solve = self.model.support_solve(x, hip_force)
+        self.solve = X = self.model.support_solve(x, hip_force)
         self.has_hip_jacobian = hip_force
         self._key = key
+        self._B, self._h = X[:, :NU], X[:, NU]
+        self._xdot[:NQ] = x[NQ:]
         return self
 
     def accelerations(self, u: np.ndarray, hip_force: np.ndarray | None = None) -> np.ndarray:
         """q'' for torques u (and the hip force, when the solve includes J_hip)."""
-        X = self.solve
-        qdd = X[:, :NU] @ u - X[:, NU]
+        qdd = self._B.dot(u) - self._h
         if self.has_hip_jacobian and hip_force is not None:
-            qdd += X[:, NU + 1 :] @ hip_force
+            qdd += self.solve[:, NU + 1 :].dot(hip_force)
         return qdd
+
+    def time_derivatives(self, u: np.ndarray, hip_force: np.ndarray | None = None) -> np.ndarray:
+        """(q', q'') for torques u, in a buffer of this value that the next call overwrites."""
+        qdd = self._xdot[NQ:]
+        np.subtract(self._B.dot(u), self._h, out=qdd)
+        if self.has_hip_jacobian and hip_force is not None:
+            qdd += self.solve[:, NU + 1 :].dot(hip_force)
+        return self._xdot
 
 
 class _Kinematics:
@@ -306,10 +317,11 @@ class RabbitPlant(WalkerPorts, LeafSystem):
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         support = self._support.Eval(context)
-        qdd = support.accelerations(
-            self._u.Eval(context), self._hip_force.Eval(context) if support.has_hip_jacobian else None
+        derivatives.SetFromVector(
+            support.time_derivatives(
+                self._u.Eval(context), self._hip_force.Eval(context) if support.has_hip_jacobian else None
+            )
         )
-        derivatives.SetFromVector(np.concatenate((support.x[NQ:], qdd)))
 
     def accelerations(self, q, v, u, hip_force=None) -> np.ndarray:
         """q'' from D q'' + C q' + G = B u + J_hip' F (for analysis; the simulation uses the cache)."""
