@@ -223,7 +223,7 @@ class _Scalar:
         # The hot path's (q, q') as bytes while the context holds it (None after any other setter), so
         # that the calls of one state share one plant update and the plant's own kinematics cache.
         self.key = None
-        self.v = None  # the plant velocities at `key`
+        self.pv = None  # the plant positions and velocities at `key`
         if isinstance(plant, MultibodyPlant):  # float: buffers of the inverse dynamics
             self.forces = MultibodyForces(plant)
             self.zero_v = np.zeros(plant.num_velocities())
@@ -281,6 +281,14 @@ class RabbitModel:
         other._scratch = {}
         other._hot = None
         return other
+
+    def __deepcopy__(self, memo) -> RabbitModel:
+        """A fork: the plants never change, so a copy shares them and gets scratch contexts of its own.
+
+        Drake copies the cache values of a Context (a RabbitModel in each) when it allocates and clones
+        Contexts; copying the plants too would cost a MultibodyPlant clone each time.
+        """
+        return self.fork()
 
     def _plant(self, kind: str, scalar) -> MultibodyPlant:
         plants = self._plants[kind]
@@ -384,7 +392,7 @@ class RabbitModel:
         if key != s.key:
             pv = self._T2.dot(x)
             s.plant.SetPositionsAndVelocities(s.context, pv)
-            s.key, s.v = key, pv[NQ:]
+            s.key, s.pv = key, pv
         return s
 
     def support_solve(self, x: np.ndarray, hip_force: bool = False) -> np.ndarray:
@@ -418,7 +426,8 @@ class RabbitModel:
         )
         foot = plant.CalcPointsPositions(ctx, s.swing_tibia, s.foot, world)
         hip = plant.CalcPointsPositions(ctx, s.torso, s.origin, world)
-        return foot[0:3:2, 0], J2[0:3:2].dot(s.v), hip[0:3:2, 0], Jh[0:3:2].dot(s.v)
+        v = s.pv[NQ:]
+        return foot[0:3:2, 0], J2[0:3:2].dot(v), hip[0:3:2, 0], Jh[0:3:2].dot(v)
 
     def swing_foot_acceleration(self, x: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """The swing foot's acceleration J2 q'' + J2' q' at x = (q, q')."""
