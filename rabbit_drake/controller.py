@@ -322,22 +322,26 @@ class HzdController(LeafSystem):
 
     def check_regular(self, samples: int = 41, max_condition: float = 1e8) -> float:
         """Largest condition number of LgLfh on Z over the step; ValueError if singular."""
-        worst = 0.0
         curves = Bezier(self.gait.alpha)
-        for s in np.linspace(-0.05, 1.05, samples):
+        phases = np.linspace(-0.05, 1.05, samples)
+        LgLfh = []
+        for s in phases:
             b, db, _ = curves(float(s))
             theta = self.gait.theta_plus + s * self._dtheta
             q = H_inv @ np.concatenate([b, [theta]])
             J_y = H0 - np.outer(db / self._dtheta, c)
-            LgLfh = J_y @ np.linalg.solve(self.model.mass_matrix(q), B)
-            cond = np.linalg.cond(LgLfh)
-            if not np.isfinite(cond) or cond > max_condition:
-                raise ValueError(
-                    f"alpha of gait {self.gait.name!r} is not regular: the decoupling matrix LgLfh is "
-                    f"singular (condition number {cond:.3g}) at s = {s:.2f}"
-                )
-            worst = max(worst, cond)
-        return worst
+            LgLfh.append((J_y, self.model.mass_matrix(q)))
+        # The solves and condition numbers of all samples at once (numpy's stacked linear algebra).
+        J_y, D = (np.array(m) for m in zip(*LgLfh))
+        conds = np.linalg.cond(J_y @ np.linalg.solve(D, B))
+        bad = ~np.isfinite(conds) | (conds > max_condition)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise ValueError(
+                f"alpha of gait {self.gait.name!r} is not regular: the decoupling matrix LgLfh is "
+                f"singular (condition number {conds[k]:.3g}) at s = {phases[k]:.2f}"
+            )
+        return float(conds.max())
 
     # ------------------------------------------------------------ cache entries
     def _w_value(self, context) -> float:
