@@ -101,3 +101,24 @@ def test_each_impact_is_approached_in_two_steps_and_isolated(stabiliser):
         assert np.count_nonzero((t > step.t_impact - 1e-3) & (t <= step.t_impact)) == 3
     _, record = result.logs["step_record"]
     assert np.abs(record[StepRecord.GUARD]).max() < 1e-9
+
+
+def test_a_running_context_clones_and_the_clone_runs_on(gait):
+    """Cache values hold scratch models (with plant contexts); cloning a context copies them as
+    forks, so a context cloned mid-run simulates on: two clones bit for bit alike, and like the
+    original to the integration accuracy (its integrator, warm, steps differently)."""
+    loop = build_closed_loop(gait)
+    context = loop.diagram.CreateDefaultContext()
+    loop.plant.set_state(loop.plant.GetMyMutableContextFromRoot(context), *fixed_point_state(gait))
+    simulator = make_simulator(loop.diagram, context)
+    simulator.AdvanceTo(0.3)
+    clones = [make_simulator(loop.diagram, context.Clone()) for _ in range(2)]
+    for sim in [simulator, *clones]:
+        sim.AdvanceTo(0.9)  # through the first impact
+    x, y, z = (s.get_context().get_continuous_state_vector().CopyToVector() for s in [simulator, *clones])
+    assert np.array_equal(y, z)
+    assert y == pytest.approx(x, abs=1e-5)
+    record = loop.plant.get_step_record_output_port().Eval(
+        loop.plant.GetMyContextFromRoot(clones[0].get_context())
+    )
+    assert record[StepRecord.STEP_COUNT] == 1
