@@ -434,17 +434,14 @@ def walk(
     )
 
 
-def _evaluator(loop: ClosedLoop, w: float, hip_force_at):
-    """evaluate(x, t, u_held) -> (u, stance force, q'') during a step with parameter w (rigid plant).
+def _evaluator(loop: ClosedLoop, curves, hip_force_at, models):
+    """evaluate(x, t, u_held) -> (u, stance force, q'') during a step on `curves` (rigid plant).
 
-    `hip_force_at(t)` gives the hip force in effect (None: there is none)."""
-    if not isinstance(loop.plant, RabbitPlant):
-        return None
+    `hip_force_at(t)` gives the hip force in effect (None: there is none); `models` are the scratch
+    (plant model, controller model) to evaluate on (`_scratch_models`)."""
     controller = loop.controller
-    plant_model = loop.plant.model.fork()
-    same = plant_model.params == controller.model.params
-    controller_model = plant_model if same else controller.model.fork()
-    curves = controller.curves_at(w)
+    plant_model, controller_model = models
+    same = plant_model is controller_model
 
     def evaluate(x, t, u_held=None):
         F = hip_force_at(t)
@@ -453,12 +450,22 @@ def _evaluator(loop: ClosedLoop, w: float, hip_force_at):
             u = controller.clip(controller.law(x, X if same else controller_model.support_solve(x), curves))
         else:
             u = u_held
-        qdd = X[:, :4] @ u - X[:, 4]
+        qdd = X[:, :4].dot(u) - X[:, 4]
         if F is not None:
-            qdd = qdd + X[:, 5:] @ F
+            qdd = qdd + X[:, 5:].dot(F)
         return u, plant_model.ground_reaction(x, qdd, F), qdd
 
     return evaluate
+
+
+def _scratch_models(loop: ClosedLoop):
+    """(plant model, controller model) forks for the post-hoc evaluations of a run (one and the same
+    when the controller's model is the plant's); None for a plant without the rigid model."""
+    if not isinstance(loop.plant, RabbitPlant):
+        return None
+    plant_model = loop.plant.model.fork()
+    same = plant_model.params == loop.controller.model.params
+    return plant_model, plant_model if same else loop.controller.model.fork()
 
 
 def _per_step(logs: dict, loop: ClosedLoop, x_start: np.ndarray, push_start: float) -> list[StepResult]:
@@ -471,6 +478,8 @@ def _per_step(logs: dict, loop: ClosedLoop, x_start: np.ndarray, push_start: flo
     qdd_log = logs["accelerations"][1] if "accelerations" in logs else None
     held = loop.controller.sampled is not None
     pi = logs.get("pi_state")
+    models = _scratch_models(loop)
+    curves = {}  # w -> the controller's curves
     out = []
     last = 0.0
     seen = 0
@@ -493,7 +502,11 @@ def _per_step(logs: dict, loop: ClosedLoop, x_start: np.ndarray, push_start: flo
         def hip_force_at(t, step=seen, schedule=schedule):
             return None if schedule is None else schedule.force_at(step, t, push_start)
 
-        evaluate = _evaluator(loop, float(w), hip_force_at)
+        evaluate = None
+        if models is not None:
+            if float(w) not in curves:
+                curves[float(w)] = loop.controller.curves_at(float(w))
+            evaluate = _evaluator(loop, curves[float(w)], hip_force_at, models)
         inside = (t_x > last) & (t_x <= t_imp)
         samples = StepSamples(
             t_x[inside],
