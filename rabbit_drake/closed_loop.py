@@ -435,7 +435,7 @@ def walk(
 
 
 def _evaluator(loop: ClosedLoop, curves, hip_force_at, models):
-    """evaluate(x, t, u_held) -> (u, stance force, q'') during a step on `curves` (rigid plant).
+    """evaluate(x, t, u_held, force) -> (u, stance force, q'') during a step on `curves` (rigid plant).
 
     `hip_force_at(t)` gives the hip force in effect (None: there is none); `models` are the scratch
     (plant model, controller model) to evaluate on (`_scratch_models`)."""
@@ -443,13 +443,17 @@ def _evaluator(loop: ClosedLoop, curves, hip_force_at, models):
     plant_model, controller_model = models
     same = plant_model is controller_model
 
-    def evaluate(x, t, u_held=None):
+    def evaluate(x, t, u_held=None, force=True):
         F = hip_force_at(t)
+        if not force and u_held is not None:
+            return u_held, None, None
         X = plant_model.support_solve(x, hip_force=F is not None)
         if u_held is None:
             u = controller.clip(controller.law(x, X if same else controller_model.support_solve(x), curves))
         else:
             u = u_held
+        if not force:
+            return u, None, None
         qdd = X[:, :4].dot(u) - X[:, 4]
         if F is not None:
             qdd = qdd + X[:, 5:].dot(F)

@@ -20,9 +20,10 @@ from .model import NQ
 
 REFINE_POINTS = 7
 
-# evaluate(x, t, u_held) -> (u, stance force (F_T, F_N), q''), at state x at time t during the step;
-# u_held is the torque held by a sampled-data controller over the interval (None: the law decides).
-Evaluate = Callable[[np.ndarray, float, np.ndarray | None], tuple[np.ndarray, np.ndarray, np.ndarray]]
+# evaluate(x, t, u_held, force=True) -> (u, stance force (F_T, F_N), q''), at state x at time t during
+# the step; u_held is the torque held by a sampled-data controller over the interval (None: the law
+# decides); with force=False only u is needed (the force and q'' may be None).
+Evaluate = Callable[..., tuple[np.ndarray, np.ndarray | None, np.ndarray | None]]
 
 
 @dataclass(frozen=True)
@@ -89,39 +90,41 @@ def step_figures(samples: StepSamples, evaluate: Evaluate | None = None, held: b
     if evaluate is not None and n >= 2:
         xdot = np.vstack([samples.x[NQ:], samples.qdd])
         tau = np.linspace(0.0, 1.0, REFINE_POINTS + 2)
-        interior = {}  # interval -> (u, force) at its interior points, shared by the rows
-
-        def inside(a: int) -> tuple[np.ndarray, np.ndarray]:
-            if a not in interior:
-                xs = hermite(
-                    samples.t[a],
-                    samples.t[a + 1],
-                    samples.x[:, a],
-                    xdot[:, a],
-                    samples.x[:, a + 1],
-                    xdot[:, a + 1],
-                    tau[1:-1],
-                )
-                times = samples.t[a] + tau[1:-1] * (samples.t[a + 1] - samples.t[a])
-                inner = [
-                    evaluate(xs[:, m], times[m], samples.u[:, a] if held else None)
-                    for m in range(xs.shape[1])
-                ]
-                interior[a] = (np.column_stack([r[0] for r in inner]), np.column_stack([r[1] for r in inner]))
-            return interior[a]
-
+        # The intervals each row refines, around its best sample; one evaluation per interval, shared
+        # by the rows, and the stance force only where a force row needs it.
+        refine = []
         for row in range(3):
-            if held and row == 0:
-                continue
-            if not np.isfinite(best[row]):
+            if (held and row == 0) or not np.isfinite(best[row]):
                 continue
             j = int(np.argmax(q[row]))
             for a in (j - 1, j):
-                if a < 0 or a + 1 >= n or samples.t[a + 1] <= samples.t[a]:
-                    continue
-                u_in, f_in = inside(a)
-                segment = np.concatenate([[q[row, a]], _quantities(u_in, f_in)[row], [q[row, a + 1]]])
-                best[row] = max(best[row], _vertex(segment))
+                if 0 <= a and a + 1 < n and samples.t[a + 1] > samples.t[a]:
+                    refine.append((row, a))
+        needs_force = {}
+        for row, a in refine:
+            needs_force[a] = needs_force.get(a, False) or row > 0
+        interior = {}  # interval -> the rows' quantities at its interior points
+        for a, force in needs_force.items():
+            xs = hermite(
+                samples.t[a],
+                samples.t[a + 1],
+                samples.x[:, a],
+                xdot[:, a],
+                samples.x[:, a + 1],
+                xdot[:, a + 1],
+                tau[1:-1],
+            )
+            times = samples.t[a] + tau[1:-1] * (samples.t[a + 1] - samples.t[a])
+            inner = [
+                evaluate(xs[:, m], times[m], samples.u[:, a] if held else None, force=force)
+                for m in range(xs.shape[1])
+            ]
+            u_in = np.column_stack([r[0] for r in inner])
+            f_in = np.column_stack([r[1] for r in inner]) if force else np.zeros((2, len(inner)))
+            interior[a] = _quantities(u_in, f_in)  # without the force, only the torque row is meant
+        for row, a in refine:
+            segment = np.concatenate([[q[row, a]], interior[a][row], [q[row, a + 1]]])
+            best[row] = max(best[row], _vertex(segment))
     ratio = best[2]
     return StepFigures(float(best[0]), float(-best[1]), float(ratio) if np.isfinite(ratio) else float("nan"))
 
