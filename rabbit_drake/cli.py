@@ -736,10 +736,18 @@ def cmd_diagram(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
+    from .envelopes import Runner
     from .reproduce import reproduce
 
     out = check_output_dir("--out", args.out)
-    report = reproduce(out, progress=lambda m: print(m, flush=True))
+    runner = Runner(args.scheduler, args.workers, progress=False)
+    report = reproduce(
+        out,
+        progress=lambda m: print(m, flush=True),
+        realistic=not args.ideal_only,
+        beyond=args.beyond,
+        runner=runner,
+    )
     print(f"report: {out / 'report.md'}")
     return 0 if report["experiments"] else 1
 
@@ -946,6 +954,22 @@ def make_parser() -> argparse.ArgumentParser:
         "reproduce", help="run the paper's experiments with and without PI; figures and report"
     )
     p.add_argument("--out", default="results", help="output directory (default: results)")
+    p.add_argument(
+        "--ideal-only",
+        action="store_true",
+        help="skip the digital-controller (realistic) run of each experiment",
+    )
+    p.add_argument(
+        "--beyond",
+        action="store_true",
+        help="add the four robustness envelopes of wgk2003-0.50 (speed range, hip force, mismatch, push)",
+    )
+    p.add_argument(
+        "--scheduler", default="processes", help="where the envelopes' runs go (see `sweep --help`)"
+    )
+    p.add_argument(
+        "--workers", type=int, help="number of worker processes for the envelopes (default: all cores)"
+    )
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("analyze", help="linearise the step map (AutoDiffXd), sensitivities, PI gains")

@@ -12,13 +12,20 @@ no value, never NaN):
   ``gains_check``: {``paper_gains``: {Kp, KI, spectral_radius}, ``recommended_gains``:
   {Kp, KI, spectral_radius}, ``paper_gains_stabilise``: bool, ``paper_gains_too_slow``: bool};
   ``runs``: {label: run}, label one of ``with_pi``, ``with_pi_analysis`` (run only when the
-  paper's gains are too slow or do not stabilise) and ``without_pi``;
+  paper's gains are too slow or do not stabilise), ``without_pi`` and ``realistic`` (the PI run
+  of the main gains with a digital controller as on RABBIT: 1 kHz, one sample of delay, the
+  150 N m limit, encoder quantisation; absent with ``--ideal-only``);
   ``rate_figure``, ``torque_figure`` (file names in the output directory).
 - run: ``label`` (str, as in the figures), ``gains``: {Kp, KI} | null, ``status`` (walking,
   stopped, fell, invalid_impact, timeout), ``reason`` (str), ``steps_walked`` (int),
   ``steady_rate`` (float: mean of the last 5 steps of a run that kept walking, 0 otherwise),
-  ``final_rate``, ``peak_torque`` (float | null), ``tracking`` ([segment], empty without PI),
+  ``final_rate``, ``peak_torque`` (float | null), ``within_rabbit_torque_limit`` (bool: peak
+  torque <= 150 N m), ``saturated_time`` (float, s with a torque at the limit), ``tracking``
+  ([segment], empty without PI),
   ``csv`` (file name), ``steps`` ([step]: the fields of `closed_loop.StepResult`).
+- ``envelopes`` (with ``--beyond`` only): {kind: envelope} for ``speed-range``, ``hip-force``,
+  ``mismatch`` and ``push`` of the paper's gait and gains (`rabbit_drake.envelopes`), each with
+  its ``figure``.
 - segment, one per set-point of the schedule: ``setpoint`` (float), ``from_step`` (int: first
   step the supervisor acts with it), ``to_step`` (int | null: the step before the next
   set-point, null for the last one), ``steps_walked`` (int: steps of the run in the segment),
@@ -39,7 +46,14 @@ import numpy as np
 
 from . import figures
 from .closed_loop import StepResult, WalkResult
-from .experiments import EXPERIMENTS, Experiment, peak_torque, run_experiment, steady_rate
+from .experiments import (
+    EXPERIMENTS,
+    RABBIT_TORQUE_LIMIT,
+    Experiment,
+    peak_torque,
+    run_experiment,
+    steady_rate,
+)
 from .gaits import load_gait
 from .step_map import linearise, recommend_gains, spectral_radius
 from .supervisor import PiGains
@@ -57,6 +71,7 @@ LABELS = {
     "with_pi": "with PI (paper's gains)",
     "with_pi_analysis": "with PI (analysis' gains)",
     "without_pi": "without PI",
+    "realistic": "with PI, digital: 1 kHz, 1 sample delay, 150 N m, encoders",
 }
 
 
@@ -124,6 +139,9 @@ def run_entry(
         "steady_rate": steady_rate(result),
         "final_rate": float(result.steps[-1].rate) if result.steps else None,
         "peak_torque": _finite_or_none(peak_torque(result)),
+        # Would RABBIT's actuators (150 N m) have been enough? (Saturated: the limit was applied.)
+        "within_rabbit_torque_limit": bool(peak_torque(result) <= RABBIT_TORQUE_LIMIT + 1e-9),
+        "saturated_time": float(sum(s.saturated_time for s in result.steps)),
         "tracking": tracking(experiment, result) if gains is not None else [],
         "csv": csv,
         "steps": [s.to_dict() for s in result.steps],
@@ -190,8 +208,20 @@ def outcome(status: str, reason: str, steps_walked: int) -> str:
     return f"{status} after {steps_walked} steps ({reason_detail(status, reason)})"
 
 
-def reproduce(out_dir, progress=print, experiments: dict | None = None) -> dict:
-    """Run the experiments, write every artefact into `out_dir`, return report.json's content."""
+def reproduce(
+    out_dir,
+    progress=print,
+    experiments: dict | None = None,
+    realistic: bool = True,
+    beyond: bool = False,
+    runner=None,
+) -> dict:
+    """Run the experiments, write every artefact into `out_dir`, return report.json's content.
+
+    `realistic`: also run each experiment's PI run with a digital controller as on RABBIT (run
+    ``realistic``: experiments.REALISTIC). `beyond`: add the four robustness envelopes of
+    `rabbit_drake.envelopes` for the experiments' gait (key ``envelopes``), on `runner`.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     experiments = experiments if experiments is not None else EXPERIMENTS
@@ -208,6 +238,9 @@ def reproduce(out_dir, progress=print, experiments: dict | None = None) -> dict:
             rec = check["recommended_gains"]
             runs.append(("with_pi_analysis", PiGains(rec["Kp"], rec["KI"])))
         runs.append(("without_pi", None))
+        main_gains = runs[1][1] if runs[1][0] == "with_pi_analysis" else exp.gains
+        if realistic:
+            runs.append(("realistic", main_gains))
         entry = {
             "title": exp.title,
             "setup": exp.describe(),
@@ -220,7 +253,9 @@ def reproduce(out_dir, progress=print, experiments: dict | None = None) -> dict:
             t0 = time.perf_counter()
             if gains is not None and label != "with_pi":
                 progress(f"[{key}] {label}: Kp = {gains.Kp:.4g}, KI = {gains.KI:.4g}")
-            result = run_experiment(exp, with_pi=gains is not None, gains=gains)
+            result = run_experiment(
+                exp, with_pi=gains is not None, gains=gains, realistic=label == "realistic"
+            )
             results[label] = result
             csv_path = write_csv(out / f"steps-{key}-{label}.csv", result)
             entry["runs"][label] = run_entry(exp, label, result, gains, csv_path.name)
@@ -230,7 +265,7 @@ def reproduce(out_dir, progress=print, experiments: dict | None = None) -> dict:
                 f"({time.perf_counter() - t0:.1f} s)"
             )
         title = f"({key.lower()}) {exp.short}"
-        shown = [(LABELS[label], result) for label, result in results.items()]
+        shown = [(LABELS[label], result) for label, result in results.items() if label != "realistic"]
         entry["rate_figure"] = figures.rate_figure(out / f"fig2{key.lower()}.png", shown, title).name
         main = "with_pi_analysis" if "with_pi_analysis" in results else "with_pi"
         entry["torque_figure"] = figures.torque_figure(
@@ -239,12 +274,73 @@ def reproduce(out_dir, progress=print, experiments: dict | None = None) -> dict:
         panels.append((shown, title))
         report["experiments"][key] = entry
     figures.fig2(out / "fig2.png", panels)
+    if beyond:
+        report["envelopes"] = beyond_the_paper(out, progress, runner)
     report["wall_time_s"] = round(time.perf_counter() - started, 1)
     report = json_ready(report)
     (out / "report.json").write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
     (out / "report.md").write_text(report_markdown(report))
     progress(f"wrote {out}/report.md, report.json, fig2.png and per-run CSVs in {report['wall_time_s']} s")
     return report
+
+
+BEYOND_GAIT = "wgk2003-0.50"
+
+
+def beyond_the_paper(out: Path, progress, runner=None) -> dict:
+    """The four robustness envelopes of the paper's gait and gains, with their figures."""
+    from .envelopes import KINDS, envelope, gait_rate
+
+    entries = {}
+    for kind in KINDS:
+        t0 = time.perf_counter()
+        progress(f"[envelope] {kind} of {BEYOND_GAIT}")
+        result = envelope(kind, BEYOND_GAIT, runner=runner)
+        name = f"envelope-{kind}.png"
+        draw = {
+            "speed-range": figures.speed_range_figure,
+            "hip-force": figures.hip_force_figure,
+            "push": figures.push_figure,
+        }
+        if kind == "mismatch":
+            figures.mismatch_figure(out / name, result, gait_rate(BEYOND_GAIT))
+        else:
+            draw[kind](out / name, result)
+        result["figure"] = name
+        result["wall_time_s"] = round(time.perf_counter() - t0, 1)
+        entries[kind] = result
+        progress(f"[envelope] {kind}: {envelope_line(result)} ({result['wall_time_s']} s)")
+    return entries
+
+
+def envelope_line(result: dict) -> str:
+    """One line of what an envelope found."""
+    kind = result["kind"]
+    if kind == "speed-range":
+        band = lambda b: "none" if b is None else f"{b[0]:.3f}-{b[1]:.3f} m/s"  # noqa: E731
+        return f"set-points reached {band(result['simulated'])}, predicted {band(result['predicted'])}"
+    if kind == "hip-force":
+        w, p = result["without_pi"], result["with_pi"]
+        return (
+            f"survived without PI {w['backward']:.1f} N back / {w['forward']:.1f} N forward; held with PI "
+            f"{p['backward']:.1f} N back / {p['forward']:.1f} N forward"
+        )
+    if kind == "mismatch":
+        parts = []
+        for key in ("without_pi", "with_pi"):
+            r = result[key]
+            p95 = "-" if r["rate_error_p95"] is None else f"{r['rate_error_p95']:.2g} m/s"
+            parts.append(
+                f"{key.replace('_', ' ')}: {100 * r['walking_fraction']:.0f} % walk, p95 error {p95}"
+            )
+        return "; ".join(parts)
+    parts = []
+    for key in ("without_pi", "with_pi"):
+        largest = result[key]["largest_recovered"]
+        low = {d: min(v.values()) for d, v in largest.items()}
+        name = key.replace("_", " ")
+        parts.append(f"{name}: every phase recovers {low['backward']:g} N s back, {low['forward']:g} forward")
+    return "; ".join(parts)
 
 
 def _rate(x) -> str:
@@ -294,8 +390,8 @@ def report_markdown(report: dict) -> str:
         "walked with it.",
         "",
         "| experiment | run | outcome | tracking (set-point: m/s) | steady rate (m/s) | peak torque (N m) "
-        "| paper |",
-        "|---|---|---|---|---|---|---|",
+        "| within RABBIT's 150 N m | paper |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for key, e in report["experiments"].items():
         paper = e["paper"]
@@ -309,9 +405,12 @@ def report_markdown(report: dict) -> str:
                 if r["status"] == "walking"
                 else f"{r['status']} after {r['steps_walked']} steps"
             )
+            within = "yes" if r["within_rabbit_torque_limit"] else "no"
+            if r["saturated_time"] > 0:
+                within += f" (limited, {r['saturated_time']:.3f} s at the limit)"
             lines.append(
                 f"| {key} | {r['label']} | {status} | {_tracking_cell(r)} | {r['steady_rate']:.4f} | "
-                f"{_torque(r['peak_torque'])} | {ref} |"
+                f"{_torque(r['peak_torque'])} | {within} | {ref} |"
             )
     lines.append("")
     for key, e in report["experiments"].items():
@@ -344,5 +443,13 @@ def report_markdown(report: dict) -> str:
             f"![torques {key}]({e['torque_figure']})",
             "",
         ]
+    if "envelopes" in report:
+        lines += ["## Beyond the paper: robustness envelopes", ""]
+        for kind, e in report["envelopes"].items():
+            kp, ki = e["gains"]
+            lines.append(f"- **{kind}** ({e['gait']}, Kp = {kp:g}, KI = {ki:g}): {envelope_line(e)}.")
+        lines.append("")
+        for kind, e in report["envelopes"].items():
+            lines += [f"![{kind}]({e['figure']})", ""]
     lines.append(f"Wall time: {report['wall_time_s']} s.")
     return "\n".join(lines) + "\n"

@@ -13,7 +13,7 @@ from rabbit_drake.reproduce import REPORT_SCHEMA_VERSION, report_markdown
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("results")
-    assert main(["reproduce", "--out", str(out)]) == 0
+    assert main(["reproduce", "--out", str(out), "--ideal-only"]) == 0
     return out, json.loads((out / "report.json").read_text())
 
 
@@ -115,3 +115,23 @@ def test_experiment_c_compliant_ground(report):
     assert run["status"] == "stopped" and "at rest standing" in run["reason"]
     assert 35 <= run["steps_walked"] <= 40
     assert run["peak_torque"] < 150
+
+
+def test_realistic_runs_sit_beside_the_ideal_ones(tmp_path):
+    """The digital controller as on RABBIT (1 kHz, one sample late, 150 N m, encoders), short runs."""
+    import dataclasses
+
+    from rabbit_drake.experiments import EXPERIMENTS, REALISTIC
+    from rabbit_drake.reproduce import reproduce
+
+    short = {"A": dataclasses.replace(EXPERIMENTS["A"], scenario=EXPERIMENTS["A"].scenario.replace(steps=4))}
+    report = reproduce(tmp_path, progress=lambda m: None, experiments=short)
+    runs = report["experiments"]["A"]["runs"]
+    assert set(runs) == {"with_pi", "without_pi", "realistic"}
+    real, ideal = runs["realistic"], runs["with_pi"]
+    assert real["status"] == "walking" and real["peak_torque"] <= REALISTIC["torque_limit"] + 1e-9
+    assert real["within_rabbit_torque_limit"] and ideal["within_rabbit_torque_limit"]
+    # Digital control costs accuracy, not the gait: the rates stay within 1e-2 m/s of the ideal run.
+    rates = np.array([[s["rate"] for s in run["steps"]] for run in (real, ideal)])
+    assert np.abs(rates[0] - rates[1]).max() < 1e-2
+    assert "digital" in (tmp_path / "report.md").read_text()
