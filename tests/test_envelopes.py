@@ -1,0 +1,136 @@
+"""Robustness envelopes: their search logic on synthetic runs, and short real ones."""
+
+import json
+
+import numpy as np
+import pytest
+
+from rabbit_drake import envelopes
+from rabbit_drake.cli import main
+from rabbit_drake.envelopes import Runner, hip_force, mismatch, predicted_speed_band, push, speed_range
+from rabbit_drake.gaits import load_gait
+from rabbit_drake.model import RabbitModel
+from rabbit_drake.step_map import admissible_orbit
+from rabbit_drake.sweep import run_one
+from rabbit_drake.virtual_constraints import default_delta_alpha
+
+
+def row(scenario, status="walking", rate=None, peak=20.0):
+    rate = 0.5 if rate is None else rate
+    return {
+        **scenario.to_dict(),
+        "status": status,
+        "reason": f"{status}: synthetic",
+        "steady_rate": rate if status == "walking" else 0.0,
+        "final_rate": rate,
+        "last_rate_min": rate,
+        "last_rate_max": rate,
+        "peak_torque": peak,
+    }
+
+
+class Fake:
+    """A runner whose runs follow a rule instead of a simulation (and counts them)."""
+
+    def __init__(self, rule):
+        self.rule, self.runs = rule, 0
+
+    def __call__(self, scenarios):
+        self.runs += len(scenarios)
+        return [self.rule(s) for s in scenarios]
+
+
+def test_hip_force_edges_are_found_to_the_tolerance():
+    limits = {(False, -1): 2.3, (False, 1): 7.9, (True, -1): 31.4, (True, 1): 55.55}
+
+    def rule(s):
+        direction = -1 if s.force_x < 0 else 1
+        ok = abs(s.force_x) <= limits[(s.has_pi, direction)]
+        return row(s, "walking" if ok else "stopped", rate=0.5 if ok else 0.2)
+
+    runner = Fake(rule)
+    result = hip_force("wgk2003-0.50", runner=runner, tolerance=0.1)
+    for pi, key in ((False, "without_pi"), (True, "with_pi")):
+        for direction, name in ((-1, "backward"), (1, "forward")):
+            found = result[key][name]
+            assert limits[(pi, direction)] - 0.1 <= found <= limits[(pi, direction)]
+    assert runner.runs < 100
+
+
+def test_speed_range_edges_and_prediction():
+    band = predicted_speed_band("wgk2003-0.50")
+    gait = load_gait("wgk2003-0.50")
+    model, delta = RabbitModel(gait.params), default_delta_alpha(gait.order)
+    # The predicted lower edge sits on the existence boundary, refined far below the scan's 0.05 rad.
+    assert 0.1 < band[0] < 0.25 < 0.7 < band[1] < 0.85
+    rates = [admissible_orbit(gait, w, delta, model)[0] for w in np.linspace(-0.35, 0.9, 26)]
+    kept = [r for r in rates if r is not None]
+    assert band[0] <= min(kept) + 1e-9 and max(kept) <= band[1] + 1e-9
+
+    def rule(s):  # reaches set-points in [0.33, 0.77] exactly
+        target = float(s.setpoint.rsplit(":", 1)[-1])
+        ok = 0.33 <= target <= 0.77
+        return row(s, "walking", rate=target if ok else 0.5 * (target + 0.5))
+
+    result = speed_range("wgk2003-0.50", runner=Fake(rule), tolerance=0.005)
+    low, high = result["simulated"]
+    assert 0.33 <= low <= 0.335 and 0.765 <= high <= 0.77
+    assert result["predicted"] == pytest.approx(list(band))
+    assert {p["reached"] for p in result["points"]} == {True, False}
+
+
+def test_mismatch_statistics():
+    own = envelopes.gait_rate("wgk2003-0.50")
+
+    def rule(s):
+        heavy = s.mismatch_torso > 1.1
+        if not s.has_pi and heavy:
+            return row(s, "fell", rate=0.0)
+        return row(s, rate=own + (0.0 if s.has_pi else 0.1 * (s.mismatch_femur - 1)))
+
+    result = mismatch("wgk2003-0.50", samples=40, seed=3, runner=Fake(rule))
+    draws = [r["mismatch_torso"] for r in result["without_pi"]["runs"]]
+    assert result["without_pi"]["walking_fraction"] == pytest.approx(np.mean(np.array(draws) <= 1.1))
+    assert result["with_pi"]["walking_fraction"] == 1.0 and result["with_pi"]["rate_error_p95"] == 0.0
+    errors = [abs(0.1 * (r["mismatch_femur"] - 1)) for r in result["without_pi"]["runs"] if r["passed"]]
+    assert result["without_pi"]["rate_error_p95"] == pytest.approx(np.percentile(errors, 95))
+    again = mismatch("wgk2003-0.50", samples=40, seed=3, runner=Fake(rule))
+    assert again == result  # seeded
+
+
+def test_push_envelope_on_real_runs():
+    result = push(
+        "wgk2003-0.50", impulses=(2.0, 30.0), phases=(0.5,), runner=Runner("serial", progress=False)
+    )
+    cells = {(c["impulse"], c["phase"]): c for c in result["with_pi"]["grid"]}
+    assert cells[(2.0, 0.5)]["recovered"] and cells[(-2.0, 0.5)]["recovered"]
+    assert not cells[(30.0, 0.5)]["recovered"] and not cells[(-30.0, 0.5)]["recovered"]
+    assert result["with_pi"]["largest_recovered"] == {"backward": {"0.5": 2.0}, "forward": {"0.5": 2.0}}
+    json.dumps(result)
+
+
+def test_push_is_a_force_pulse_of_the_given_impulse():
+    """The push acts in its step only, and forward pushes speed the step up."""
+    from rabbit_drake.scenario import Scenario, run_scenario
+
+    s = Scenario(steps=3, push_impulse=6.0, push_phase=0.4, push_step=2, push_duration=0.05)
+    run = run_scenario(s)
+    pushed, schedule = run.walk, run.loop.hip_force
+    assert schedule.push.impulse == (6.0, 0.0)
+    # The pulse raised the step's speed relative to the unpushed walk.
+    plain = run_scenario(s.replace(push_impulse=0.0)).walk
+    assert pushed.steps[1].rate > plain.steps[1].rate + 0.01
+    assert pushed.steps[0].rate == pytest.approx(plain.steps[0].rate, abs=1e-12)
+    assert run_one(s.to_dict())[0]["status"] == "walking"
+
+
+def test_envelope_cli(tmp_path, capsys):
+    with pytest.raises(SystemExit):  # argparse: invalid choice
+        main(["envelope", "lift-off"])
+    capsys.readouterr()
+    code = main(["envelope", "push", "--gait", "nope"])
+    assert code == 2 and "unknown gait" in capsys.readouterr().err
+    code = main(["envelope", "push", "--samples", "3"])
+    assert code == 2 and "--samples is for the mismatch envelope" in capsys.readouterr().err
+    code = main(["envelope", "mismatch", "--figure", str(tmp_path / "missing" / "x.png")])
+    assert code == 2 and "--figure" in capsys.readouterr().err
