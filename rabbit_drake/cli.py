@@ -410,20 +410,6 @@ def resolve_params(text: str) -> RabbitParams:
     return params
 
 
-def writable_directory(option: str, text: str) -> Path:
-    """An output directory, created if missing, that a file can be written in (checked before any work)."""
-    out = Path(text)
-    if out.exists() and not out.is_dir():
-        raise CliError(f"{option} {out} exists and is not a directory")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=out):
-            pass
-    except OSError as err:
-        raise CliError(f"{option} {out}: cannot write there ({err.strerror or err})") from None
-    return out
-
-
 def cmd_urdf(args) -> int:
     from .urdf import to_urdf
 
@@ -449,7 +435,7 @@ def cmd_plot(args) -> int:
     nodes = gait_figures.PLOT_NODES if args.nodes is None else args.nodes
     if not 16 <= nodes <= 512:
         raise CliError(f"--nodes must be in [16, 512], got {nodes}")
-    out = writable_directory("--out", args.out)
+    out = check_output_dir("--out", args.out)
     paths = gait_figures.plot_gait(gait, out, nodes=nodes, **settings)
     for name, path in paths.items():
         print(f"wrote {path}: {gait_figures.FILES[name]}")

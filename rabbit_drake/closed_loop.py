@@ -337,12 +337,7 @@ class WalkResult:
 
 def fixed_point_state(gait: Gait) -> tuple[np.ndarray, np.ndarray]:
     """The state just after an impact on the gait's periodic orbit (on Delta(S cap Z))."""
-    zd = ZeroDynamics.of(gait)
-    if not zd.has_fixed_point:
-        raise ValueError(
-            f"gait {gait.name!r} has no periodic orbit (delta_zero^2 = {float(zd.delta_zero_sq):.4f}, "
-            f"zeta* = {float(zd.zeta_star):.4g}); give an initial state"
-        )
+    zd = ZeroDynamics.of(gait).require_fixed_point(gait.name, "give an initial state")
     return zd.post_impact_state(zd.zeta_star)
 
 

@@ -120,12 +120,7 @@ def gait_curves(
     torque_limit = _positive("torque_limit", torque_limit)
     friction_coefficient = _positive("friction_coefficient", friction_coefficient)
     model = RabbitModel(gait.params)
-    zd = ZeroDynamics.of(gait, model, nodes=nodes)
-    if not zd.has_fixed_point:
-        raise ValueError(
-            f"gait {gait.name!r} has no periodic orbit (delta_zero^2 = {float(zd.delta_zero_sq):.4f}); "
-            "nothing to plot"
-        )
+    zd = ZeroDynamics.of(gait, model, nodes=nodes).require_fixed_point(gait.name, "nothing to plot")
     zeta_minus = float(zd.zeta_star)
     zeta_plus = float(zd.delta_zero_sq) * zeta_minus
     prof = zd.along_step(zeta_plus)

@@ -281,9 +281,7 @@ def build(scenario: Scenario, trajectory: bool = False, meshcat=None):
     from .zero_dynamics import ZeroDynamics
 
     gait = _gait(scenario.gait)
-    zd = ZeroDynamics.of(gait)
-    if not zd.has_fixed_point:
-        raise ValueError(f"gait {gait.name!r} has no periodic orbit; nothing to start from")
+    zd = ZeroDynamics.of(gait).require_fixed_point(gait.name, "nothing to start from")
     zeta_minus = scenario.start_zeta * float(zd.zeta_star)
     low, _ = zd.domain_of_attraction()
     if math.isfinite(low) and zeta_minus <= low:

@@ -45,14 +45,7 @@ class StepMapLinearisation:
 
 
 def _zero_dynamics_with_fixed_point(gait: Gait, model: RabbitModel) -> ZeroDynamics:
-    zd = ZeroDynamics.of(gait, model)
-    if not zd.has_fixed_point:
-        raise ValueError(
-            f"gait {gait.name!r} has no fixed point of the restricted Poincare map "
-            f"(delta_zero^2 = {float(zd.delta_zero_sq):.4f}, zeta* = {float(zd.zeta_star):.4g}): "
-            "nothing to linearise"
-        )
-    return zd
+    return ZeroDynamics.of(gait, model).require_fixed_point(gait.name, "nothing to linearise")
 
 
 def linearise(gait: Gait, delta_alpha=None, model: RabbitModel | None = None) -> StepMapLinearisation:

@@ -151,6 +151,16 @@ class ZeroDynamics:
         zeta_star = float(value(self.zeta_star))
         return zeta_star > 0 and d2 * zeta_star > float(value(self.V_max))
 
+    def require_fixed_point(self, name: str, purpose: str) -> ZeroDynamics:
+        """This zero dynamics, or a ValueError saying that gait `name` has no periodic orbit for `purpose`."""
+        if not self.has_fixed_point:
+            d2, zeta = float(value(self.delta_zero_sq)), float(value(self.zeta_star))
+            raise ValueError(
+                f"gait {name!r} has no periodic orbit (no fixed point of the restricted Poincare map: "
+                f"delta_zero^2 = {d2:.4f}, zeta* = {zeta:.4g}); {purpose}"
+            )
+        return self
+
     @property
     def has_stable_orbit(self) -> bool:
         d2 = float(value(self.delta_zero_sq))
