@@ -726,14 +726,14 @@ def cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
     out = check_output_dir("--out", args.out)
-    runner = Runner(args.scheduler, args.workers, progress=False)
-    report = reproduce(
-        out,
-        progress=lambda m: print(m, flush=True),
-        realistic=not args.ideal_only,
-        beyond=args.beyond,
-        runner=runner,
-    )
+    with Runner(args.scheduler, args.workers, progress=False) as runner:
+        report = reproduce(
+            out,
+            progress=lambda m: print(m, flush=True),
+            realistic=not args.ideal_only,
+            beyond=args.beyond,
+            runner=runner,
+        )
     print(f"report: {out / 'report.md'}")
     return 0 if report["experiments"] else 1
 
@@ -782,8 +782,8 @@ def cmd_envelope(args) -> int:
         if args.samples < 1:
             raise CliError(f"--samples must be >= 1, got {args.samples}")
         options["samples"] = args.samples
-    runner = Runner(args.scheduler, args.workers, progress=not args.quiet)
-    result = envelope(args.kind, args.gait, runner=runner, **options)
+    with Runner(args.scheduler, args.workers, progress=not args.quiet) as runner:
+        result = envelope(args.kind, args.gait, runner=runner, **options)
     if args.figure:
         draw = {
             "speed-range": lambda: figures.speed_range_figure(args.figure, result),

@@ -17,7 +17,7 @@ stayed within RABBIT's 150 N m.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import functools
 
 import numpy as np
 
@@ -25,7 +25,7 @@ from .gaits import load_gait
 from .model import RabbitModel
 from .scenario import Scenario
 from .step_map import REACH_W_MAX, admissible_orbit, reachable_rates
-from .sweep import run_sweep
+from .sweep import Workers, run_sweep
 from .virtual_constraints import default_delta_alpha
 from .zero_dynamics import ZeroDynamics
 
@@ -38,20 +38,40 @@ RECOVERY_STEPS = 15
 PAPER_GAINS = (5.0, 2.0)
 
 
-@dataclass(frozen=True)
 class Runner:
-    """Where an envelope's runs go (see `rabbit_drake.sweep.run_sweep`)."""
+    """Where an envelope's runs go (`rabbit_drake.sweep.Workers`, started on first use and kept for
+    every round of the envelope's searches); `close()` when done, or use as a context manager."""
 
-    scheduler: str = "processes"
-    workers: int | None = None
-    progress: bool = True
+    def __init__(self, scheduler: str = "processes", workers: int | None = None, progress: bool = True):
+        self.pool = Workers(scheduler, workers)
+        self.progress = progress
 
     def __call__(self, scenarios: list[Scenario]) -> list[dict]:
         if not scenarios:
             return []
-        return run_sweep(
-            scenarios, scheduler=self.scheduler, workers=self.workers, progress=self.progress
-        ).rows
+        return run_sweep(scenarios, progress=self.progress, pool=self.pool).rows
+
+    def close(self) -> None:
+        self.pool.close()
+
+    def __enter__(self) -> Runner:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _with_runner(envelope_function):
+    """Give the envelope a Runner of its own (closed afterwards) when the caller passes none."""
+
+    @functools.wraps(envelope_function)
+    def wrapper(*args, runner: Runner | None = None, **kwargs):
+        if runner is not None:
+            return envelope_function(*args, runner=runner, **kwargs)
+        with Runner() as own:
+            return envelope_function(*args, runner=own, **kwargs)
+
+    return wrapper
 
 
 def passed(row: dict) -> bool:
@@ -137,6 +157,7 @@ def ramp(start: float, end: float, steps: int) -> str:
     return ",".join(f"{k}:{v:.6f}" for k, v in enumerate(values, start=1))
 
 
+@_with_runner
 def speed_range(
     gait: str = "wgk2003-0.50",
     *,
@@ -155,7 +176,6 @@ def speed_range(
     of STEPS are within REACH_TOLERANCE of it and the run passed (`passed`). A grid of `points`
     set-points around the predicted band, then bisection at both edges to `tolerance` m/s.
     """
-    runner = runner or Runner()
     predicted = predicted_speed_band(gait)
     own = gait_rate(gait)
     low, high = predicted if predicted is not None else (own, own)
@@ -214,6 +234,7 @@ def speed_range(
 
 
 # ------------------------------------------------------------------ hip force
+@_with_runner
 def hip_force(
     gait: str = "wgk2003-0.50",
     *,
@@ -228,7 +249,6 @@ def hip_force(
     """The largest constant horizontal hip force (from step `from_step`) the walker survives for
     STEPS steps without PI, and holds its rate against (within HOLD_TOLERANCE) with PI, backward
     and forward, to `tolerance` N: doubling from `start` N to the first failure, then bisection."""
-    runner = runner or Runner()
     own = gait_rate(gait)
     cases = {(pi, d): None for pi in (False, True) for d in ("backward", "forward")}
     base = Scenario(gait=gait, steps=STEPS, stabiliser=stabiliser, force_from_step=from_step)
@@ -272,6 +292,7 @@ def hip_force(
 
 
 # ------------------------------------------------------------------ mismatch
+@_with_runner
 def mismatch(
     gait: str = "wgk2003-0.50",
     *,
@@ -286,7 +307,6 @@ def mismatch(
     uniform in [1 - spread, 1 + spread] (draw i from ``default_rng((seed, i))``): the fraction of
     runs that pass STEPS steps, and the 95th percentile of |steady rate - gait rate| over them,
     with and without PI."""
-    runner = runner or Runner()
     own = gait_rate(gait)
     draws = []
     for i in range(samples):
@@ -320,6 +340,7 @@ def mismatch(
 
 
 # ------------------------------------------------------------------ push
+@_with_runner
 def push(
     gait: str = "wgk2003-0.50",
     *,
@@ -334,7 +355,6 @@ def push(
     """Horizontal pushes on the hips (each impulse both ways, N s, as a `duration` s pulse) at
     phases of step `push_step`: recovered when the run passed and its last steps are within
     HOLD_TOLERANCE of the gait's rate RECOVERY_STEPS steps after the push, with and without PI."""
-    runner = runner or Runner()
     own = gait_rate(gait)
     base = Scenario(
         gait=gait,

@@ -224,6 +224,88 @@ def _scheduler_name(scheduler: str) -> str:
     )
 
 
+class Workers:
+    """Where runs go: this process, a local process pool or a Dask cluster, started once and reused
+    (an envelope's bisection rounds share one pool). Use as a context manager, or `close()`."""
+
+    def __init__(self, scheduler: str = "processes", workers: int | None = None):
+        self.scheduler = _scheduler_name(scheduler)
+        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+        self.workers = workers
+        self._pool = None
+        self._client = None
+        self._cluster = None
+
+    def __enter__(self) -> Workers:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+    def run(self, todo: dict, finished) -> None:
+        """run_one on each (key -> scenario dict); finished(key, result) as they complete."""
+        if not todo:
+            return
+        if self.scheduler == "serial" or (self.scheduler == "processes" and self.workers == 1):
+            for key, data in todo.items():
+                finished(key, run_one(data))
+        elif self.scheduler == "processes":
+            if self._pool is None:
+                _worker_init()
+                self._pool = concurrent.futures.ProcessPoolExecutor(
+                    max_workers=self.workers or os.cpu_count() or 1,
+                    mp_context=multiprocessing.get_context("spawn"),
+                    initializer=_worker_init,
+                )
+            futures = {self._pool.submit(run_one, data): key for key, data in todo.items()}
+            for future in concurrent.futures.as_completed(futures):
+                finished(futures[future], future.result())
+        else:
+            from distributed import as_completed
+
+            client = self._dask()
+            futures = {
+                client.submit(run_one, data, key=f"rabbit-drake-{key}", pure=False): key
+                for key, data in todo.items()
+            }
+            for future in as_completed(futures):
+                finished(futures[future], future.result())
+
+    def _dask(self):
+        if self._client is None:
+            try:
+                from distributed import Client, LocalCluster
+            except ImportError:
+                raise ValueError(
+                    f"scheduler {self.scheduler!r} needs dask and distributed: "
+                    "pip install 'rabbit-drake[cluster]'"
+                ) from None
+            if self.scheduler == "dask-local":
+                _worker_init()
+                self._cluster = LocalCluster(
+                    n_workers=self.workers or os.cpu_count() or 1,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                )
+                self._client = Client(self._cluster)
+            else:
+                self._client = Client(self.scheduler)
+        return self._client
+
+
 def run_sweep(
     scenarios: Iterable[Scenario],
     *,
@@ -232,20 +314,21 @@ def run_sweep(
     progress: bool = True,
     done: dict | None = None,
     on_result: Callable[[dict, list[dict]], None] | None = None,
+    pool: Workers | None = None,
 ) -> SweepResult:
     """Run every Scenario; rows in the order given (identical whichever scheduler ran them).
 
     `done` maps run ids already computed to (row, steps): those are not run again (a rerun of a
     sweep into an existing output skips what it has). `on_result(row, steps)` is called as each
-    run finishes (in completion order), e.g. to save partial results.
+    run finishes (in completion order), e.g. to save partial results. `pool`: `Workers` to use
+    (and keep) instead of starting `scheduler` with `workers` for this sweep alone.
     """
-    scheduler = _scheduler_name(scheduler)
     scenarios = list(scenarios)
     for s in scenarios:
         if not isinstance(s, Scenario):
             raise ValueError(f"run_sweep takes Scenarios, got {type(s).__name__}")
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    own = pool is None
+    pool = Workers(scheduler, workers) if own else pool
     done = dict(done or {})
     keys = [s.key() for s in scenarios]
     todo = {}
@@ -262,25 +345,11 @@ def run_sweep(
             on_result(*value)
 
     try:
-        if not todo:
-            pass
-        elif scheduler == "serial" or (scheduler == "processes" and (workers == 1 or len(todo) == 1)):
-            for key, data in todo.items():
-                finished(key, run_one(data))
-        elif scheduler == "processes":
-            n = workers or os.cpu_count() or 1
-            _worker_init()
-            context = multiprocessing.get_context("spawn")
-            with concurrent.futures.ProcessPoolExecutor(
-                max_workers=n, mp_context=context, initializer=_worker_init
-            ) as pool:
-                futures = {pool.submit(run_one, data): key for key, data in todo.items()}
-                for future in concurrent.futures.as_completed(futures):
-                    finished(futures[future], future.result())
-        else:
-            _run_on_dask(scheduler, workers, todo, finished)
+        pool.run(todo, finished)
     finally:
         bar.close()
+        if own:
+            pool.close()
     rows, steps = [], []
     seen = set()
     for key in keys:
@@ -291,38 +360,6 @@ def run_sweep(
         rows.append(row)
         steps.extend(run_steps)
     return SweepResult(rows, steps)
-
-
-def _run_on_dask(scheduler: str, workers: int | None, todo: dict, finished) -> None:
-    try:
-        from distributed import Client, LocalCluster, as_completed
-    except ImportError:
-        raise ValueError(
-            f"scheduler {scheduler!r} needs dask and distributed: pip install 'rabbit-drake[cluster]'"
-        ) from None
-    cluster = None
-    if scheduler == "dask-local":
-        _worker_init()
-        cluster = LocalCluster(
-            n_workers=workers or os.cpu_count() or 1,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-        )
-        client = Client(cluster)
-    else:
-        client = Client(scheduler)
-    try:
-        futures = {
-            client.submit(run_one, data, key=f"rabbit-drake-{key}", pure=False): key
-            for key, data in todo.items()
-        }
-        for future in as_completed(futures):
-            finished(futures[future], future.result())
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 # ------------------------------------------------------------------ tables on disk
