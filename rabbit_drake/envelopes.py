@@ -149,6 +149,51 @@ def predicted_speed_band(
     return (min(ends), max(ends))
 
 
+def gain_stable_band(
+    gait_name: str, gains, delta_alpha=None, points: int = 31, tolerance: float = 1e-3
+) -> tuple[float, float] | None:
+    """The fixed-point rates eta*(w) at which the PI gains stabilise the linearised step map of
+    alpha + w delta_alpha (closed-loop spectral radius of eqs. 15 and 19 below 1), within the
+    admissible band of `predicted_speed_band`: the PI cannot hold a speed outside it."""
+    from .step_map import linearise, spectral_radius
+    from .virtual_constraints import Gait
+
+    gait = load_gait(gait_name)
+    model = RabbitModel(gait.params)
+    delta_alpha = default_delta_alpha(gait.order) if delta_alpha is None else np.asarray(delta_alpha)
+    scan = reachable_rates(gait, delta_alpha, model)
+    if scan is None:
+        return None
+
+    def rate_if_stable(w: float) -> float | None:
+        rate, _ = admissible_orbit(gait, w, delta_alpha, model)
+        if rate is None:
+            return None
+        shifted = Gait(
+            gait.alpha + w * delta_alpha, gait.theta_plus, gait.theta_minus, gait.params, gait.name
+        )
+        lin = linearise(shifted, delta_alpha, model)
+        return rate if spectral_radius(lin, gains[0], gains[1]) < 1 else None
+
+    if rate_if_stable(0.0) is None:
+        return None
+    ends = []
+    for w_end in (scan.w_low, scan.w_high):
+        w_in, w_out = 0.0, w_end + np.sign(w_end) * 2 * REACH_W_MAX / 60
+        # Walk out from w = 0 on a grid to the first w that fails, then bisect that interval.
+        grid = np.linspace(0.0, w_out, points)
+        for w in grid[1:]:
+            if rate_if_stable(float(w)) is None:
+                w_out = float(w)
+                break
+            w_in = float(w)
+        while abs(w_out - w_in) > tolerance:
+            mid = 0.5 * (w_in + w_out)
+            w_in, w_out = (mid, w_out) if rate_if_stable(mid) is not None else (w_in, mid)
+        ends.append(rate_if_stable(w_in))
+    return (min(ends), max(ends))
+
+
 def ramp(start: float, end: float, steps: int) -> str:
     """A set-point schedule moving linearly from `start` to `end` over steps 1..`steps`, then held."""
     if steps <= 1:
@@ -177,6 +222,7 @@ def speed_range(
     set-points around the predicted band, then bisection at both edges to `tolerance` m/s.
     """
     predicted = predicted_speed_band(gait)
+    stable = gain_stable_band(gait, gains)
     own = gait_rate(gait)
     low, high = predicted if predicted is not None else (own, own)
     base = Scenario(gait=gait, steps=STEPS, kp=gains[0], ki=gains[1], stabiliser=stabiliser)
@@ -221,6 +267,7 @@ def speed_range(
         "ramp_steps": ramp_steps,
         "simulated": simulated,
         "predicted": None if predicted is None else [float(predicted[0]), float(predicted[1])],
+        "predicted_gain_stable": None if stable is None else [float(stable[0]), float(stable[1])],
         "points": [
             {
                 "setpoint": v,

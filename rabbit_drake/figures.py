@@ -234,8 +234,12 @@ def speed_range_figure(path, result: dict) -> Path:
     if result["predicted"] is not None:
         a, b = result["predicted"]
         ax.axvspan(
-            a, b, color="tab:blue", alpha=0.12, label=f"predicted by the zero dynamics {a:.3f}-{b:.3f} m/s"
+            a, b, color="tab:blue", alpha=0.1, label=f"orbits of the zero dynamics {a:.3f}-{b:.3f} m/s"
         )
+    if result.get("predicted_gain_stable") is not None:
+        a, b = result["predicted_gain_stable"]
+        text = f"... on which the gains stabilise the step map {a:.3f}-{b:.3f} m/s"
+        ax.axvspan(a, b, color="tab:blue", alpha=0.15, label=text)
     if result["simulated"] is not None:
         a, b = result["simulated"]
         for v in (a, b):

@@ -73,6 +73,9 @@ def test_speed_range_edges_and_prediction():
         return row(s, "walking", rate=target if ok else 0.5 * (target + 0.5))
 
     result = speed_range("wgk2003-0.50", runner=Fake(rule), tolerance=0.005)
+    # Below about 0.29 m/s the paper's gains no longer stabilise the linearised step map.
+    stable = result["predicted_gain_stable"]
+    assert band[0] < stable[0] < 0.3 and stable[1] == pytest.approx(band[1], abs=1e-3)
     low, high = result["simulated"]
     assert 0.33 <= low <= 0.335 and 0.765 <= high <= 0.77
     assert result["predicted"] == pytest.approx(list(band))
