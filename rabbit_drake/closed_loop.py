@@ -385,7 +385,7 @@ def walk(
         if progress is not None and count > seen[0]:
             seen[0] = count
             progress(count)
-        return f"{WalkStatus.WALKING.value}: {steps} steps" if count >= steps else None
+        return f"{WalkStatus.WALKING.value}: {_count(steps, 'step')}" if count >= steps else None
 
     time_to_event = None
     if loop.plant.HasOutputPort("time_to_impact"):
@@ -400,7 +400,7 @@ def walk(
         reason = (
             ended.reason
             if ended.terminated
-            else f"{WalkStatus.TIMEOUT.value}: {ended.reason} before {steps} steps"
+            else f"{WalkStatus.TIMEOUT.value}: {ended.reason} before {_count(steps, 'step')}"
         )
     except Exception as err:  # noqa: BLE001 - any failure inside Drake or a system is a numerical failure
         text = " ".join(str(err).split())
@@ -454,6 +454,10 @@ def _evaluator(loop: ClosedLoop, w: float, hip_force_at):
         return u, plant_model.ground_reaction(x, qdd, F), qdd
 
     return evaluate
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 
 def _per_step(logs: dict, loop: ClosedLoop, x_start: np.ndarray, push_start: float) -> list[StepResult]:
