@@ -158,3 +158,13 @@ def test_sweep_cli(tmp_path, capsys):
     assert main(["sweep", str(path), "--out", str(out)]) == 2
     assert "unknown scenario field 'nope'" in capsys.readouterr().err
     assert main(["sweep", str(path), "--out", str(out), "--scheduler", "moon"]) == 2
+
+
+def test_sweep_on_a_running_dask_scheduler_by_address():
+    from distributed import LocalCluster
+
+    scenarios = [Scenario(steps=1), Scenario(steps=1, force_x=-1.0)]
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://")
+        remote = run_sweep(scenarios, scheduler=cluster.scheduler_address, progress=False)
+    assert remote.rows == run_sweep(scenarios, scheduler="serial", progress=False).rows
