@@ -295,7 +295,8 @@ def hip_force(
 ) -> dict:
     """The largest constant horizontal hip force (from step `from_step`) the walker survives for
     STEPS steps without PI, and holds its rate against (within HOLD_TOLERANCE) with PI, backward
-    and forward, to `tolerance` N: doubling from `start` N to the first failure, then bisection."""
+    and forward, to `tolerance` N: a doubling grid from `start` N to `limit` (the first failure
+    brackets the edge; a force that passes beyond a failure is not looked for), then bisection."""
     own = gait_rate(gait)
     cases = {(pi, d): None for pi in (False, True) for d in ("backward", "forward")}
     base = Scenario(gait=gait, steps=STEPS, stabiliser=stabiliser, force_from_step=from_step)
@@ -308,20 +309,20 @@ def hip_force(
     def passes(case, row):
         return holds(row, own, HOLD_TOLERANCE) if case[0] else passed(row)
 
-    # Doubling: all cases advance together.
+    # A doubling grid start, 2 start, ... up to `limit` for every case in one sweep (so the runs
+    # fill the workers), then bisection between the last force passed and the first that failed.
+    grid = [start * 2**k for k in range(int(np.floor(np.log2(limit / start))) + 1)]
+    keys = [(case, f) for case in cases for f in grid]
+    outcome = dict(
+        zip(keys, (passes(case, row) for (case, _), row in zip(keys, runner([make(c, f) for c, f in keys]))))
+    )
     brackets = {}
-    magnitude = {case: start for case in cases}
-    last_ok = {case: 0.0 for case in cases}
-    while len(brackets) < len(cases):
-        open_cases = [c for c in cases if c not in brackets]
-        for case, row in zip(open_cases, runner([make(c, magnitude[c]) for c in open_cases])):
-            if passes(case, row):
-                last_ok[case] = magnitude[case]
-                magnitude[case] *= 2
-                if magnitude[case] > limit:
-                    brackets[case] = (limit, limit)  # survives everything tried
-            else:
-                brackets[case] = (last_ok[case], magnitude[case])
+    for case in cases:
+        failed = [f for f in grid if not outcome[(case, f)]]
+        first_fail = failed[0] if failed else None
+        ok = [f for f in grid if outcome[(case, f)] and (first_fail is None or f < first_fail)]
+        last_ok = ok[-1] if ok else 0.0
+        brackets[case] = (last_ok, first_fail) if first_fail is not None else (grid[-1], grid[-1])
     edges = bisect(runner, brackets, make, passes, tolerance)
     result = {
         "kind": "hip-force",
