@@ -810,12 +810,9 @@ def envelope_summary(result: dict) -> str:
         fmt = lambda band: "none" if band is None else f"{band[0]:.3f} to {band[1]:.3f} m/s"  # noqa: E731
         return f"{result['gait']}: set-points reached {fmt(sim)}; predicted by the zero dynamics {fmt(pred)}"
     if kind == "hip-force":
-        w, p = result["without_pi"], result["with_pi"]
-        return (
-            f"{result['gait']}: largest hip force survived without PI {w['backward']:.1f} N backward, "
-            f"{w['forward']:.1f} N forward; held with PI {p['backward']:.1f} N backward, "
-            f"{p['forward']:.1f} N forward"
-        )
+        from .reproduce import envelope_line
+
+        return f"{result['gait']}: {envelope_line(result)}"
     if kind == "mismatch":
         spread = result["spread"]
         lines = [

@@ -293,21 +293,23 @@ def hip_force(
     limit: float = 200.0,
     runner: Runner | None = None,
 ) -> dict:
-    """The largest constant horizontal hip force (from step `from_step`) the walker survives for
-    STEPS steps without PI, and holds its rate against (within HOLD_TOLERANCE) with PI, backward
-    and forward, to `tolerance` N: a doubling grid from `start` N to `limit` (the first failure
+    """The largest constant horizontal hip force (from step `from_step`), backward and forward, to
+    `tolerance` N, that the walker survives for STEPS steps without PI (``without_pi``), holds its
+    rate against within HOLD_TOLERANCE with PI (``with_pi``), and survives with PI whatever its
+    rate (``with_pi_survived``): a doubling grid from `start` N to `limit` (the first failure
     brackets the edge; a force that passes beyond a failure is not looked for), then bisection."""
     own = gait_rate(gait)
-    cases = {(pi, d): None for pi in (False, True) for d in ("backward", "forward")}
+    criteria = (("without_pi", False), ("with_pi", True), ("with_pi_survived", True))
+    cases = {(label, d): None for label, _ in criteria for d in ("backward", "forward")}
     base = Scenario(gait=gait, steps=STEPS, stabiliser=stabiliser, force_from_step=from_step)
 
     def make(case, magnitude):
-        pi, direction = case
+        label, direction = case
         s = base.replace(force_x=(-1.0 if direction == "backward" else 1.0) * magnitude)
-        return s.replace(kp=gains[0], ki=gains[1]) if pi else s
+        return s.replace(kp=gains[0], ki=gains[1]) if label != "without_pi" else s
 
     def passes(case, row):
-        return holds(row, own, HOLD_TOLERANCE) if case[0] else passed(row)
+        return holds(row, own, HOLD_TOLERANCE) if case[0] == "with_pi" else passed(row)
 
     # A doubling grid start, 2 start, ... up to `limit` for every case in one sweep (so the runs
     # fill the workers), then bisection between the last force passed and the first that failed.
@@ -331,10 +333,8 @@ def hip_force(
         "stabiliser": stabiliser,
         "from_step": from_step,
     }
-    for pi in (False, True):
-        result["with_pi" if pi else "without_pi"] = {
-            d: float(edges[(pi, d)][0]) for d in ("backward", "forward")
-        }
+    for label, _ in criteria:
+        result[label] = {d: float(edges[(label, d)][0]) for d in ("backward", "forward")}
     result["limit_tried"] = limit
     return result
 

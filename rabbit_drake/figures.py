@@ -259,23 +259,28 @@ def speed_range_figure(path, result: dict) -> Path:
 
 
 def hip_force_figure(path, result: dict) -> Path:
-    """The largest hip forces survived (without PI) and held (with PI), backward and forward."""
-    fig, ax = plt.subplots(figsize=(6.5, 4))
+    """The largest hip forces survived without PI, survived with PI, and held against with PI."""
+    fig, ax = plt.subplots(figsize=(7, 4.2))
     labels = ["backward", "forward"]
     x = np.arange(2)
-    for k, (key, text, colour) in enumerate(
-        (
-            ("without_pi", "survived 40 steps, no PI", "tab:gray"),
-            ("with_pi", "rate held within 0.01 m/s, PI", "tab:blue"),
-        )
-    ):
+    bars = (
+        ("without_pi", "no PI: survived 40 steps", "tab:gray"),
+        ("with_pi_survived", "PI: survived 40 steps", "tab:cyan"),
+        ("with_pi", "PI: rate held within 0.01 m/s", "tab:blue"),
+    )
+    width = 0.27
+    top = 1.0
+    for k, (key, text, colour) in enumerate(bars):
+        if key not in result:
+            continue
         values = [result[key][d] for d in labels]
-        bars = ax.bar(x + (k - 0.5) * 0.38, values, 0.38, color=colour, label=text)
-        ax.bar_label(bars, fmt="%.1f N", padding=2, fontsize=8)
+        top = max(top, *values)
+        drawn = ax.bar(x + (k - 1) * width, values, width, color=colour, label=text)
+        ax.bar_label(drawn, fmt="%.1f N", padding=2, fontsize=8)
     ax.set_xticks(x, [f"{d} force" for d in labels])
     ax.set_ylabel("largest constant hip force (N)")
-    ax.set_title(f"{result['gait']}: hip force from step {result['from_step']}")
-    ax.set_ylim(0, 1.2 * max(max(result["without_pi"].values()), max(result["with_pi"].values()), 1.0))
+    ax.set_title(f"{result['gait']}: a constant hip force from step {result['from_step']}")
+    ax.set_ylim(0, 1.25 * top)
     ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     return _save(fig, path)

@@ -320,10 +320,11 @@ def envelope_line(result: dict) -> str:
         band = lambda b: "none" if b is None else f"{b[0]:.3f}-{b[1]:.3f} m/s"  # noqa: E731
         return f"set-points reached {band(result['simulated'])}, predicted {band(result['predicted'])}"
     if kind == "hip-force":
-        w, p = result["without_pi"], result["with_pi"]
+        w, p, s = result["without_pi"], result["with_pi"], result["with_pi_survived"]
         return (
-            f"survived without PI {w['backward']:.1f} N back / {w['forward']:.1f} N forward; held with PI "
-            f"{p['backward']:.1f} N back / {p['forward']:.1f} N forward"
+            f"survived without PI {w['backward']:.1f} N back / {w['forward']:.1f} N forward; with PI "
+            f"survived {s['backward']:.1f} / {s['forward']:.1f} N and held the rate against "
+            f"{p['backward']:.1f} / {p['forward']:.1f} N"
         )
     if kind == "mismatch":
         parts = []

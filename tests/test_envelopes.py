@@ -41,20 +41,25 @@ class Fake:
 
 
 def test_hip_force_edges_are_found_to_the_tolerance():
-    limits = {(False, -1): 2.3, (False, 1): 7.9, (True, -1): 31.4, (True, 1): 55.55}
+    own = envelopes.gait_rate("wgk2003-0.50")
+    survive = {(False, -1): 2.3, (False, 1): 7.9, (True, -1): 31.4, (True, 1): 55.55}
+    hold = {-1: 20.2, 1: 12.0}  # with PI the rate is held up to here, then only survived
 
     def rule(s):
         direction = -1 if s.force_x < 0 else 1
-        ok = abs(s.force_x) <= limits[(s.has_pi, direction)]
-        return row(s, "walking" if ok else "stopped", rate=0.5 if ok else 0.2)
+        if abs(s.force_x) > survive[(s.has_pi, direction)]:
+            return row(s, "stopped", rate=0.2)
+        held = s.has_pi and abs(s.force_x) <= hold[direction]
+        return row(s, rate=own if held else own + 0.05)
 
     runner = Fake(rule)
     result = hip_force("wgk2003-0.50", runner=runner, tolerance=0.1)
-    for pi, key in ((False, "without_pi"), (True, "with_pi")):
+    for key, pi in (("without_pi", False), ("with_pi_survived", True)):
         for direction, name in ((-1, "backward"), (1, "forward")):
-            found = result[key][name]
-            assert limits[(pi, direction)] - 0.1 <= found <= limits[(pi, direction)]
-    assert runner.runs < 100
+            assert survive[(pi, direction)] - 0.1 <= result[key][name] <= survive[(pi, direction)]
+    for direction, name in ((-1, "backward"), (1, "forward")):
+        assert hold[direction] - 0.1 <= result["with_pi"][name] <= hold[direction]
+    assert runner.runs < 150
 
 
 def test_speed_range_edges_and_prediction():
