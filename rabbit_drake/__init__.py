@@ -4,15 +4,17 @@ Westervelt, Grizzle, Canudas de Wit, "Event-based PI control of an
 underactuated biped walker", CDC 2003.
 """
 
-from .closed_loop import HipForce, PiSettings, build_closed_loop, walk
+from .closed_loop import HipForce, HipPush, PiSettings, build_closed_loop, walk
 from .compliant import CompliantRabbit, GroundContactParams
-from .controller import PD, FiniteTime, HzdController
+from .controller import PD, FiniteTime, HzdController, SampledData
 from .experiments import EXPERIMENTS, run_experiment
 from .gaits import load_gait, shipped_gaits
 from .model import RabbitModel
 from .params import RabbitParams
 from .plant import RabbitPlant, WalkStatus
+from .scenario import RunResult, Scenario, run_scenario
 from .supervisor import EventPiSupervisor, PiGains, SetpointSchedule
+from .sweep import SweepSpec, run_sweep
 from .virtual_constraints import Gait
 from .zero_dynamics import ZeroDynamics
 
@@ -28,10 +30,12 @@ __all__ = [
     "PD",
     "FiniteTime",
     "HzdController",
+    "SampledData",
     "EventPiSupervisor",
     "PiGains",
     "SetpointSchedule",
     "HipForce",
+    "HipPush",
     "PiSettings",
     "build_closed_loop",
     "walk",
@@ -41,4 +45,9 @@ __all__ = [
     "GroundContactParams",
     "EXPERIMENTS",
     "run_experiment",
+    "Scenario",
+    "RunResult",
+    "run_scenario",
+    "SweepSpec",
+    "run_sweep",
 ]
