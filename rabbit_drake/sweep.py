@@ -316,7 +316,8 @@ def run_sweep(
     on_result: Callable[[dict, list[dict]], None] | None = None,
     pool: Workers | None = None,
 ) -> SweepResult:
-    """Run every Scenario; rows in the order given (identical whichever scheduler ran them).
+    """Run every Scenario; one row per Scenario in the order given (identical whichever scheduler
+    ran them; a Scenario given twice runs once).
 
     `done` maps run ids already computed to (row, steps): those are not run again (a rerun of a
     sweep into an existing output skips what it has). `on_result(row, steps)` is called as each
@@ -350,15 +351,15 @@ def run_sweep(
         bar.close()
         if own:
             pool.close()
-    rows, steps = [], []
-    seen = set()
+    # One row per scenario given (a scenario given twice ran once and has its row twice); the
+    # per-step table has each run once.
+    rows, steps, seen = [], [], set()
     for key in keys:
-        if key in seen:
-            continue
-        seen.add(key)
         row, run_steps = results[key]
         rows.append(row)
-        steps.extend(run_steps)
+        if key not in seen:
+            seen.add(key)
+            steps.extend(run_steps)
     return SweepResult(rows, steps)
 
 
@@ -448,6 +449,8 @@ def sweep_to_file(
         for row in old_rows:
             done[row["run_id"]] = (row, by_run.get(row["run_id"], []))
     result = run_sweep(scenarios, scheduler=scheduler, workers=workers, progress=progress, done=done)
+    unique = list({row["run_id"]: row for row in result.rows}.values())
+    result = SweepResult(unique, result.steps)
     write_table(out, result.rows, ROW_COLUMNS)
     write_table(steps_path(out), result.steps, STEP_TABLE_COLUMNS)
     return result

@@ -113,6 +113,18 @@ def test_sweep_rows_are_the_same_serially_on_a_pool_and_on_dask():
     assert serial.rows[0]["run_id"] == scenarios[0].key()
 
 
+def test_a_scenario_given_twice_runs_once_and_has_its_row_twice(monkeypatch):
+    import rabbit_drake.sweep as sweep
+
+    calls = []
+    monkeypatch.setattr(sweep, "run_one", _counting(calls))
+    a, b = Scenario(steps=1), Scenario(steps=1, force_x=-1.0)
+    result = run_sweep([a, b, a], scheduler="serial", progress=False)
+    assert len(calls) == 2
+    assert [r["run_id"] for r in result.rows] == [a.key(), b.key(), a.key()]
+    assert len(result.steps) == 2
+
+
 def test_sweep_to_file_writes_tables_and_skips_runs_done(tmp_path, monkeypatch):
     import rabbit_drake.sweep as sweep
 
