@@ -154,6 +154,26 @@ class WalkLimits:
         return self.ENDINGS[int(np.argmin(margins))]
 
 
+def time_to_zero(value: float, rate: float, acceleration: float) -> float:
+    """First t > 0 with value + rate t + acceleration t^2 / 2 = 0 for value > 0, else infinity.
+
+    The prediction of a ``time_to_impact`` port from a guard's value and first two time
+    derivatives; infinity when the quadratic never reaches zero ahead or any input is not finite.
+    """
+    if not (value > 0.0 and math.isfinite(rate) and math.isfinite(acceleration) and math.isfinite(value)):
+        return math.inf
+    a, b, c = 0.5 * acceleration, rate, value
+    if a == 0.0:
+        return -c / b if b < 0.0 else math.inf
+    disc = b * b - 4.0 * a * c
+    if disc < 0.0:
+        return math.inf
+    # Roots q / a and c / q with q = -(b + sign(b) sqrt(disc)) / 2 (no cancellation; q != 0 as a c != 0).
+    q = -0.5 * (b + math.copysign(math.sqrt(disc), b))
+    roots = [r for r in (q / a, c / q) if r > 0.0]
+    return min(roots) if roots else math.inf
+
+
 def positive(name: str, value) -> float:
     """`value` as a float, or a ValueError naming `name` unless it is a positive finite number."""
     if (
