@@ -1,35 +1,27 @@
 """RABBIT on compliant ground with dynamic friction: no rigid impacts (issue 6; reference notes, section 8).
 
 The robot is the floating 7-DOF MultibodyPlant of `build_rabbit_plant(params, floating=True)`,
-continuous, its root at the foot of the leg named "stance" in the plant (called leg 0 here; the
-other is leg 1). Each foot touches the ground z = 0 through
-
-- a Hunt-Crossley normal force from the penetration d = max(0, -z_foot):
-  F_N = max(0, k d^n + lambda d^n d'),
-- LuGre friction with one bristle state z_b per foot:
-  z_b' = v_t - sigma0 |v_t| z_b / g(v_t),  g(v) = mu_c + (mu_s - mu_c) exp(-(v / v_s)^2),
-  F_T = -(sigma0 z_b + sigma1(v_t) z_b' + sigma2 v_t) F_N,  sigma1(v) = sigma1 exp(-(v / v_d)^2),
-
-applied through the plant's ``applied_spatial_force`` input at the foot point of each tibia.
+its root at the foot of the leg named "stance" in the plant (called leg 0 here; the other is
+leg 1). Each foot touches the ground through the Hunt-Crossley / LuGre law of `contact`.
 
 `CompliantRabbit` is a drop-in replacement for `RabbitPlant` in
 `build_closed_loop(gait, plant=CompliantRabbit(params))` and `walk(...)`: a stance-leg estimator
 detects touchdown of the swing foot with a witness, switches the stance leg, relabels the measured
 state into the coordinates of the reference notes relative to the current stance foot, and keeps a
 step record in the layout of `StepRecord`.
+
+All simulation state and scratch live in the Drake Context (state, and cache entries whose
+values own per-Context scratch plant contexts), so one diagram simulates any number of
+Contexts, interleaved or in threads, each as if alone.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.multibody.math import SpatialForce
-from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
-from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import (
     BasicVector,
     Diagram,
@@ -38,250 +30,160 @@ from pydrake.systems.framework import (
     LeafSystem,
     PublishEvent,
     UnrestrictedUpdateEvent,
+    ValueProducer,
     WitnessFunctionDirection,
 )
+from pydrake.systems.primitives import Adder
 
+from .contact import TIBIAS, GroundContact, GroundContactParams, PlantScratch
 from .model import NQ, NU, B, R, RabbitModel, build_rabbit_plant, coordinate_map
 from .params import RabbitParams
-from .walking import StepRecord, WalkerPorts, WalkLimits, WalkStatus
-from .walking import positive as _positive
-from .walking import vector as _vector
+from .walking import (
+    StepRecord,
+    WalkerPorts,
+    WalkLimits,
+    WalkStatus,
+    positive,
+    terminate,
+    time_to_zero,
+    vector,
+)
 
-# Legs of the floating plant: leg 0 is the plant's "stance" chain (its foot is the floating base),
-# leg 1 the "swing" chain. Which of them is the current stance leg is the estimator's business.
-TIBIAS = ("stance_tibia", "swing_tibia")
+__all__ = [
+    "CompliantRabbit",
+    "FloatingRabbit",
+    "GroundContact",
+    "GroundContactParams",
+    "JointTorques",
+    "StanceEstimator",
+    "TIBIAS",
+]
 
 
-@dataclass(frozen=True)
-class GroundContactParams:
-    """Compliant ground: Hunt-Crossley normal force and LuGre friction per foot (reference notes, section 8).
+class _DynamicsScratch(PlantScratch):
+    """A scratch plant context with its applied generalized force input fixed (and settable)."""
 
-    Units: stiffness N/m^n, damping N s/m^(n+1), velocities m/s, sigma0 1/m, sigma1 and
-    sigma2 s/m (the LuGre coefficients are per newton of normal force, so friction scales
-    with F_N).
+    __slots__ = ("force",)
 
-    Why these numbers (the paper gives none; RABBIT weighs 40 kg, m g = 392 N):
-
-    - ``stiffness`` k = 4e6 N/m^1.5 with the Hertz ``exponent`` n = 1.5: the whole weight on one
-      foot sinks it (m g / k)^(1/n) = 2.1 mm, on two feet 1.3 mm each, "a few millimetres" of a
-      stiff ground. The linearised stiffness at one-foot static sink, n m g / d = 2.8e5 N/m,
-      gives about 13 Hz against the whole mass, slow enough for an explicit integrator.
-    - ``damping`` lambda = 1.5 alpha k with alpha = 5 s/m (the Marhefka-Orin form, coefficient
-      of restitution about 1 - alpha v): a foot landing at the gait's 0.28 m/s has
-      alpha v > 1, so touchdown is practically plastic, like the rigid impact the gait was
-      designed for; standing, the vertical mode is damped to about 0.4 of critical.
-    - ``mu_static`` 0.7 and ``mu_coulomb`` 0.6: the usual 0.6-0.7 of the reference notes (FROST's
-      RABBIT example uses 0.6); the gait needs at most |F_T| / F_N = 0.19.
-    - ``stribeck_velocity`` v_s = 0.01 m/s: static friction fades within a centimetre per second
-      of sliding (LuGre's typical 1e-3 to 1e-2 m/s).
-    - ``sigma0`` = 2000 /m: bristle stiffness per newton; the bristles deflect at most
-      mu_s / sigma0 = 0.35 mm before the foot slides (micro-slip well below the 1 mm allowed);
-      tangentially a foot carrying m g is held by 7.8e5 N/m, of the order of the normal
-      2.8e5 N/m, so neither direction sets the integrator's step alone.
-    - ``sigma1`` = 10 s/m: bristle damping, about critical for the tangential spring
-      sigma0 F_N against the few kilograms of leg behind a foot (2 sqrt(sigma0 m / F_N)
-      for m = 5 kg, F_N = m g ~ 392 N gives 10).
-    - ``sigma1_velocity`` v_d = 0.01 m/s: the bristle damping fades with the sliding speed,
-      sigma1(v) = sigma1 exp(-(v / v_d)^2), the velocity-dependent damping discussed with
-      LuGre (Olsson, Astrom, Canudas de Wit et al. 1998) to keep it dissipative. With a
-      constant sigma1 a foot landing at the gait's 1 m/s forward speed gets |F_T| / F_N =
-      sigma1 v = 10 for the 0.3 ms the bristles take to deflect, far outside the friction
-      cone; with the fade it stays below mu_s. Pass a huge value (1e9) for the constant
-      sigma1 of the reference notes.
-    - ``sigma2`` = 0.1 s/m: a little viscous friction (1.7 % of mu_c at 0.1 m/s of sliding).
-    - ``release_time`` 5 ms: out of contact the bristles relax, z_b' = -z_b / release_time,
-      instead of following the flying foot's speed (which would be a needlessly stiff ODE);
-      no force depends on them there.
-    """
-
-    stiffness: float = 4.0e6
-    exponent: float = 1.5
-    damping: float = 3.0e7  # 1.5 alpha k, alpha = 5 s/m
-    mu_static: float = 0.7
-    mu_coulomb: float = 0.6
-    stribeck_velocity: float = 0.01
-    sigma0: float = 2000.0
-    sigma1: float = 10.0
-    sigma1_velocity: float = 0.01
-    sigma2: float = 0.1
-    release_time: float = 0.005
-
-    def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"GroundContactParams.{f.name} must be a finite real number, got {value!r}")
-            if f.name in ("damping", "sigma1", "sigma2"):
-                if value < 0:
-                    raise ValueError(f"GroundContactParams.{f.name} must be >= 0, got {value!r}")
-            elif value <= 0:
-                raise ValueError(f"GroundContactParams.{f.name} must be positive, got {value!r}")
-        if self.exponent < 1:
-            raise ValueError(
-                f"GroundContactParams.exponent must be >= 1 (the force must vanish smoothly at contact), "
-                f"got {self.exponent!r}"
-            )
-        if self.mu_static < self.mu_coulomb:
-            raise ValueError(
-                "GroundContactParams.mu_static must be >= mu_coulomb, "
-                f"got {self.mu_static} < {self.mu_coulomb}"
-            )
-
-    def static_sink(self, load: float) -> float:
-        """Penetration (m) at which the spring alone carries `load` newtons."""
-        return (max(load, 0.0) / self.stiffness) ** (1.0 / self.exponent)
-
-    def normal_force(self, d: float, d_dot: float) -> float:
-        """Hunt-Crossley F_N >= 0 for penetration d >= 0 and its rate d'."""
-        if d <= 0.0:
-            return 0.0
-        dn = d**self.exponent
-        return max(0.0, dn * (self.stiffness + self.damping * d_dot))
-
-    def stribeck(self, v: float) -> float:
-        """g(v) = mu_c + (mu_s - mu_c) exp(-(v / v_s)^2)."""
-        return self.mu_coulomb + (self.mu_static - self.mu_coulomb) * math.exp(
-            -((v / self.stribeck_velocity) ** 2)
+    def __init__(self, plant: MultibodyPlant):
+        super().__init__(plant)
+        self.force = plant.get_applied_generalized_force_input_port().FixValue(
+            self.context, np.zeros(plant.num_velocities())
         )
 
-    def bristle_rate(self, z: float, v: float, in_contact: bool) -> float:
-        """z_b' (m/s): LuGre in contact, relaxation out of contact."""
-        if not in_contact:
-            return -z / self.release_time
-        return v - self.sigma0 * abs(v) * z / self.stribeck(v)
-
-    def bristle_damping(self, v: float) -> float:
-        """sigma1(v) = sigma1 exp(-(v / v_d)^2), s/m."""
-        return self.sigma1 * math.exp(-((v / self.sigma1_velocity) ** 2))
-
-    def friction_force(self, z: float, z_dot: float, v: float, F_N: float) -> float:
-        """F_T = -(sigma0 z_b + sigma1(v_t) z_b' + sigma2 v_t) F_N."""
-        return -(self.sigma0 * z + self.bristle_damping(v) * z_dot + self.sigma2 * v) * F_N
+    def __deepcopy__(self, memo):
+        return _DynamicsScratch(self.plant)
 
 
-class GroundContact(LeafSystem):
-    """Compliant ground contact of the two feet of the floating RABBIT plant.
+class _ModelScratch:
+    """A `RabbitModel` with its own scratch contexts for one Drake Context (cache value)."""
+
+    __slots__ = ("model",)
+
+    def __init__(self, model: RabbitModel):
+        self.model = model.fork()
+
+    def __deepcopy__(self, memo):
+        return _ModelScratch(self.model)
+
+
+def _declare_model_scratch(system: LeafSystem, model: RabbitModel):
+    return system.DeclareCacheEntry(
+        "scratch model",
+        ValueProducer(
+            allocate=lambda: AbstractValue.Make(_ModelScratch(model)), calc=lambda context, value: None
+        ),
+        prerequisites_of_calc={system.nothing_ticket()},
+    )
+
+
+class FloatingRabbit(LeafSystem):
+    """The floating 7-DOF MultibodyPlant of RABBIT as a continuous system with Context-safe caches.
 
     .. pydrake_system::
 
-        name: GroundContact
+        name: FloatingRabbit
         input_ports:
-        - plant_state
+        - applied_generalized_force
         output_ports:
-        - applied_spatial_force
-        - contact_forces
+        - state
+        - generalized_acceleration
 
     Input ports:
-      - ``plant_state`` (14): positions and velocities of the floating plant.
+      - ``applied_generalized_force`` (7): generalized forces on the plant's velocities.
 
-    State:
-      - continuous (2): the LuGre bristle deflections z_b of leg 0's and leg 1's foot, m
-        (leg 0 is the plant's "stance" chain, leg 1 its "swing" chain).
+    State: continuous, the plant's 7 positions and 7 velocities (q' = v: its joints are
+    prismatic and revolute).
 
     Output ports:
-      - ``applied_spatial_force``: a list of two ExternallyAppliedSpatialForce, the ground force
-        on each tibia at its foot point, for the plant's input of that name.
-      - ``contact_forces`` (4): (F_T0, F_N0, F_T1, F_N1), the tangential (world x) and normal
-        (world z) ground force on the foot of leg 0 and of leg 1, N.
+      - ``state`` (14): positions and velocities.
+      - ``generalized_acceleration`` (7): v'.
 
-    The ground is the plane z = 0; the feet are points at the tibias' lower ends.
+    The dynamics are MultibodyPlant's own forward dynamics (articulated-body algorithm) on a
+    scratch plant context that each Drake Context owns (a cache entry). The MultibodyPlant is
+    not itself a subsystem because, measured on drake 1.51.1, after a step that
+    runge_kutta5 or bogacki_shampine3 rejects, Drake restores the continuous state without
+    notifying state-only cache entries, and the plant's kinematics and accelerations then
+    still belong to the rejected trial state: the retried step starts from the wrong
+    derivative. Here every state-dependent value lists the time among its prerequisites
+    (Drake does reset the time).
     """
 
-    def __init__(self, plant: MultibodyPlant, params: GroundContactParams | None = None):
+    def __init__(self, plant: MultibodyPlant):
         super().__init__()
-        self.params = params if params is not None else GroundContactParams()
-        if not isinstance(self.params, GroundContactParams):
-            raise ValueError(f"params must be a GroundContactParams, got {type(self.params).__name__}")
-        self._plant = plant
-        self._plant_context = plant.CreateDefaultContext()
-        self._bodies = [plant.GetBodyByName(name) for name in TIBIAS]
-        # The foot: the tibia's lower end, one tibia length below its frame at the knee (both tibias
-        # are equally long; the stance chain's foot frame gives the length).
-        foot_frame = plant.GetFrameByName("stance_tibia_foot_frame")
-        p_foot = foot_frame.GetFixedPoseInBodyFrame().translation()
-        self._p_foot = [p_foot.copy(), p_foot.copy()]
-        self._memo = None
-
-        n = plant.num_positions() + plant.num_velocities()
-        self._z = self.DeclareContinuousState(2)
-        self._state = self.DeclareVectorInputPort("plant_state", n)
-        deps = {self.xc_ticket(), self._state.ticket()}
-        self.DeclareAbstractOutputPort(
-            "applied_spatial_force",
-            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
-            self._calc_spatial_forces,
-            prerequisites_of_calc=deps,
+        self.plant = plant
+        nq, nv = plant.num_positions(), plant.num_velocities()
+        self._nq = nq
+        self.DeclareContinuousState(nq, nv, 0)
+        self._force = self.DeclareVectorInputPort("applied_generalized_force", nv)
+        self._scratch = self.DeclareCacheEntry(
+            "scratch plant context",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(_DynamicsScratch(plant)), calc=lambda context, value: None
+            ),
+            prerequisites_of_calc={self.nothing_ticket()},
+        )
+        state = {self.time_ticket(), self.xc_ticket()}
+        self._acceleration = self.DeclareCacheEntry(
+            "generalized acceleration",
+            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(nv)), calc=self._calc_acceleration),
+            prerequisites_of_calc=state | {self._force.ticket()},
         )
         self.DeclareVectorOutputPort(
-            "contact_forces", 4, self._calc_contact_forces, prerequisites_of_calc=deps
+            "state",
+            nq + nv,
+            lambda c, o: o.SetFromVector(c.get_continuous_state_vector().CopyToVector()),
+            prerequisites_of_calc=state,
+        )
+        self.DeclareVectorOutputPort(
+            "generalized_acceleration",
+            nv,
+            lambda c, o: o.SetFromVector(self._acceleration.Eval(c)),
+            prerequisites_of_calc={self._acceleration.ticket()},
         )
 
-    def get_plant_state_input_port(self):
-        return self._state
+    def get_applied_generalized_force_input_port(self):
+        return self._force
 
-    def get_applied_spatial_force_output_port(self):
-        return self.GetOutputPort("applied_spatial_force")
+    def get_state_output_port(self):
+        return self.GetOutputPort("state")
 
-    def get_contact_forces_output_port(self):
-        return self.GetOutputPort("contact_forces")
+    def get_generalized_acceleration_output_port(self):
+        return self.GetOutputPort("generalized_acceleration")
 
-    # -------------------------------------------------------------- kinematics
-    def foot_kinematics(self, x: np.ndarray) -> np.ndarray:
-        """Rows (x, z, x', z') of each foot in the world for plant state x (2 x 4)."""
-        plant, ctx = self._plant, self._plant_context
-        plant.SetPositionsAndVelocities(ctx, x)
-        kin = np.empty((2, 4))
-        for i, (body, p) in enumerate(zip(self._bodies, self._p_foot)):
-            X = plant.EvalBodyPoseInWorld(ctx, body)
-            V = plant.EvalBodySpatialVelocityInWorld(ctx, body)
-            p_W = X.multiply(p)
-            v_W = V.Shift(X.rotation().multiply(p)).translational()
-            kin[i] = (p_W[0], p_W[2], v_W[0], v_W[2])
-        return kin
-
-    def forces(self, x: np.ndarray, z_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Ground forces (F_T, F_N) on each foot (2 x 2) and the bristle rates z_b' (2)."""
-        key = np.concatenate([x, z_b])
-        if self._memo is not None and np.array_equal(key, self._memo[0]):
-            return self._memo[1]  # the derivative and both outputs ask at the same state
-        p = self.params
-        kin = self.foot_kinematics(x)
-        F = np.zeros((2, 2))
-        z_dot = np.empty(2)
-        for i in range(2):
-            _, z, vx, vz = kin[i]
-            d = -z
-            in_contact = d > 0.0
-            z_dot[i] = p.bristle_rate(z_b[i], vx, in_contact)
-            if in_contact:
-                F_N = p.normal_force(d, -vz)
-                F[i] = (p.friction_force(z_b[i], z_dot[i], vx, F_N), F_N)
-        self._memo = (key, (F, z_dot))
-        return F, z_dot
-
-    def _eval(self, context):
-        x = self._state.Eval(context)
-        z_b = context.get_continuous_state_vector().CopyToVector()
-        return self.forces(x, z_b)
+    def _calc_acceleration(self, context, value: AbstractValue) -> None:
+        scratch = self._scratch.Eval(context)
+        self.plant.SetPositionsAndVelocities(
+            scratch.context, context.get_continuous_state_vector().CopyToVector()
+        )
+        scratch.force.GetMutableData().get_mutable_value().SetFromVector(self._force.Eval(context))
+        value.set_value(self.plant.get_generalized_acceleration_output_port().Eval(scratch.context))
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        _, z_dot = self._eval(context)
-        derivatives.get_mutable_vector().SetFromVector(z_dot)
-
-    def _calc_contact_forces(self, context, output: BasicVector):
-        F, _ = self._eval(context)
-        output.SetFromVector(F.reshape(-1))
-
-    def _calc_spatial_forces(self, context, output):
-        F, _ = self._eval(context)
-        forces = []
-        for body, p, (F_T, F_N) in zip(self._bodies, self._p_foot, F):
-            f = ExternallyAppliedSpatialForce()
-            f.body_index = body.index()
-            f.p_BoBq_B = p
-            f.F_Bq_W = SpatialForce(np.zeros(3), np.array([F_T, 0.0, F_N]))
-            forces.append(f)
-        output.set_value(forces)
+        x = context.get_continuous_state_vector().CopyToVector()
+        derivatives.get_mutable_vector().SetFromVector(
+            np.concatenate((x[self._nq :], self._acceleration.Eval(context)))
+        )
 
 
 class JointTorques(LeafSystem):
@@ -310,50 +212,43 @@ class JointTorques(LeafSystem):
       - ``generalized_force`` (7): for the plant's ``applied_generalized_force`` input.
 
     With plant velocities v = T_floating q_e' and q = P q_e[:5] (P = I for leg 0, R for leg 1),
-    power balance u . q'[:4] = tau . v gives tau = T_floating^-T [I5; 0] P' B u.
+    power balance u . q'[:4] = tau . v gives tau = T_floating^-T [I5; 0] P' B u; the hip force
+    adds T_floating^-T J_e' F with the hip Jacobian J_e = [J_hip(q), I2] in q_e = (q, foot).
     """
 
-    def __init__(self, plant: MultibodyPlant):
+    def __init__(self, model: RabbitModel, plant: MultibodyPlant):
         super().__init__()
-        self._plant = plant
-        self._plant_context = plant.CreateDefaultContext()
         T = coordinate_map(plant)
+        self._T_inv = np.linalg.inv(T)
         E = np.vstack([np.eye(NQ), np.zeros((2, NQ))])
-        T_inv_T = np.linalg.inv(T).T
-        self.maps = (T_inv_T @ E @ B, T_inv_T @ E @ R.T @ B)
-        self._torso = plant.GetBodyByName("torso").body_frame()
+        self._T_inv_T = self._T_inv.T
+        self.maps = (self._T_inv_T @ E @ B, self._T_inv_T @ E @ R.T @ B)
+        self._nq = plant.num_positions()
         n = plant.num_positions() + plant.num_velocities()
         self._u = self.DeclareVectorInputPort("u", NU)
         self._hip_force = self.DeclareVectorInputPort("hip_force", 2)
         self._stance = self.DeclareVectorInputPort("stance_leg", 1)
         self._state = self.DeclareVectorInputPort("plant_state", n)
+        self._scratch = _declare_model_scratch(self, model)
         self.DeclareVectorOutputPort("generalized_force", plant.num_velocities(), self._calc)
 
-    def generalized_force(self, u, stance_leg: int, x=None, hip_force=None) -> np.ndarray:
+    def generalized_force(self, u, stance_leg: int, model: RabbitModel, x=None, hip_force=None) -> np.ndarray:
+        """tau on the plant's velocities for torques u (and the hip force at plant state x)."""
         tau = self.maps[stance_leg] @ u
         if hip_force is not None and np.any(hip_force):
-            plant, ctx = self._plant, self._plant_context
-            plant.SetPositions(ctx, x[: plant.num_positions()])
-            J = plant.CalcJacobianTranslationalVelocity(
-                ctx,
-                JacobianWrtVariable.kV,
-                self._torso,
-                np.zeros(3),
-                plant.world_frame(),
-                plant.world_frame(),
-            )
-            tau = tau + J[[0, 2], :].T @ hip_force
+            q_p = (self._T_inv @ x[: self._nq])[:NQ]
+            tau = tau + self._T_inv_T @ np.concatenate([model.hip_jacobian(q_p).T @ hip_force, hip_force])
         return tau
 
     def _calc(self, context, output: BasicVector):
         u = self._u.Eval(context)
         leg = int(self._stance.Eval(context)[0])
+        F, x = None, None
         if self._hip_force.HasValue(context):
             F = self._hip_force.Eval(context)
-            x = self._state.Eval(context) if np.any(F) else None
-        else:
-            F, x = None, None
-        output.SetFromVector(self.generalized_force(u, leg, x, F))
+            if np.any(F):
+                x = self._state.Eval(context)
+        output.SetFromVector(self.generalized_force(u, leg, self._scratch.Eval(context).model, x, F))
 
 
 class StanceEstimator(LeafSystem):
@@ -365,6 +260,8 @@ class StanceEstimator(LeafSystem):
         input_ports:
         - plant_state
         - contact_forces
+        - feet
+        - plant_acceleration
         output_ports:
         - state
         - step_record
@@ -372,10 +269,13 @@ class StanceEstimator(LeafSystem):
         - guard
         - stance_leg
         - floating_positions
+        - time_to_impact
 
     Input ports:
       - ``plant_state`` (14): the floating plant's state.
       - ``contact_forces`` (4): (F_T, F_N) on the foot of leg 0, then leg 1 (GroundContact).
+      - ``feet`` (8): world (x, z, x', z') of the foot of leg 0, then leg 1 (GroundContact).
+      - ``plant_acceleration`` (7): the floating plant's v' (for `time_to_impact` only).
 
     State (discrete, changed only by events):
       - group 0, the step record (`StepRecord`): stance-foot world position, step count,
@@ -396,6 +296,10 @@ class StanceEstimator(LeafSystem):
         x_stance)): the swing foot's world height once it is `min_step_length` ahead.
       - ``stance_leg`` (1): 0 or 1.
       - ``floating_positions`` (7): the floating plant's positions (for animation).
+      - ``time_to_impact`` (1): predicted time until the guard reaches zero, the first
+        positive root of z + z' t + z'' t^2 / 2 of the swing foot's height; infinity while
+        the touchdown is not armed (the swing foot less than `min_step_length` ahead) or
+        the foot is not coming down.
 
     Stance switches, each an unrestricted update that swaps the stance leg (so the state
     output is relabelled):
@@ -414,15 +318,21 @@ class StanceEstimator(LeafSystem):
     its feet, re-landing the same foot, makes no steps (only the stance-foot position in
     the record follows the stance leg).
 
-    Endings (unless `fall_detection=False`), with reasons starting with a `WalkStatus` value:
-      - fell: a witness on the hip below `min_hip_height` or the torso tilted beyond
-        `max_torso_tilt`;
+    Endings, with reasons starting with a `WalkStatus` value:
+      - fell: a witness on the hip below the height floor or the torso tilted beyond
+        `max_torso_tilt` (the `WalkLimits` margins shared with `RabbitPlant`);
       - timeout: the same witness, no stance switch within `max_step_time`;
       - stopped, walking backwards: a second switch backwards (onto a foot behind the stance
         foot, which is itself behind the last step's foot): the step could not be completed;
       - stopped, at rest standing: checked every `rest_check_period` seconds, the hip's
         forward speed below `rest_speed` for `rest_time` with the torso within `rest_tilt`
-        of upright.
+        of upright;
+      - foot_slipped (when `slip_ratio` is given): a witness on the stance foot's friction
+        ratio |F_T| / F_N exceeding `slip_ratio`. On LuGre ground the ratio exceeds mu_s
+        only while the foot slides fast (the viscous sigma2 v; a landing foot does for a few
+        milliseconds), so `slip_ratio` = mu_s + a small tolerance ends a run whose stance foot
+        slides beyond the static friction limit.
+    The first four are off with `fall_detection=False`.
     """
 
     class Aux:
@@ -440,15 +350,14 @@ class StanceEstimator(LeafSystem):
         *,
         switch: str = "touchdown",
         load_hysteresis: float = 0.5,
-        min_step_length: float = 0.05,
-        min_hip_height: float | None = None,
-        max_torso_tilt: float = 1.2,
-        max_step_time: float = 3.0,
+        limits: WalkLimits | None = None,
         rest_speed: float = 0.01,
         rest_time: float = 0.5,
         rest_tilt: float = 0.5,
         rest_check_period: float = 0.02,
+        slip_ratio: float | None = None,
         fall_detection: bool = True,
+        **limit_options,
     ):
         super().__init__()
         self.model = model
@@ -456,36 +365,48 @@ class StanceEstimator(LeafSystem):
         if switch not in self.SWITCH_MODES:
             raise ValueError(f"switch must be one of {self.SWITCH_MODES}, got {switch!r}")
         self.switch = switch
-        self.load_hysteresis = _positive("load_hysteresis", load_hysteresis)
-        self.limits = WalkLimits(min_step_length, min_hip_height, max_torso_tilt, max_step_time)
-        self.min_step_length = self.limits.min_step_length
-        self.min_hip_height = self.limits.hip_height_floor(p)
-        self.max_torso_tilt = self.limits.max_torso_tilt
-        self.max_step_time = self.limits.max_step_time
-        self.rest_speed = _positive("rest_speed", rest_speed)
-        self.rest_time = _positive("rest_time", rest_time)
-        self.rest_tilt = _positive("rest_tilt", rest_tilt)
-        self.rest_check_period = _positive("rest_check_period", rest_check_period)
+        self.load_hysteresis = positive("load_hysteresis", load_hysteresis)
+        if limits is not None and limit_options:
+            raise ValueError("give either limits=WalkLimits(...) or its fields as keywords, not both")
+        self.limits = limits if limits is not None else WalkLimits(**limit_options)
+        if not isinstance(self.limits, WalkLimits):
+            raise ValueError(f"limits must be a WalkLimits, got {type(self.limits).__name__}")
+        self.rest_speed = positive("rest_speed", rest_speed)
+        self.rest_time = positive("rest_time", rest_time)
+        self.rest_tilt = positive("rest_tilt", rest_tilt)
+        self.rest_check_period = positive("rest_check_period", rest_check_period)
+        self.slip_ratio = None if slip_ratio is None else positive("slip_ratio", slip_ratio)
         self._fall_detection = bool(fall_detection)
         self.weight = p.total_mass * p.gravity
         self.nq = plant.num_positions()
         self.T_inv = np.linalg.inv(coordinate_map(plant))
         self._P = (np.eye(NQ), R)
+        # (q, q') in leg `leg`'s coordinates from the plant state: one matrix per stance leg.
+        S = np.kron(np.eye(2), self.T_inv[:NQ])
+        self._S = tuple(np.kron(np.eye(2), P) @ S for P in self._P)
+        self._foot_z_v = plant.GetJointByName("foot_z").velocity_start()
 
         n = plant.num_positions() + plant.num_velocities()
         self._state = self.DeclareVectorInputPort("plant_state", n)
         self._forces = self.DeclareVectorInputPort("contact_forces", 4)
+        self._feet = self.DeclareVectorInputPort("feet", 8)
+        self._acceleration = self.DeclareVectorInputPort("plant_acceleration", plant.num_velocities())
         self._record = self.DeclareDiscreteState(StepRecord.SIZE)
         self._aux = self.DeclareDiscreteState(self.initial_aux())
+        self._scratch = _declare_model_scratch(self, model)
         xd = self.xd_ticket()
-        state_deps = {self._state.ticket(), xd}
-        self.DeclareVectorOutputPort("state", 2 * NQ, self._calc_state, prerequisites_of_calc=state_deps)
+        self.DeclareVectorOutputPort(
+            "state", 2 * NQ, self._calc_state, prerequisites_of_calc={self._state.ticket(), xd}
+        )
         self.DeclareStateOutputPort("step_record", self._record)
         self.DeclareVectorOutputPort(
             "stance_force", 2, self._calc_stance_force, prerequisites_of_calc={self._forces.ticket(), xd}
         )
-        self._guard_port = self.DeclareVectorOutputPort(
-            "guard", 1, self._calc_guard, prerequisites_of_calc=state_deps
+        self.DeclareVectorOutputPort(
+            "guard",
+            1,
+            lambda c, o: o.SetAtIndex(0, self._guard(c)),
+            prerequisites_of_calc={self._feet.ticket(), xd},
         )
         self.DeclareVectorOutputPort(
             "stance_leg",
@@ -496,15 +417,26 @@ class StanceEstimator(LeafSystem):
         self.DeclareVectorOutputPort(
             "floating_positions",
             self.nq,
-            self._calc_floating_positions,
+            lambda c, o: o.SetFromVector(self._state.Eval(c)[: self.nq]),
             prerequisites_of_calc={self._state.ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "time_to_impact",
+            1,
+            lambda c, o: o.SetAtIndex(0, self._time_to_impact(c)),
+            prerequisites_of_calc={
+                self._state.ticket(),
+                self._feet.ticket(),
+                self._acceleration.ticket(),
+                xd,
+            },
         )
         self._witnesses = [
             self.MakeWitnessFunction(
                 "load_transfer",
                 WitnessFunctionDirection.kPositiveThenNonPositive,
                 self._load_margin,
-                UnrestrictedUpdateEvent(self._on_load_transfer),
+                UnrestrictedUpdateEvent(self._on_switch),
             )
         ]
         if switch == "touchdown":
@@ -513,7 +445,16 @@ class StanceEstimator(LeafSystem):
                     "touchdown",
                     WitnessFunctionDirection.kPositiveThenNonPositive,
                     self._guard,
-                    UnrestrictedUpdateEvent(self._on_touchdown),
+                    UnrestrictedUpdateEvent(self._on_switch),
+                )
+            )
+        if self.slip_ratio is not None:
+            self._witnesses.append(
+                self.MakeWitnessFunction(
+                    "stance_slip",
+                    WitnessFunctionDirection.kPositiveThenNonPositive,
+                    lambda context: self.slip_ratio - self.friction_ratio(context),
+                    PublishEvent(lambda context, event: self._slipped(context)),
                 )
             )
         if fall_detection:
@@ -521,18 +462,28 @@ class StanceEstimator(LeafSystem):
                 self.MakeWitnessFunction(
                     "fall_or_timeout",
                     WitnessFunctionDirection.kPositiveThenNonPositive,
-                    lambda context: float(np.min(self._margins(context))),
+                    lambda context: float(min(self._fall_margins(context))),
                     PublishEvent(self._on_fall),
                 )
             )
             self.DeclarePeriodicUnrestrictedUpdateEvent(rest_check_period, 0.0, self._check_rest)
 
-    # Ways a run ends through the fall witness, each with a relative margin that is positive while walking.
-    _ENDINGS = (
-        (WalkStatus.FELL, "hip below min_hip_height"),
-        (WalkStatus.FELL, "torso tilted beyond max_torso_tilt"),
-        (WalkStatus.TIMEOUT, "no touchdown or stance switch within max_step_time"),
-    )
+    # Limits as attributes (the fields of WalkLimits).
+    @property
+    def min_step_length(self) -> float:
+        return self.limits.min_step_length
+
+    @property
+    def max_step_time(self) -> float:
+        return self.limits.max_step_time
+
+    @property
+    def max_torso_tilt(self) -> float:
+        return self.limits.max_torso_tilt
+
+    @property
+    def min_hip_height(self) -> float:
+        return self.limits.hip_height_floor(self.model.params)
 
     @classmethod
     def initial_aux(cls, stance_leg: int = 0, t_switch: float = 0.0, foot_x: float = 0.0) -> np.ndarray:
@@ -547,64 +498,84 @@ class StanceEstimator(LeafSystem):
     def stance_leg(self, context) -> int:
         return int(context.get_discrete_state(1).GetAtIndex(self.Aux.STANCE_LEG))
 
-    def split(self, x: np.ndarray, leg: int):
-        """(q, q') in leg `leg`'s coordinates, the plant's angles q_p, q_p' (leg 0 in stance), leg 0's foot
-        position and velocity."""
-        qe = self.T_inv @ x[: self.nq]
-        ve = self.T_inv @ x[self.nq :]
-        q_p, v_p = qe[:NQ], ve[:NQ]
-        P = self._P[leg]
-        return P @ q_p, P @ v_p, q_p, v_p, qe[NQ:], ve[NQ:]
+    def coordinates(self, x: np.ndarray, leg: int) -> np.ndarray:
+        """(q, q') in leg `leg`'s coordinates (the reference notes' with that leg in stance)."""
+        return self._S[leg] @ x
 
-    def feet(self, x: np.ndarray, leg: int):
-        """World (x, z) of the current stance and swing feet."""
-        _, _, q_p, _, foot0, _ = self.split(x, leg)
-        foot1 = foot0 + self.model.swing_foot_position(q_p)
-        return (foot0, foot1) if leg == 0 else (foot1, foot0)
+    def _model(self, context) -> RabbitModel:
+        return self._scratch.Eval(context).model
 
-    def hip(self, x: np.ndarray):
-        """World position and velocity of the hip."""
-        _, _, q_p, v_p, foot0, dfoot0 = self.split(x, 0)
-        return foot0 + self.model.hip_position(q_p), dfoot0 + self.model.hip_jacobian(q_p) @ v_p
+    @staticmethod
+    def feet(feet: np.ndarray, leg: int) -> tuple[np.ndarray, np.ndarray]:
+        """World (x, z) of the stance and swing feet from the ``feet`` input's 8 values."""
+        rows = np.asarray(feet).reshape(2, 4)[:, :2]
+        return rows[leg], rows[1 - leg]
 
-    def guard_value(self, x: np.ndarray, leg: int) -> float:
-        stance, swing = self.feet(x, leg)
+    def guard_value(self, feet: np.ndarray, leg: int) -> float:
+        stance, swing = self.feet(feet, leg)
         return max(swing[1], self.min_step_length - (swing[0] - stance[0]))
+
+    def hip(self, x: np.ndarray, model: RabbitModel | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """World position and velocity of the hip for plant state x."""
+        model = model if model is not None else self.model
+        qe, ve = self.T_inv @ x[: self.nq], self.T_inv @ x[self.nq :]
+        q_p = qe[:NQ]
+        return qe[NQ:] + model.hip_position(q_p), ve[NQ:] + model.hip_jacobian(q_p) @ ve[:NQ]
 
     def load_margin(self, forces: np.ndarray, leg: int) -> float:
         """(F_N stance - F_N swing) / (m g) + load_hysteresis: the load-transfer witness."""
-        F_N = forces[[1, 3]]
-        return float((F_N[leg] - F_N[1 - leg]) / self.weight + self.load_hysteresis)
+        return float((forces[2 * leg + 1] - forces[3 - 2 * leg]) / self.weight + self.load_hysteresis)
+
+    def friction_ratio(self, context) -> float:
+        """|F_T| / F_N of the current stance foot (0 while it carries no load)."""
+        leg = self.stance_leg(context)
+        F = self._forces.Eval(context)
+        F_T, F_N = F[2 * leg], F[2 * leg + 1]
+        return abs(F_T) / F_N if F_N > 0.0 else 0.0
 
     # ------------------------------------------------------------------ ports
     def _calc_state(self, context, output: BasicVector):
-        q, v, *_ = self.split(self._state.Eval(context), self.stance_leg(context))
-        output.SetFromVector(np.concatenate([q, v]))
+        output.SetFromVector(self.coordinates(self._state.Eval(context), self.stance_leg(context)))
 
     def _calc_stance_force(self, context, output: BasicVector):
-        F = self._forces.Eval(context)
         leg = self.stance_leg(context)
-        output.SetFromVector(F[2 * leg : 2 * leg + 2])
+        output.SetFromVector(self._forces.Eval(context)[2 * leg : 2 * leg + 2])
 
     def _guard(self, context) -> float:
-        return self.guard_value(self._state.Eval(context), self.stance_leg(context))
-
-    def _calc_guard(self, context, output: BasicVector):
-        output.SetAtIndex(0, self._guard(context))
+        return self.guard_value(self._feet.Eval(context), self.stance_leg(context))
 
     def _load_margin(self, context) -> float:
         return self.load_margin(self._forces.Eval(context), self.stance_leg(context))
 
-    def _calc_floating_positions(self, context, output: BasicVector):
-        output.SetFromVector(self._state.Eval(context)[: self.nq])
+    def _time_to_impact(self, context) -> float:
+        leg = self.stance_leg(context)
+        feet = self._feet.Eval(context).reshape(2, 4)
+        stance, swing = feet[leg], feet[1 - leg]
+        if swing[0] - stance[0] < self.min_step_length or not swing[1] > 0.0:
+            return math.inf
+        a = self._acceleration.Eval(context)
+        if leg == 1:  # the swing foot is leg 0's, the floating base
+            z_ddot = a[self._foot_z_v]
+        else:
+            x = self._state.Eval(context)
+            q_p, v_p = (self.T_inv @ x[: self.nq])[:NQ], (self.T_inv @ x[self.nq :])[:NQ]
+            a_e = self.T_inv @ a
+            model = self._model(context)
+            z_ddot = (
+                a_e[NQ + 1]
+                + model.swing_foot_jacobian(q_p)[1] @ a_e[:NQ]
+                + model.swing_foot_bias_acceleration(q_p, v_p)[1]
+            )
+        return time_to_zero(swing[1], swing[3], float(z_ddot))
 
     # ----------------------------------------------------------------- events
-    def _switch(self, context, state):
+    def _on_switch(self, context, event, state):
         """Swaps the stance leg; writes the step record for a step, else only the stance-foot position."""
         x = self._state.Eval(context)
         leg = self.stance_leg(context)
         t = context.get_time()
-        stance, swing = self.feet(x, leg)
+        feet = self._feet.Eval(context)
+        stance, swing = self.feet(feet, leg)
         record = context.get_discrete_state(0).CopyToVector()
         new = record.copy()
         new[[StepRecord.FOOT_X, StepRecord.FOOT_Z]] = swing
@@ -612,21 +583,20 @@ class StanceEstimator(LeafSystem):
         L = self.min_step_length
         if self._fall_detection:
             if stance[0] <= aux[self.Aux.STEP_FOOT_X] - L and swing[0] <= stance[0] - L:
-                return self._terminate(
-                    context, WalkStatus.STOPPED, "walking backwards: the step could not be completed"
+                return terminate(
+                    self, context, WalkStatus.STOPPED, "walking backwards: the step could not be completed"
                 )
         aux[self.Aux.STANCE_LEG] = 1 - leg
         aux[self.Aux.T_SWITCH] = t
         if swing[0] - aux[self.Aux.STEP_FOOT_X] >= L:
             aux[self.Aux.STEP_FOOT_X] = swing[0]
-            q, v, *_ = self.split(x, leg)
             new[StepRecord.STEP_COUNT] = record[StepRecord.STEP_COUNT] + 1
             new[StepRecord.T_IMPACT] = t
             new[StepRecord.STEP_LENGTH] = swing[0] - stance[0]
             new[StepRecord.STEP_TIME] = t - record[StepRecord.T_IMPACT]
             new[[StepRecord.IMPULSE_T, StepRecord.IMPULSE_N]] = 0.0
-            new[StepRecord.GUARD] = self.guard_value(x, leg)
-            new[StepRecord.PRE_IMPACT_STATE] = np.concatenate([q, v])
+            new[StepRecord.GUARD] = self.guard_value(feet, leg)
+            new[StepRecord.PRE_IMPACT_STATE] = self.coordinates(x, leg)
         else:
             aux[self.Aux.OTHER_SWITCHES] += 1
         discrete = state.get_mutable_discrete_state()
@@ -634,50 +604,43 @@ class StanceEstimator(LeafSystem):
         discrete.get_mutable_vector(1).SetFromVector(aux)
         return EventStatus.Succeeded()
 
-    def _on_touchdown(self, context, event, state):
-        return self._switch(context, state)
-
-    def _on_load_transfer(self, context, event, state):
-        return self._switch(context, state)
-
-    def _margins(self, context) -> np.ndarray:
-        """Relative margins of hip height, torso tilt and the time left for the step."""
+    def _fall_margins(self, context) -> tuple[float, float, float]:
+        """The `WalkLimits` margins: hip height, torso tilt and the time left for the step."""
         x = self._state.Eval(context)
-        q, *_ = self.split(x, 0)
-        hip, _ = self.hip(x)
+        hip, _ = self.hip(x, self._model(context))
+        torso = self.coordinates(x, 0)[NQ - 1]
         t_switch = context.get_discrete_state(1).GetAtIndex(self.Aux.T_SWITCH)
-        return np.array(
-            [
-                (hip[1] - self.min_hip_height) / self.min_hip_height,
-                (self.max_torso_tilt - abs(q[NQ - 1])) / self.max_torso_tilt,
-                (t_switch + self.max_step_time - context.get_time()) / self.max_step_time,
-            ]
-        )
-
-    def _terminate(self, context, status: WalkStatus, text: str):
-        return EventStatus.ReachedTermination(
-            self, f"{status.value}: {text} at t = {context.get_time():.4f} s"
-        )
+        return self.limits.margins(self.model.params, hip[1], torso, context.get_time() - t_switch)
 
     def _on_fall(self, context, event):
-        status, text = self._ENDINGS[int(np.argmin(self._margins(context)))]
-        return self._terminate(context, status, text)
+        status, text = self.limits.ending(self._fall_margins(context))
+        return terminate(self, context, status, text)
 
-    def at_rest_now(self, x: np.ndarray) -> bool:
+    def _slipped(self, context):
+        leg = self.stance_leg(context)
+        F_T, F_N = self._forces.Eval(context)[2 * leg : 2 * leg + 2]
+        step = int(context.get_discrete_state(0).GetAtIndex(StepRecord.STEP_COUNT)) + 1
+        return terminate(
+            self,
+            context,
+            WalkStatus.FOOT_SLIPPED,
+            f"stance foot slides in step {step}: |F_T| / F_N = {self.friction_ratio(context):.4f} > "
+            f"{self.slip_ratio:g} (F_N = {F_N:.4g} N, F_T = {F_T:.4g} N)",
+        )
+
+    def at_rest_now(self, x: np.ndarray, model: RabbitModel | None = None) -> bool:
         """Hip forward speed below rest_speed, torso within rest_tilt of upright, hip high enough."""
-        hip, dhip = self.hip(x)
-        q, *_ = self.split(x, 0)
+        hip, dhip = self.hip(x, model)
+        torso = self.coordinates(x, 0)[NQ - 1]
         return bool(
-            abs(dhip[0]) < self.rest_speed
-            and abs(q[NQ - 1]) < self.rest_tilt
-            and hip[1] > self.min_hip_height
+            abs(dhip[0]) < self.rest_speed and abs(torso) < self.rest_tilt and hip[1] > self.min_hip_height
         )
 
     def _check_rest(self, context, state):
         t = context.get_time()
         since = context.get_discrete_state(1).GetAtIndex(self.Aux.REST_SINCE)
         aux = state.get_mutable_discrete_state().get_mutable_vector(1)
-        if not self.at_rest_now(self._state.Eval(context)):
+        if not self.at_rest_now(self._state.Eval(context), self._model(context)):
             if np.isnan(since):
                 return EventStatus.DidNothing()
             aux.SetAtIndex(self.Aux.REST_SINCE, np.nan)
@@ -686,7 +649,8 @@ class StanceEstimator(LeafSystem):
             aux.SetAtIndex(self.Aux.REST_SINCE, t)
             return EventStatus.Succeeded()
         if t - since >= self.rest_time - 1e-9:
-            return self._terminate(
+            return terminate(
+                self,
                 context,
                 WalkStatus.STOPPED,
                 f"at rest standing (hip forward speed below {self.rest_speed:g} m/s "
@@ -713,12 +677,15 @@ class CompliantRabbit(WalkerPorts, Diagram):
         - stance_force
         - floating_positions
         - guard
+        - time_to_impact
         - contact_forces
+        - feet
 
-    Inside: the continuous floating 7-DOF MultibodyPlant (`build_rabbit_plant(params,
-    floating=True)`), `GroundContact`, `JointTorques` (u in the current stance leg's
-    coordinates and the hip force to generalized forces) and `StanceEstimator` (touchdown,
-    stance leg, step record, falls, rest).
+    Inside: `FloatingRabbit` (the continuous floating 7-DOF MultibodyPlant of
+    `build_rabbit_plant(params, floating=True)`), `GroundContact`, `JointTorques` (u in the
+    current stance leg's coordinates and the hip force to generalized forces), an Adder of
+    the two generalized forces, and `StanceEstimator` (touchdown, stance leg, step record,
+    falls, rest).
 
     Input ports:
       - ``u`` (4): joint torques on (q31, q32, q41, q42) relative to the current stance leg, N m.
@@ -730,19 +697,23 @@ class CompliantRabbit(WalkerPorts, Diagram):
       - ``stance_force`` (2): ground force (F_T, F_N) on the current stance foot, N.
       - ``floating_positions`` (7): the floating plant's positions (for animation).
       - ``guard`` (1): the touchdown witness value.
+      - ``time_to_impact`` (1): predicted time until touchdown (`StanceEstimator`).
       - ``contact_forces`` (4): (F_T, F_N) on the foot of leg 0 and of leg 1 (plant's
         "stance" and "swing" chains), N.
+      - ``feet`` (8): world (x, z, x', z') of the foot of leg 0, then leg 1.
 
-    Continuous state: the plant's 14 positions and velocities and the two bristle states.
+    Continuous state: the plant's 14 positions and velocities and the two bristle loads.
     Discrete state: the estimator's step record and `StanceEstimator.Aux` (stance leg, ...).
 
     A run ends like RabbitPlant's, through witnesses with reasons starting with a
     `WalkStatus` value (fell, timeout), or with `stopped` when the robot walks backwards or,
-    new here, comes to rest standing (see `StanceEstimator`).
+    new here, comes to rest standing, or with `foot_slipped` when `slip_tolerance` is given
+    and the stance foot's friction ratio exceeds mu_s + slip_tolerance (see `StanceEstimator`).
 
     `estimator_options` go to `StanceEstimator`: switch ("touchdown" or "load"),
-    load_hysteresis, min_step_length, min_hip_height, max_torso_tilt, max_step_time,
-    rest_speed, rest_time, rest_tilt, rest_check_period, fall_detection.
+    load_hysteresis, limits (a `WalkLimits`) or its fields min_step_length, min_hip_height,
+    max_torso_tilt, max_step_time; rest_speed, rest_time, rest_tilt, rest_check_period,
+    fall_detection.
     """
 
     # How `closed_loop.walk` integrates this plant unless told otherwise.
@@ -753,46 +724,64 @@ class CompliantRabbit(WalkerPorts, Diagram):
         self,
         params: RabbitParams | None = None,
         contact: GroundContactParams | None = None,
+        *,
+        slip_tolerance: float | None = None,
         **estimator_options,
     ):
         super().__init__()
         self.model = RabbitModel(params)
         self.contact_params = contact if contact is not None else GroundContactParams()
+        if not isinstance(self.contact_params, GroundContactParams):
+            raise ValueError(
+                f"contact must be a GroundContactParams, got {type(self.contact_params).__name__}"
+            )
+        slip_ratio = None
+        if slip_tolerance is not None:
+            slip_ratio = self.contact_params.mu_static + positive("slip_tolerance", slip_tolerance)
+        mbp = build_rabbit_plant(self.model.params, floating=True)
         builder = DiagramBuilder()
-        plant = builder.AddNamedSystem("floating_plant", build_rabbit_plant(self.model.params, floating=True))
-        ground = builder.AddNamedSystem("ground_contact", GroundContact(plant, self.contact_params))
-        torques = builder.AddNamedSystem("joint_torques", JointTorques(plant))
+        plant = builder.AddNamedSystem("floating_plant", FloatingRabbit(mbp))
+        ground = builder.AddNamedSystem("ground_contact", GroundContact(mbp, self.contact_params))
+        torques = builder.AddNamedSystem("joint_torques", JointTorques(self.model, mbp))
+        forces = builder.AddNamedSystem("generalized_forces", Adder(2, mbp.num_velocities()))
         estimator = builder.AddNamedSystem(
-            "stance_estimator", StanceEstimator(self.model, plant, **estimator_options)
+            "stance_estimator", StanceEstimator(self.model, mbp, slip_ratio=slip_ratio, **estimator_options)
         )
-        builder.Connect(plant.get_state_output_port(), ground.get_plant_state_input_port())
-        builder.Connect(
-            ground.get_applied_spatial_force_output_port(), plant.get_applied_spatial_force_input_port()
-        )
-        builder.Connect(plant.get_state_output_port(), estimator.GetInputPort("plant_state"))
+        state = plant.get_state_output_port()
+        builder.Connect(state, ground.get_plant_state_input_port())
+        builder.Connect(state, torques.GetInputPort("plant_state"))
+        builder.Connect(state, estimator.GetInputPort("plant_state"))
+        builder.Connect(ground.get_generalized_force_output_port(), forces.get_input_port(0))
+        builder.Connect(torques.GetOutputPort("generalized_force"), forces.get_input_port(1))
+        builder.Connect(forces.get_output_port(), plant.get_applied_generalized_force_input_port())
         builder.Connect(ground.get_contact_forces_output_port(), estimator.GetInputPort("contact_forces"))
-        builder.Connect(plant.get_state_output_port(), torques.GetInputPort("plant_state"))
-        builder.Connect(estimator.GetOutputPort("stance_leg"), torques.GetInputPort("stance_leg"))
+        builder.Connect(ground.get_feet_output_port(), estimator.GetInputPort("feet"))
         builder.Connect(
-            torques.GetOutputPort("generalized_force"), plant.get_applied_generalized_force_input_port()
+            plant.get_generalized_acceleration_output_port(), estimator.GetInputPort("plant_acceleration")
         )
+        builder.Connect(estimator.GetOutputPort("stance_leg"), torques.GetInputPort("stance_leg"))
         builder.ExportInput(torques.GetInputPort("u"), "u")
         builder.ExportInput(torques.GetInputPort("hip_force"), "hip_force")
-        for name in ("state", "step_record", "stance_force", "floating_positions", "guard"):
+        for name in ("state", "step_record", "stance_force", "floating_positions", "guard", "time_to_impact"):
             builder.ExportOutput(estimator.GetOutputPort(name), name)
         builder.ExportOutput(ground.get_contact_forces_output_port(), "contact_forces")
+        builder.ExportOutput(ground.get_feet_output_port(), "feet")
         builder.BuildInto(self)
         self.set_name("compliant_rabbit")
         self.plant = plant
         self.ground = ground
         self.torques = torques
         self.estimator = estimator
-        self.T_floating = coordinate_map(plant)
+        self.T_floating = coordinate_map(mbp)
+        self.limits = estimator.limits
         self.max_step_time = estimator.max_step_time
 
     # ------------------------------------------------------------------ ports
     def get_contact_forces_output_port(self):
         return self.GetOutputPort("contact_forces")
+
+    def get_feet_output_port(self):
+        return self.GetOutputPort("feet")
 
     # ------------------------------------------------------------ state setup
     def set_state(self, context, q, v, foot=(0.0, 0.0), step_count: int = 0, t_impact: float = 0.0):
@@ -801,30 +790,31 @@ class CompliantRabbit(WalkerPorts, Diagram):
 
         `context` is this diagram's own context (`GetMyMutableContextFromRoot` of a root context).
         """
-        q = _vector("q", q, NQ)
-        v = _vector("v", v, NQ)
-        foot = _vector("foot", foot, 2)
-        plant_context = self.GetMutableSubsystemContext(self.plant, context)
-        self.plant.SetPositions(plant_context, self.T_floating @ np.concatenate([q, foot]))
-        self.plant.SetVelocities(plant_context, self.T_floating @ np.concatenate([v, np.zeros(2)]))
+        q = vector("q", q, NQ)
+        v = vector("v", v, NQ)
+        foot = vector("foot", foot, 2)
+        self.set_plant_state(
+            context,
+            np.concatenate(
+                [
+                    self.T_floating @ np.concatenate([q, foot]),
+                    self.T_floating @ np.concatenate([v, np.zeros(2)]),
+                ]
+            ),
+        )
         self.GetMutableSubsystemContext(self.ground, context).SetContinuousState(np.zeros(2))
-        record = np.zeros(StepRecord.SIZE)
-        record[[StepRecord.FOOT_X, StepRecord.FOOT_Z]] = foot
-        record[StepRecord.STEP_COUNT] = step_count
-        record[StepRecord.T_IMPACT] = t_impact
         estimator_context = self.GetMutableSubsystemContext(self.estimator, context)
-        estimator_context.SetDiscreteState(0, record)
+        estimator_context.SetDiscreteState(0, StepRecord.initial(foot, step_count, t_impact))
         estimator_context.SetDiscreteState(1, StanceEstimator.initial_aux(0, t_impact, foot[0]))
+
+    def set_plant_state(self, context, x) -> None:
+        """Sets the floating plant's 14 positions and velocities (in its own joint coordinates)."""
+        self.GetMutableSubsystemContext(self.plant, context).SetContinuousState(vector("x", x, 14))
+
+    def plant_state(self, context) -> np.ndarray:
+        """The floating plant's 14 positions and velocities."""
+        return self.GetSubsystemContext(self.plant, context).get_continuous_state_vector().CopyToVector()
 
     def stance_leg(self, context) -> int:
         """The current stance leg in this diagram's context (0: the plant's "stance" chain, 1: "swing")."""
         return self.estimator.stance_leg(self.GetSubsystemContext(self.estimator, context))
-
-
-__all__ = [
-    "CompliantRabbit",
-    "GroundContact",
-    "GroundContactParams",
-    "JointTorques",
-    "StanceEstimator",
-]

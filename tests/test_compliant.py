@@ -49,8 +49,7 @@ def standing(plant, q0, hold=True):
 
 def world_feet(plant, plant_context):
     """World (x, z) of the feet of leg 0 and leg 1."""
-    x = plant.plant.get_state_output_port().Eval(plant.GetSubsystemContext(plant.plant, plant_context))
-    return np.array(plant.estimator.feet(x, 0))
+    return np.array(plant.estimator.feet(plant.get_feet_output_port().Eval(plant_context), 0))
 
 
 # ------------------------------------------------------------------ contact law
@@ -97,7 +96,7 @@ def test_bad_contact_parameters(field, value, match):
 
 
 def test_bad_plant_options(gait):
-    with pytest.raises(ValueError, match="params must be a GroundContactParams"):
+    with pytest.raises(ValueError, match="contact must be a GroundContactParams"):
         CompliantRabbit(gait.params, contact={"stiffness": 1e6})
     with pytest.raises(ValueError, match="switch must be one of"):
         CompliantRabbit(gait.params, switch="sometimes")
@@ -145,8 +144,9 @@ def test_standing_still_ends_at_rest_and_a_limp_robot_falls(gait):
 # ------------------------------------------------------------------ coordinates
 def by_hand(plant, plant_context):
     """(q, q') of the reference notes with leg 0 in stance, from the floating plant's joints."""
-    mbp = plant.plant
-    mbp_context = plant.GetSubsystemContext(mbp, plant_context)
+    mbp = plant.plant.plant
+    mbp_context = mbp.CreateDefaultContext()
+    mbp.SetPositionsAndVelocities(mbp_context, plant.plant_state(plant_context))
     angle = {n: mbp.GetJointByName(n).get_angle(mbp_context) for n in _JOINTS}
     rate = {n: mbp.GetJointByName(n).get_angular_rate(mbp_context) for n in _JOINTS}
 
@@ -164,10 +164,7 @@ def test_state_output_is_the_rigid_coordinates_for_both_stance_legs(gait):
     plant = CompliantRabbit(gait.params)
     context = plant.CreateDefaultContext()
     rng = np.random.default_rng(3)
-    mbp = plant.plant
-    mbp_context = plant.GetMutableSubsystemContext(mbp, context)
-    mbp.SetPositions(mbp_context, rng.uniform(-0.6, 0.6, 7))
-    mbp.SetVelocities(mbp_context, rng.uniform(-2.0, 2.0, 7))
+    plant.set_plant_state(context, np.concatenate([rng.uniform(-0.6, 0.6, 7), rng.uniform(-2.0, 2.0, 7)]))
     q_hand, v_hand = by_hand(plant, context)
     x = plant.get_state_output_port().Eval(context)
     np.testing.assert_allclose(x[:NQ], q_hand, atol=1e-12)
@@ -180,9 +177,10 @@ def test_state_output_is_the_rigid_coordinates_for_both_stance_legs(gait):
     np.testing.assert_allclose(x[:NQ], R @ q_hand, atol=1e-12)
     np.testing.assert_allclose(x[NQ:], R @ v_hand, atol=1e-12)
     # The stance foot, swing-foot height and stance force follow the stance leg.
-    feet = plant.estimator.feet(mbp.get_state_output_port().Eval(mbp_context), 1)
+    feet_port = plant.get_feet_output_port().Eval(context)
+    feet = plant.estimator.feet(feet_port, 1)
     assert plant.get_guard_output_port().Eval(context)[0] == pytest.approx(
-        plant.estimator.guard_value(mbp.get_state_output_port().Eval(mbp_context), 1)
+        plant.estimator.guard_value(feet_port, 1)
     )
     rel = feet[1] - feet[0]
     np.testing.assert_allclose(rel, plant.model.swing_foot_position(x[:NQ]), atol=1e-12)
@@ -197,10 +195,8 @@ def test_torques_and_hip_force_do_the_work_of_the_rigid_model(gait, leg):
     plant = CompliantRabbit(gait.params)
     context = plant.CreateDefaultContext()
     rng = np.random.default_rng(leg)
-    mbp = plant.plant
-    mbp.SetPositions(plant.GetMutableSubsystemContext(mbp, context), rng.uniform(-0.5, 0.5, 7))
     v_plant = rng.uniform(-1.0, 1.0, 7)
-    mbp.SetVelocities(plant.GetMutableSubsystemContext(mbp, context), v_plant)
+    plant.set_plant_state(context, np.concatenate([rng.uniform(-0.5, 0.5, 7), v_plant]))
     plant.GetMutableSubsystemContext(plant.estimator, context).SetDiscreteState(
         1, StanceEstimator.initial_aux(stance_leg=leg)
     )
@@ -213,8 +209,7 @@ def test_torques_and_hip_force_do_the_work_of_the_rigid_model(gait, leg):
     assert tau @ v_plant == pytest.approx(u @ x[NQ : NQ + 4], rel=1e-12)
     plant.get_hip_force_input_port().FixValue(context, F_hip)
     tau_f = plant.torques.GetOutputPort("generalized_force").Eval(torques_context)
-    plant_state = mbp.get_state_output_port().Eval(plant.GetSubsystemContext(mbp, context))
-    _, v_hip = plant.estimator.hip(plant_state)
+    _, v_hip = plant.estimator.hip(plant.plant_state(context))
     assert (tau_f - tau) @ v_plant == pytest.approx(F_hip @ v_hip, rel=1e-10)
 
 

@@ -1,0 +1,359 @@
+"""Compliant ground: the Hunt-Crossley and LuGre contact law of RABBIT's feet (reference notes, section 8).
+
+Each foot, a point at the lower end of a tibia, touches the ground z = 0 through
+
+- a Hunt-Crossley normal force from the penetration d = max(0, -z_foot):
+  F_N = max(0, k d^n + lambda d^n d'),
+- LuGre friction with one bristle deflection z_b per foot (Canudas de Wit et al. 1995):
+  z_b' = v_t - sigma0 |v_t| z_b / g(v_t),  g(v) = mu_c + (mu_s - mu_c) exp(-(v / v_s)^2),
+  F_T = -(sigma0 z_b + sigma1(v_t) z_b' + sigma2 v_t) F_N,  sigma1(v) = sigma1 exp(-(v / v_d)^2)
+  (the velocity-faded bristle damping of Olsson et al. 1998).
+
+`GroundContactParams` holds the numbers and the law; `GroundContact` is the Drake System that
+applies it to the floating RABBIT plant. Its state is the bristle load w = sigma0 z_b / mu_s
+(dimensionless, |w| <= g(v) / mu_s <= 1 while the foot holds) rather than z_b itself: z_b is
+at most mu_s / sigma0 = 0.35 mm (3.5 um at mu_s = 0.07), far below what an error-controlled
+integrator resolves at accuracy 1e-4 in metres, so in metres the bristles escape error control
+and the friction cone is broken by the integrator; in w the integrator keeps the friction force
+to about accuracy * mu_s F_N for any mu.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import LeafSystem, ValueProducer
+
+# Legs of the floating plant: leg 0 is the plant's "stance" chain (its foot is the floating base),
+# leg 1 the "swing" chain. Which of them is the current stance leg is the estimator's business.
+TIBIAS = ("stance_tibia", "swing_tibia")
+
+
+def _power(d: float, n: float) -> float:
+    """d^n for d >= 0, infinity instead of Python's OverflowError (wild trial states must not raise)."""
+    try:
+        return d**n
+    except OverflowError:
+        return math.inf
+
+
+def _gauss(v: float, scale: float) -> float:
+    """exp(-(v / scale)^2), written so that no finite or infinite v raises."""
+    r = v / scale
+    return math.exp(-(r * r))
+
+
+@dataclass(frozen=True)
+class GroundContactParams:
+    """Compliant ground: Hunt-Crossley normal force and LuGre friction per foot (reference notes, section 8).
+
+    Units: stiffness N/m^n, damping N s/m^(n+1), velocities m/s, sigma0 1/m, sigma1 and
+    sigma2 s/m (the LuGre coefficients are per newton of normal force, so friction scales
+    with F_N).
+
+    Why these numbers (the paper gives none; RABBIT weighs 40 kg, m g = 392 N):
+
+    - ``stiffness`` k = 4e6 N/m^1.5 with the Hertz ``exponent`` n = 1.5: the whole weight on one
+      foot sinks it (m g / k)^(1/n) = 2.1 mm, on two feet 1.3 mm each, "a few millimetres" of a
+      stiff ground. The linearised stiffness at one-foot static sink, n m g / d = 2.8e5 N/m,
+      gives about 13 Hz against the whole mass, slow enough for an explicit integrator.
+    - ``damping`` lambda = 1.5 alpha k with alpha = 5 s/m (the Marhefka-Orin form, coefficient
+      of restitution about 1 - alpha v): a foot landing at the gait's 0.28 m/s has
+      alpha v > 1, so touchdown is practically plastic, like the rigid impact the gait was
+      designed for; standing, the vertical mode is damped to about 0.4 of critical.
+    - ``mu_static`` 0.7 and ``mu_coulomb`` 0.6: the usual 0.6-0.7 of the reference notes (FROST's
+      RABBIT example uses 0.6); the gait needs at most |F_T| / F_N = 0.19 in single support.
+    - ``stribeck_velocity`` v_s = 0.01 m/s: static friction fades within a centimetre per second
+      of sliding (LuGre's typical 1e-3 to 1e-2 m/s).
+    - ``sigma0`` = 2000 /m: bristle stiffness per newton; the bristles deflect at most
+      mu_s / sigma0 = 0.35 mm before the foot slides (micro-slip well below the 1 mm allowed);
+      tangentially a foot carrying m g is held by 7.8e5 N/m, of the order of the normal
+      2.8e5 N/m, so neither direction sets the integrator's step alone.
+    - ``sigma1`` = 10 s/m: bristle damping, about critical for the tangential spring
+      sigma0 F_N against the few kilograms of leg behind a foot (2 sqrt(sigma0 m / F_N)
+      for m = 5 kg, F_N = m g ~ 392 N gives 10).
+    - ``sigma1_velocity`` v_d = 0.01 m/s: the bristle damping fades with the sliding speed,
+      sigma1(v) = sigma1 exp(-(v / v_d)^2), the velocity-dependent damping discussed with
+      LuGre (Olsson, Astrom, Canudas de Wit et al. 1998) to keep it dissipative. With a
+      constant sigma1 a foot landing at the gait's 1 m/s forward speed gets |F_T| / F_N =
+      sigma1 v = 10 for the 0.3 ms the bristles take to deflect, far outside the friction
+      cone; with the fade it stays below mu_s. Pass a huge value (1e9) for the constant
+      sigma1 of the reference notes.
+    - ``sigma2`` = 0.1 s/m: a little viscous friction (1.7 % of mu_c at 0.1 m/s of sliding).
+      In steady sliding the friction ratio is g(v) + sigma2 v, so a foot sliding faster than
+      (mu_s - mu_c) / sigma2 = 1 m/s (a landing foot does, for a few milliseconds) sees more
+      than mu_s: that is this viscous term, not a broken friction cone.
+    - ``release_time`` 5 ms: out of contact the bristles relax, z_b' = -z_b / release_time,
+      instead of following the flying foot's speed (which would be a needlessly stiff ODE);
+      no force depends on them there.
+    """
+
+    stiffness: float = 4.0e6
+    exponent: float = 1.5
+    damping: float = 3.0e7  # 1.5 alpha k, alpha = 5 s/m
+    mu_static: float = 0.7
+    mu_coulomb: float = 0.6
+    stribeck_velocity: float = 0.01
+    sigma0: float = 2000.0
+    sigma1: float = 10.0
+    sigma1_velocity: float = 0.01
+    sigma2: float = 0.1
+    release_time: float = 0.005
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"GroundContactParams.{f.name} must be a finite real number, got {value!r}")
+            if f.name in ("damping", "sigma1", "sigma2"):
+                if value < 0:
+                    raise ValueError(f"GroundContactParams.{f.name} must be >= 0, got {value!r}")
+            elif value <= 0:
+                raise ValueError(f"GroundContactParams.{f.name} must be positive, got {value!r}")
+        if self.exponent < 1:
+            raise ValueError(
+                f"GroundContactParams.exponent must be >= 1 (the force must vanish smoothly at contact), "
+                f"got {self.exponent!r}"
+            )
+        if self.mu_static < self.mu_coulomb:
+            raise ValueError(
+                "GroundContactParams.mu_static must be >= mu_coulomb, "
+                f"got {self.mu_static} < {self.mu_coulomb}"
+            )
+
+    def static_sink(self, load: float) -> float:
+        """Penetration (m) at which the spring alone carries `load` newtons."""
+        return (max(load, 0.0) / self.stiffness) ** (1.0 / self.exponent)
+
+    def normal_force(self, d: float, d_dot: float) -> float:
+        """Hunt-Crossley F_N = max(0, k d^n + lambda d^n d') for penetration d and its rate d' (N).
+
+        Zero out of contact (d <= 0); NaN stays NaN, so an integrator rejects such a trial step.
+        """
+        if d <= 0.0:
+            return 0.0
+        F = _power(d, self.exponent) * (self.stiffness + self.damping * d_dot)
+        return 0.0 if F < 0.0 else F
+
+    def stribeck(self, v: float) -> float:
+        """g(v) = mu_c + (mu_s - mu_c) exp(-(v / v_s)^2)."""
+        return self.mu_coulomb + (self.mu_static - self.mu_coulomb) * _gauss(v, self.stribeck_velocity)
+
+    def bristle_rate(self, z: float, v: float, in_contact: bool) -> float:
+        """z_b' (m/s): LuGre z_b' = v - sigma0 |v| z_b / g(v) in contact, -z_b / release_time out of it."""
+        if not in_contact:
+            return -z / self.release_time
+        return v - self.sigma0 * abs(v) * z / self.stribeck(v)
+
+    def bristle_damping(self, v: float) -> float:
+        """sigma1(v) = sigma1 exp(-(v / v_d)^2), s/m."""
+        return self.sigma1 * _gauss(v, self.sigma1_velocity)
+
+    def friction_force(self, z: float, z_dot: float, v: float, F_N: float) -> float:
+        """F_T = -(sigma0 z_b + sigma1(v_t) z_b' + sigma2 v_t) F_N (N)."""
+        return -(self.sigma0 * z + self.bristle_damping(v) * z_dot + self.sigma2 * v) * F_N
+
+    @property
+    def bristle_scale(self) -> float:
+        """mu_s / sigma0 (m): the bristle deflection z_b = bristle_scale * w of a bristle load w."""
+        return self.mu_static / self.sigma0
+
+
+class ContactSample:
+    """Everything the contact gives at one state (the cache value of `GroundContact`).
+
+    - ``feet`` (2 x 4): world (x, z, x', z') of the foot of leg 0 and of leg 1;
+    - ``forces`` (2 x 2): ground force (F_T, F_N) on each foot, N;
+    - ``load_rates`` (2): w' of each foot's bristle load, 1/s;
+    - ``generalized_force`` (7): the ground forces as generalized forces of the floating plant.
+    """
+
+    __slots__ = ("feet", "forces", "load_rates", "generalized_force")
+
+    def __init__(self, nv: int):
+        self.feet = np.zeros((2, 4))
+        self.forces = np.zeros((2, 2))
+        self.load_rates = np.zeros(2)
+        self.generalized_force = np.zeros(nv)
+
+
+class PlantScratch:
+    """A context of a MultibodyPlant for one Drake Context of the system that owns it (cache value).
+
+    Copying a Context (Clone) gives the copy a fresh scratch context: it holds no state, only room
+    to compute in.
+    """
+
+    __slots__ = ("plant", "context")
+
+    def __init__(self, plant: MultibodyPlant):
+        self.plant = plant
+        self.context = plant.CreateDefaultContext()
+
+    def __deepcopy__(self, memo):
+        return PlantScratch(self.plant)
+
+
+def declare_scratch(system: LeafSystem, plant: MultibodyPlant, name: str = "scratch plant context"):
+    """A cache entry of `system` whose value is a `PlantScratch` of `plant`, one per Context.
+
+    It depends on nothing, so it is allocated with the Context and never recomputed: the
+    per-context, thread-safe place for a system's scratch plant context.
+    """
+    return system.DeclareCacheEntry(
+        name,
+        ValueProducer(
+            allocate=lambda: AbstractValue.Make(PlantScratch(plant)), calc=lambda context, value: None
+        ),
+        prerequisites_of_calc={system.nothing_ticket()},
+    )
+
+
+class GroundContact(LeafSystem):
+    """Compliant ground contact of the two feet of the floating RABBIT plant.
+
+    .. pydrake_system::
+
+        name: GroundContact
+        input_ports:
+        - plant_state
+        output_ports:
+        - generalized_force
+        - contact_forces
+        - feet
+
+    Input ports:
+      - ``plant_state`` (14): positions and velocities of the floating plant.
+
+    State:
+      - continuous (2): the bristle loads w = sigma0 z_b / mu_s of leg 0's and leg 1's foot
+        (leg 0 is the plant's "stance" chain, leg 1 its "swing" chain); see the module notes.
+
+    Output ports:
+      - ``generalized_force`` (7): the ground forces as generalized forces of the floating
+        plant (J' F for each foot), for its ``applied_generalized_force`` input.
+      - ``contact_forces`` (4): (F_T0, F_N0, F_T1, F_N1), the tangential (world x) and normal
+        (world z) ground force on the foot of leg 0 and of leg 1, N.
+      - ``feet`` (8): world (x, z, x', z') of the foot of leg 0, then of leg 1.
+
+    The ground is the plane z = 0; the feet are points at the tibias' lower ends. All outputs
+    come from one cache entry per Context, computed once per state on the Context's own
+    scratch plant context; it lists the time among its prerequisites (after a rejected
+    integrator step Drake restores the state without notifying state-only dependents).
+    """
+
+    def __init__(self, plant: MultibodyPlant, params: GroundContactParams | None = None):
+        super().__init__()
+        self.params = params if params is not None else GroundContactParams()
+        if not isinstance(self.params, GroundContactParams):
+            raise ValueError(f"params must be a GroundContactParams, got {type(self.params).__name__}")
+        self._plant = plant
+        self._nq, nv = plant.num_positions(), plant.num_velocities()
+        # Leg 0's foot is the floating base: its world position and velocity are the prismatic joints'
+        # coordinates, and a force there does work only through them.
+        foot_x, foot_z = plant.GetJointByName("foot_x"), plant.GetJointByName("foot_z")
+        self._base_q = (foot_x.position_start(), foot_z.position_start())
+        self._base_v = (foot_x.velocity_start(), foot_z.velocity_start())
+        # Leg 1's foot: the swing tibia's lower end, one tibia length below its frame at the knee (both
+        # tibias are equally long; the stance chain's foot frame gives the length).
+        p_foot = plant.GetFrameByName("stance_tibia_foot_frame").GetFixedPoseInBodyFrame().translation()
+        self._p_foot = p_foot.reshape(3, 1)
+        self._swing_tibia = plant.GetBodyByName(TIBIAS[1]).body_frame()
+        self._world = plant.world_frame()
+
+        self.DeclareContinuousState(2)
+        self._state = self.DeclareVectorInputPort("plant_state", self._nq + nv)
+        self._scratch = declare_scratch(self, plant)
+        self._sample = self.DeclareCacheEntry(
+            "contact sample",
+            ValueProducer(allocate=lambda: AbstractValue.Make(ContactSample(nv)), calc=self._calc_sample),
+            prerequisites_of_calc={self.time_ticket(), self.xc_ticket(), self._state.ticket()},
+        )
+        ticket = {self._sample.ticket()}
+        self.DeclareVectorOutputPort(
+            "generalized_force",
+            nv,
+            lambda c, o: o.SetFromVector(self._sample.Eval(c).generalized_force),
+            prerequisites_of_calc=ticket,
+        )
+        self.DeclareVectorOutputPort(
+            "contact_forces",
+            4,
+            lambda c, o: o.SetFromVector(self._sample.Eval(c).forces.reshape(-1)),
+            prerequisites_of_calc=ticket,
+        )
+        self.DeclareVectorOutputPort(
+            "feet",
+            8,
+            lambda c, o: o.SetFromVector(self._sample.Eval(c).feet.reshape(-1)),
+            prerequisites_of_calc=ticket,
+        )
+
+    def get_plant_state_input_port(self):
+        return self._state
+
+    def get_generalized_force_output_port(self):
+        return self.GetOutputPort("generalized_force")
+
+    def get_contact_forces_output_port(self):
+        return self.GetOutputPort("contact_forces")
+
+    def get_feet_output_port(self):
+        return self.GetOutputPort("feet")
+
+    def sample(self, context) -> ContactSample:
+        """Feet, forces, bristle-load rates and generalized force at this context's state (cached)."""
+        return self._sample.Eval(context)
+
+    def _calc_sample(self, context, value: AbstractValue) -> None:
+        s = value.get_mutable_value()
+        x = self._state.Eval(context)
+        w = context.get_continuous_state_vector().CopyToVector()
+        plant, scratch = self._plant, self._scratch.Eval(context).context
+        q, v = x[: self._nq], x[self._nq :]
+        plant.SetPositions(scratch, q)
+        p1 = plant.CalcPointsPositions(scratch, self._swing_tibia, self._p_foot, self._world)
+        J1 = plant.CalcJacobianTranslationalVelocity(
+            scratch, JacobianWrtVariable.kV, self._swing_tibia, self._p_foot, self._world, self._world
+        )[[0, 2], :]
+        v1 = J1 @ v
+        (ix, iz), (jx, jz) = self._base_q, self._base_v
+        feet = s.feet
+        feet[0] = (q[ix], q[iz], v[jx], v[jz])
+        feet[1] = (p1[0, 0], p1[2, 0], v1[0], v1[1])
+        p = self.params
+        scale = p.bristle_scale
+        for i in range(2):
+            z, vx, vz = feet[i, 1], feet[i, 2], feet[i, 3]
+            in_contact = z < 0.0
+            z_b = scale * w[i]
+            z_dot = p.bristle_rate(z_b, vx, in_contact)
+            s.load_rates[i] = z_dot / scale
+            if in_contact:
+                F_N = p.normal_force(-z, -vz)
+                s.forces[i] = (p.friction_force(z_b, z_dot, vx, F_N), F_N)
+            else:
+                s.forces[i] = (0.0, 0.0)
+        tau = J1.T @ s.forces[1]
+        tau[jx] += s.forces[0, 0]
+        tau[jz] += s.forces[0, 1]
+        s.generalized_force = tau
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        derivatives.get_mutable_vector().SetFromVector(self._sample.Eval(context).load_rates)
+
+
+__all__ = [
+    "ContactSample",
+    "GroundContact",
+    "GroundContactParams",
+    "PlantScratch",
+    "TIBIAS",
+    "declare_scratch",
+]
