@@ -702,7 +702,7 @@ class CompliantRabbit(WalkerPorts, Diagram):
         "stance" and "swing" chains), N.
       - ``feet`` (8): world (x, z, x', z') of the foot of leg 0, then leg 1.
 
-    Continuous state: the plant's 14 positions and velocities and the two bristle loads.
+    Continuous state: the plant's 14 positions and velocities and the two bristle frictions sigma0 z_b.
     Discrete state: the estimator's step record and `StanceEstimator.Aux` (stance leg, ...).
 
     A run ends like RabbitPlant's, through witnesses with reasons starting with a

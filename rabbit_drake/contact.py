@@ -10,12 +10,13 @@ Each foot, a point at the lower end of a tibia, touches the ground z = 0 through
   (the velocity-faded bristle damping of Olsson et al. 1998).
 
 `GroundContactParams` holds the numbers and the law; `GroundContact` is the Drake System that
-applies it to the floating RABBIT plant. Its state is the bristle load w = sigma0 z_b / mu_s
-(dimensionless, |w| <= g(v) / mu_s <= 1 while the foot holds) rather than z_b itself: z_b is
-at most mu_s / sigma0 = 0.35 mm (3.5 um at mu_s = 0.07), far below what an error-controlled
-integrator resolves at accuracy 1e-4 in metres, so in metres the bristles escape error control
-and the friction cone is broken by the integrator; in w the integrator keeps the friction force
-to about accuracy * mu_s F_N for any mu.
+applies it to the floating RABBIT plant. Its state is the bristle friction s = sigma0 z_b of
+each foot (dimensionless: the part of the friction coefficient the bristles hold, |s| <= mu_s)
+rather than z_b itself. z_b is at most mu_s / sigma0 = 0.35 mm (3.5 um at mu_s = 0.07), far
+below what an error-controlled integrator resolves at accuracy 1e-4 in metres: in metres the
+bristles escape error control and the integrator, not the physics, breaks the friction cone
+(sigma0 |z_b| reached 1.85 mu_s under a push at mu_s = 0.07). In s the integrator's accuracy
+is an accuracy of the friction coefficient itself, whatever mu.
 """
 
 from __future__ import annotations
@@ -159,27 +160,22 @@ class GroundContactParams:
         """F_T = -(sigma0 z_b + sigma1(v_t) z_b' + sigma2 v_t) F_N (N)."""
         return -(self.sigma0 * z + self.bristle_damping(v) * z_dot + self.sigma2 * v) * F_N
 
-    @property
-    def bristle_scale(self) -> float:
-        """mu_s / sigma0 (m): the bristle deflection z_b = bristle_scale * w of a bristle load w."""
-        return self.mu_static / self.sigma0
-
 
 class ContactSample:
     """Everything the contact gives at one state (the cache value of `GroundContact`).
 
     - ``feet`` (2 x 4): world (x, z, x', z') of the foot of leg 0 and of leg 1;
     - ``forces`` (2 x 2): ground force (F_T, F_N) on each foot, N;
-    - ``load_rates`` (2): w' of each foot's bristle load, 1/s;
+    - ``bristle_rates`` (2): s' of each foot's bristle friction s = sigma0 z_b, 1/s;
     - ``generalized_force`` (7): the ground forces as generalized forces of the floating plant.
     """
 
-    __slots__ = ("feet", "forces", "load_rates", "generalized_force")
+    __slots__ = ("feet", "forces", "bristle_rates", "generalized_force")
 
     def __init__(self, nv: int):
         self.feet = np.zeros((2, 4))
         self.forces = np.zeros((2, 2))
-        self.load_rates = np.zeros(2)
+        self.bristle_rates = np.zeros(2)
         self.generalized_force = np.zeros(nv)
 
 
@@ -232,8 +228,8 @@ class GroundContact(LeafSystem):
       - ``plant_state`` (14): positions and velocities of the floating plant.
 
     State:
-      - continuous (2): the bristle loads w = sigma0 z_b / mu_s of leg 0's and leg 1's foot
-        (leg 0 is the plant's "stance" chain, leg 1 its "swing" chain); see the module notes.
+      - continuous (2): the bristle friction s = sigma0 z_b of leg 0's and leg 1's foot (leg 0
+        is the plant's "stance" chain, leg 1 its "swing" chain); see the module notes.
 
     Output ports:
       - ``generalized_force`` (7): the ground forces as generalized forces of the floating
@@ -308,45 +304,47 @@ class GroundContact(LeafSystem):
         return self.GetOutputPort("feet")
 
     def sample(self, context) -> ContactSample:
-        """Feet, forces, bristle-load rates and generalized force at this context's state (cached)."""
+        """Feet, forces, bristle rates and generalized force at this context's state (cached)."""
         return self._sample.Eval(context)
 
     def _calc_sample(self, context, value: AbstractValue) -> None:
         s = value.get_mutable_value()
         x = self._state.Eval(context)
-        w = context.get_continuous_state_vector().CopyToVector()
+        bristles = context.get_continuous_state_vector().CopyToVector().tolist()
         plant, scratch = self._plant, self._scratch.Eval(context).context
-        q, v = x[: self._nq], x[self._nq :]
-        plant.SetPositions(scratch, q)
-        p1 = plant.CalcPointsPositions(scratch, self._swing_tibia, self._p_foot, self._world)
+        nq = self._nq
+        plant.SetPositions(scratch, x[:nq])
+        p1 = plant.CalcPointsPositions(scratch, self._swing_tibia, self._p_foot, self._world).ravel().tolist()
         J1 = plant.CalcJacobianTranslationalVelocity(
             scratch, JacobianWrtVariable.kV, self._swing_tibia, self._p_foot, self._world, self._world
-        )[[0, 2], :]
-        v1 = J1 @ v
+        )[::2]  # rows x and z
+        v1 = (J1 @ x[nq:]).tolist()
+        xl = x.tolist()
         (ix, iz), (jx, jz) = self._base_q, self._base_v
-        feet = s.feet
-        feet[0] = (q[ix], q[iz], v[jx], v[jz])
-        feet[1] = (p1[0, 0], p1[2, 0], v1[0], v1[1])
-        p = self.params
-        scale = p.bristle_scale
-        for i in range(2):
-            z, vx, vz = feet[i, 1], feet[i, 2], feet[i, 3]
-            in_contact = z < 0.0
-            z_b = scale * w[i]
-            z_dot = p.bristle_rate(z_b, vx, in_contact)
-            s.load_rates[i] = z_dot / scale
-            if in_contact:
-                F_N = p.normal_force(-z, -vz)
-                s.forces[i] = (p.friction_force(z_b, z_dot, vx, F_N), F_N)
-            else:
-                s.forces[i] = (0.0, 0.0)
+        feet = ((xl[ix], xl[iz], xl[nq + jx], xl[nq + jz]), (p1[0], p1[2], v1[0], v1[1]))
+        forces = [self._foot(foot, s_i) for foot, s_i in zip(feet, bristles)]
+        s.feet = np.array(feet)
+        s.forces = np.array([f[:2] for f in forces])
+        s.bristle_rates = np.array([f[2] for f in forces])
         tau = J1.T @ s.forces[1]
-        tau[jx] += s.forces[0, 0]
-        tau[jz] += s.forces[0, 1]
+        tau[jx] += forces[0][0]
+        tau[jz] += forces[0][1]
         s.generalized_force = tau
 
+    def _foot(self, foot, s: float) -> tuple[float, float, float]:
+        """(F_T, F_N, s') of one foot at world (x, z, x', z') with bristle friction s = sigma0 z_b."""
+        p = self.params
+        _, z, vx, vz = foot
+        in_contact = z < 0.0
+        z_b = s / p.sigma0
+        z_dot = p.bristle_rate(z_b, vx, in_contact)
+        if not in_contact:
+            return 0.0, 0.0, p.sigma0 * z_dot
+        F_N = p.normal_force(-z, -vz)
+        return p.friction_force(z_b, z_dot, vx, F_N), F_N, p.sigma0 * z_dot
+
     def DoCalcTimeDerivatives(self, context, derivatives):
-        derivatives.get_mutable_vector().SetFromVector(self._sample.Eval(context).load_rates)
+        derivatives.get_mutable_vector().SetFromVector(self._sample.Eval(context).bristle_rates)
 
 
 __all__ = [
