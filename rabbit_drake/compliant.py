@@ -172,11 +172,16 @@ class FloatingRabbit(LeafSystem):
         return self.GetOutputPort("generalized_acceleration")
 
     def _calc_acceleration(self, context, value: AbstractValue) -> None:
+        x = context.get_continuous_state_vector().CopyToVector()
+        tau = self._force.Eval(context)
+        if not math.isfinite(sum(x.tolist()) + sum(tau.tolist())):
+            # MultibodyPlant throws on NaN; NaN accelerations make an error-controlled integrator
+            # reject the trial step and retry a shorter one.
+            value.set_value(np.full(len(tau), np.nan))
+            return
         scratch = self._scratch.Eval(context)
-        self.plant.SetPositionsAndVelocities(
-            scratch.context, context.get_continuous_state_vector().CopyToVector()
-        )
-        scratch.force.GetMutableData().get_mutable_value().SetFromVector(self._force.Eval(context))
+        self.plant.SetPositionsAndVelocities(scratch.context, x)
+        scratch.force.GetMutableData().get_mutable_value().SetFromVector(tau)
         value.set_value(self.plant.get_generalized_acceleration_output_port().Eval(scratch.context))
 
     def DoCalcTimeDerivatives(self, context, derivatives):
@@ -233,9 +238,18 @@ class JointTorques(LeafSystem):
         self.DeclareVectorOutputPort("generalized_force", plant.num_velocities(), self._calc)
 
     def generalized_force(self, u, stance_leg: int, model: RabbitModel, x=None, hip_force=None) -> np.ndarray:
-        """tau on the plant's velocities for torques u (and the hip force at plant state x)."""
+        """tau on the plant's velocities for torques u (and the hip force at plant state x).
+
+        NaN when an input or the state is not finite (a controller's answer to a wild trial state).
+        """
+        values = np.asarray(u).tolist()
+        pushed = hip_force is not None and np.any(hip_force)
+        if pushed:
+            values += np.asarray(hip_force).tolist() + np.asarray(x).tolist()
+        if not math.isfinite(sum(values)):
+            return np.full(self.maps[0].shape[0], np.nan)
         tau = self.maps[stance_leg] @ u
-        if hip_force is not None and np.any(hip_force):
+        if pushed:
             q_p = (self._T_inv @ x[: self._nq])[:NQ]
             tau = tau + self._T_inv_T @ np.concatenate([model.hip_jacobian(q_p).T @ hip_force, hip_force])
         return tau
@@ -535,7 +549,11 @@ class StanceEstimator(LeafSystem):
 
     # ------------------------------------------------------------------ ports
     def _calc_state(self, context, output: BasicVector):
-        output.SetFromVector(self.coordinates(self._state.Eval(context), self.stance_leg(context)))
+        x = self._state.Eval(context)
+        if math.isfinite(sum(x.tolist())):
+            output.SetFromVector(self.coordinates(x, self.stance_leg(context)))
+        else:  # a wild trial state: no inf * 0 warnings, NaN for the controller
+            output.SetFromVector(np.full(2 * NQ, np.nan))
 
     def _calc_stance_force(self, context, output: BasicVector):
         leg = self.stance_leg(context)
@@ -551,13 +569,15 @@ class StanceEstimator(LeafSystem):
         leg = self.stance_leg(context)
         feet = self._feet.Eval(context).reshape(2, 4)
         stance, swing = feet[leg], feet[1 - leg]
-        if swing[0] - stance[0] < self.min_step_length or not swing[1] > 0.0:
+        if not (swing[0] - stance[0] >= self.min_step_length and swing[1] > 0.0):
             return math.inf
         a = self._acceleration.Eval(context)
+        x = self._state.Eval(context)
+        if not math.isfinite(sum(a.tolist()) + sum(x.tolist())):
+            return math.inf
         if leg == 1:  # the swing foot is leg 0's, the floating base
             z_ddot = a[self._foot_z_v]
         else:
-            x = self._state.Eval(context)
             q_p, v_p = (self.T_inv @ x[: self.nq])[:NQ], (self.T_inv @ x[self.nq :])[:NQ]
             a_e = self.T_inv @ a
             model = self._model(context)

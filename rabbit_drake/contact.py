@@ -310,7 +310,17 @@ class GroundContact(LeafSystem):
     def _calc_sample(self, context, value: AbstractValue) -> None:
         s = value.get_mutable_value()
         x = self._state.Eval(context)
+        xl = x.tolist()
         bristles = context.get_continuous_state_vector().CopyToVector().tolist()
+        if not math.isfinite(sum(xl) + sum(bristles)):
+            # A wild trial state (MultibodyPlant refuses non-finite positions): NaN everywhere, so an
+            # error-controlled integrator rejects the step and retries a shorter one.
+            s.feet, s.forces = np.full((2, 4), np.nan), np.full((2, 2), np.nan)
+            s.bristle_rates, s.generalized_force = (
+                np.full(2, np.nan),
+                np.full(len(s.generalized_force), np.nan),
+            )
+            return
         plant, scratch = self._plant, self._scratch.Eval(context).context
         nq = self._nq
         plant.SetPositions(scratch, x[:nq])
@@ -319,16 +329,19 @@ class GroundContact(LeafSystem):
             scratch, JacobianWrtVariable.kV, self._swing_tibia, self._p_foot, self._world, self._world
         )[::2]  # rows x and z
         v1 = (J1 @ x[nq:]).tolist()
-        xl = x.tolist()
         (ix, iz), (jx, jz) = self._base_q, self._base_v
         feet = ((xl[ix], xl[iz], xl[nq + jx], xl[nq + jz]), (p1[0], p1[2], v1[0], v1[1]))
-        forces = [self._foot(foot, s_i) for foot, s_i in zip(feet, bristles)]
+        (F_T0, F_N0, rate0), (F_T1, F_N1, rate1) = (self._foot(foot, b) for foot, b in zip(feet, bristles))
         s.feet = np.array(feet)
-        s.forces = np.array([f[:2] for f in forces])
-        s.bristle_rates = np.array([f[2] for f in forces])
-        tau = J1.T @ s.forces[1]
-        tau[jx] += forces[0][0]
-        tau[jz] += forces[0][1]
+        s.forces = np.array(((F_T0, F_N0), (F_T1, F_N1)))
+        s.bristle_rates = np.array((rate0, rate1))
+        if math.isfinite(F_T1 + F_N1):
+            tau = J1.T @ s.forces[1]
+        else:  # an overflowing force: inf * 0 in the product is NaN, no warning wanted
+            with np.errstate(invalid="ignore", over="ignore"):
+                tau = J1.T @ s.forces[1]
+        tau[jx] += F_T0
+        tau[jz] += F_N0
         s.generalized_force = tau
 
     def _foot(self, foot, s: float) -> tuple[float, float, float]:
