@@ -335,14 +335,19 @@ class GroundContact(LeafSystem):
         s.feet = np.array(feet)
         s.forces = np.array(((F_T0, F_N0), (F_T1, F_N1)))
         s.bristle_rates = np.array((rate0, rate1))
-        if math.isfinite(F_T1 + F_N1):
-            tau = J1.T @ s.forces[1]
-        else:  # an overflowing force: inf * 0 in the product is NaN, no warning wanted
+        if math.isfinite(F_T0 + F_N0 + F_T1 + F_N1):
+            s.generalized_force = self._generalized_force(J1, s.forces)
+        else:  # an overflowing force: inf * 0 and inf - inf are NaN, no warning wanted
             with np.errstate(invalid="ignore", over="ignore"):
-                tau = J1.T @ s.forces[1]
-        tau[jx] += F_T0
-        tau[jz] += F_N0
-        s.generalized_force = tau
+                s.generalized_force = self._generalized_force(J1, s.forces)
+
+    def _generalized_force(self, J1: np.ndarray, forces: np.ndarray) -> np.ndarray:
+        """J0' F0 + J1' F1: leg 0's foot is the floating base (J0 selects its prismatic joints)."""
+        tau = J1.T @ forces[1]
+        jx, jz = self._base_v
+        tau[jx] += forces[0, 0]
+        tau[jz] += forces[0, 1]
+        return tau
 
     def _foot(self, foot, s: float) -> tuple[float, float, float]:
         """(F_T, F_N, s') of one foot at world (x, z, x', z') with bristle friction s = sigma0 z_b."""

@@ -1,15 +1,23 @@
-"""RABBIT on compliant ground: contact law, standing, walking with the HZD controller, endings."""
+"""RABBIT on compliant ground: contact law, standing, pushing, walking with the HZD controller, endings,
+robustness to wild trial states, and Contexts that share one diagram."""
+
+import copy
+import math
+import sys
+import threading
 
 import numpy as np
 import pytest
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
+from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
 
-from rabbit_drake.closed_loop import build_closed_loop, fixed_point_state, walk
+from rabbit_drake.closed_loop import HipForce, build_closed_loop, fixed_point_state, walk
 from rabbit_drake.compliant import CompliantRabbit, GroundContactParams, StanceEstimator
 from rabbit_drake.gaits import load_gait
 from rabbit_drake.model import NQ, R
-from rabbit_drake.plant import StepRecord, WalkStatus
 from rabbit_drake.simulation import make_simulator
+from rabbit_drake.walking import StepRecord, WalkLimits, WalkStatus
 
 
 @pytest.fixture(scope="module")
@@ -18,7 +26,7 @@ def gait():
 
 
 class JointHold(LeafSystem):
-    """Joint-space PD holding the four relative angles (a robot standing still)."""
+    """Joint-space PD holding the four relative angles (a robot standing still); a pure function."""
 
     def __init__(self, q_ref, kp=2000.0, kd=100.0):
         super().__init__()
@@ -31,25 +39,41 @@ class JointHold(LeafSystem):
         output.SetFromVector(-self.kp * (x[:4] - self.q_ref) - self.kd * x[NQ : NQ + 4])
 
 
-def standing(plant, q0, hold=True):
+def standing_diagram(plant, q0, hold=True, push=None):
+    """The plant with its joints held (or limp) and an optional hip push (a TrajectorySource)."""
     builder = DiagramBuilder()
     builder.AddSystem(plant)
     if hold:
         controller = builder.AddSystem(JointHold(q0))
         builder.Connect(plant.get_state_output_port(), controller.get_input_port(0))
         builder.Connect(controller.get_output_port(0), plant.get_u_input_port())
-    diagram = builder.Build()
+    if push is not None:
+        source = builder.AddSystem(TrajectorySource(push))
+        builder.Connect(source.get_output_port(), plant.get_hip_force_input_port())
+    return builder.Build()
+
+
+def start_standing(diagram, plant, q0, hold=True, **simulator_options):
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)
     if not hold:
         plant.get_u_input_port().FixValue(plant_context, np.zeros(4))
     plant.set_state(plant_context, q0, np.zeros(NQ))
-    return context, plant_context, make_simulator(diagram, context)
+    return context, plant_context, make_simulator(diagram, context, **simulator_options)
+
+
+def standing(plant, q0, hold=True):
+    return start_standing(standing_diagram(plant, q0, hold), plant, q0, hold)
 
 
 def world_feet(plant, plant_context):
     """World (x, z) of the feet of leg 0 and leg 1."""
     return np.array(plant.estimator.feet(plant.get_feet_output_port().Eval(plant_context), 0))
+
+
+def bristles(plant, plant_context) -> np.ndarray:
+    """The bristle frictions s = sigma0 z_b of both feet."""
+    return plant.GetSubsystemContext(plant.ground, plant_context).get_continuous_state_vector().CopyToVector()
 
 
 # ------------------------------------------------------------------ contact law
@@ -72,6 +96,16 @@ def test_contact_law():
     assert p.bristle_rate(1e-4, 1.0, False) == pytest.approx(-1e-4 / p.release_time)
     # Sliding onset at the gait's touchdown speed stays inside the friction cone.
     assert abs(p.friction_force(0.0, 1.0, 1.0, 1.0)) < p.mu_static
+
+
+def test_contact_law_never_raises():
+    # Python floats raise OverflowError on d ** n; a wild trial state gets infinity or NaN instead.
+    p = GroundContactParams()
+    assert p.normal_force(1e250, 1.0) == math.inf  # (1e250) ** 1.5 overflows
+    assert math.isnan(p.normal_force(math.nan, 0.0))
+    assert p.stribeck(1e200) == p.mu_coulomb and p.bristle_damping(-1e200) == 0.0
+    assert math.isnan(p.bristle_rate(1.0, math.nan, True))
+    assert math.isnan(p.friction_force(math.inf, 0.0, 0.0, 0.0))  # inf * 0
 
 
 @pytest.mark.parametrize(
@@ -102,6 +136,10 @@ def test_bad_plant_options(gait):
         CompliantRabbit(gait.params, switch="sometimes")
     with pytest.raises(ValueError, match="rest_time must be a positive"):
         CompliantRabbit(gait.params, rest_time=0.0)
+    with pytest.raises(ValueError, match="slip_tolerance must be a positive"):
+        CompliantRabbit(gait.params, slip_tolerance=-0.01)
+    with pytest.raises(ValueError, match="give either limits"):
+        CompliantRabbit(gait.params, limits=WalkLimits(), max_step_time=2.0)
     plant = CompliantRabbit(gait.params)
     with pytest.raises(ValueError, match="q must have shape"):
         plant.set_state(plant.CreateDefaultContext(), np.zeros(4), np.zeros(5))
@@ -117,12 +155,17 @@ def test_standing_still_neither_sinks_nor_slides(gait):
     simulator.AdvanceTo(2.0)
     assert context.get_time() == pytest.approx(2.0)
     after = world_feet(plant, plant_context)
-    sink = -after[:, 1]
-    slip = np.abs(after[:, 0] - before[:, 0])
-    assert np.all(sink > 0) and np.all(sink < 5e-3), sink  # measured 1.44 and 1.24 mm
-    assert np.all(slip < 1e-3), slip  # measured 0.07 and 0.11 mm
     F = plant.get_contact_forces_output_port().Eval(plant_context)
-    assert F[1] + F[3] == pytest.approx(gait.params.total_mass * gait.params.gravity, rel=1e-3)
+    F_T, F_N = F[[0, 2]], F[[1, 3]]
+    assert F_N.sum() == pytest.approx(gait.params.total_mass * gait.params.gravity, rel=1e-4)
+    # At rest each foot sinks to the static sink of its load (measured 1.44 and 1.24 mm) ...
+    p = plant.contact_params
+    np.testing.assert_allclose(-after[:, 1], [p.static_sink(f) for f in F_N], rtol=1e-4)
+    # ... and its bristles alone hold the friction: F_T = -sigma0 z_b F_N (z_b' = 0, v = 0).
+    np.testing.assert_allclose(F_T, -bristles(plant, plant_context) * F_N, rtol=1e-3)
+    assert np.all(np.abs(F_T) < p.mu_static * F_N)
+    slip = np.abs(after[:, 0] - before[:, 0])
+    assert np.all(slip < 1.5e-4), slip  # measured 0.07 and 0.11 mm: pre-sliding while settling
     assert plant.get_step_record_output_port().Eval(plant_context)[StepRecord.STEP_COUNT] == 0
 
 
@@ -139,6 +182,46 @@ def test_standing_still_ends_at_rest_and_a_limp_robot_falls(gait):
     _, _, simulator = standing(plant, q0, hold=False)
     status = simulator.AdvanceTo(3.0)
     assert WalkStatus.from_reason(status.message()) == WalkStatus.FELL, status.message()
+
+
+def test_ramped_push_stays_in_the_cone_then_slips_at_the_friction_limit(gait):
+    # Issue 14: at mu 0.07 / 0.06 the bristles (0.35 um per 0.001 of friction) used to escape the
+    # integrator's error control at the default accuracy (sigma0 |z_b| reached 1.85 mu_s). A
+    # standing robot, pushed at the hips with a force ramped from 0 to 1.5 mu_s W over 2 s, must
+    # keep sigma0 |z_b| <= mu_s and |F_T| <= mu_s F_N until its feet slide, and slide once the push
+    # reaches the friction limit mu_s W.
+    mu_s, mu_c, t0, ramp = 0.07, 0.06, 0.5, 2.0
+    contact = GroundContactParams(mu_static=mu_s, mu_coulomb=mu_c)
+    plant = CompliantRabbit(gait.params, contact, rest_time=100.0)
+    W = gait.params.total_mass * gait.params.gravity
+    push = PiecewisePolynomial.FirstOrderHold(
+        [0.0, t0, t0 + ramp], np.array([[0, 0, 1.5 * mu_s * W], [0, 0, 0]])
+    )
+    q0, _ = fixed_point_state(gait)
+    diagram = standing_diagram(plant, q0, push=push)
+    context, plant_context, simulator = start_standing(diagram, plant, q0)
+    rows = []
+
+    def monitor(root_context):
+        c = plant.GetMyContextFromRoot(root_context)
+        sample = plant.ground.sample(plant.GetSubsystemContext(plant.ground, c))
+        rows.append((root_context.get_time(), sample.feet.copy(), sample.forces.copy(), bristles(plant, c)))
+
+    simulator.set_monitor(monitor)
+    simulator.AdvanceTo(t0 + ramp)
+    t = np.array([r[0] for r in rows])
+    feet, forces, s = (np.array([r[k] for r in rows]) for k in (1, 2, 3))
+    sliding = np.flatnonzero((t > t0) & (np.abs(feet[:, :, 2]).min(axis=1) > contact.stribeck_velocity))
+    assert sliding.size, "the feet never slid"
+    held = slice(0, sliding[0])
+    # Inside the cone while the feet hold: measured max sigma0 |z_b| = 0.993 mu_s, max |F_T| / F_N =
+    # 0.996 mu_s (the same at accuracy 1e-6; 1.85 and 2.5 mu_s before the bristles were scaled).
+    assert np.abs(s[held]).max() <= mu_s
+    assert (np.abs(forces[held, :, 0]) / forces[held, :, 1]).max() <= mu_s
+    # Break-away: the total friction peaks at 0.983 mu_s W, within 5 % of mu_s W.
+    total = np.abs(forces[held, :, 0].sum(axis=1))
+    assert total.max() == pytest.approx(mu_s * W, rel=0.05)
+    assert total.max() < mu_s * W
 
 
 # ------------------------------------------------------------------ coordinates
@@ -213,7 +296,72 @@ def test_torques_and_hip_force_do_the_work_of_the_rigid_model(gait, leg):
     assert (tau_f - tau) @ v_plant == pytest.approx(F_hip @ v_hip, rel=1e-10)
 
 
+def test_ground_forces_do_the_work_of_the_feet(gait):
+    # The contact's generalized force on the floating plant is J' F: its power is F . v_foot summed.
+    plant = CompliantRabbit(gait.params)
+    context = plant.CreateDefaultContext()
+    rng = np.random.default_rng(7)
+    q, v = fixed_point_state(gait)
+    plant.set_state(context, q, v, foot=(0.3, -2e-3))
+    x = plant.plant_state(context) + np.concatenate([np.zeros(7), rng.uniform(-0.2, 0.2, 7)])
+    x[1], x[8] = -1e-3, 0.0  # leg 0's foot 1 mm in the ground, not moving vertically
+    plant.set_plant_state(context, x)
+    plant.GetMutableSubsystemContext(plant.ground, context).SetContinuousState([0.3, -0.2])
+    plant.get_u_input_port().FixValue(context, np.zeros(4))
+    ground_context = plant.GetSubsystemContext(plant.ground, context)
+    tau = plant.ground.get_generalized_force_output_port().Eval(ground_context)
+    feet = plant.get_feet_output_port().Eval(context).reshape(2, 4)
+    F = plant.get_contact_forces_output_port().Eval(context).reshape(2, 2)
+    assert feet[0, 1] < 0 and F[0, 1] > 0  # leg 0's foot is in contact
+    assert tau @ x[7:] == pytest.approx(np.sum(F * feet[:, 2:]), rel=1e-12)
+    # The friction law in the system: F_T = -(s + sigma1(v) z_b' + sigma2 v) F_N with z_b = s / sigma0.
+    p = plant.contact_params
+    z_b = 0.3 / p.sigma0
+    z_dot = p.bristle_rate(z_b, feet[0, 2], True)
+    assert F[0, 0] == pytest.approx(p.friction_force(z_b, z_dot, feet[0, 2], F[0, 1]), rel=1e-12)
+    rates = plant.EvalTimeDerivatives(context).CopyToVector()[-2:]
+    assert rates[0] == pytest.approx(p.sigma0 * z_dot, rel=1e-12)
+
+
+def wild_states(rng):
+    """Plant states and bristles of diverged integrator stages (issue 14: z_b = 2445 m, F_T = -3.6e16 N)."""
+    finite = np.concatenate([rng.uniform(-1, 1, 7), rng.uniform(-1, 1, 7)])
+    yield finite, [2445.0 * 2000.0, -1e16]
+    deep = np.concatenate([[0.0, -1e3], rng.uniform(-1e3, 1e3, 5), rng.uniform(-1e8, 1e8, 7)])
+    yield deep, [1e300, -1e300]
+    yield (
+        np.concatenate([[0.0, -1e200], rng.uniform(-1, 1, 5), [1e300, -1e300], rng.uniform(-1, 1, 5)]),
+        [0, 0],
+    )
+    for value in (np.nan, np.inf, -np.inf):
+        yield np.full(14, value), [value, 0.0]
+
+
+@pytest.mark.parametrize("u", [np.array([10.0, -5.0, 3.0, 1.0]), np.array([1e300, -1e300, np.nan, 3.0])])
+def test_wild_trial_states_do_not_raise(gait, u):
+    # Issue 14: an error-controlled integrator must get finite values or NaN from a diverged trial
+    # stage, so that it rejects the step and retries; an exception ends the run.
+    plant = CompliantRabbit(gait.params)
+    context = plant.CreateDefaultContext()
+    plant.get_u_input_port().FixValue(context, u)
+    plant.get_hip_force_input_port().FixValue(context, np.array([1e30, 5.0]))
+    outputs = [plant.get_output_port(i) for i in range(plant.num_output_ports())]
+    for x, s in wild_states(np.random.default_rng(0)):
+        plant.GetMutableSubsystemContext(plant.plant, context).SetContinuousState(x)
+        plant.GetMutableSubsystemContext(plant.ground, context).SetContinuousState(s)
+        with np.errstate(all="raise"):  # no numpy warning either
+            derivatives = plant.EvalTimeDerivatives(context).CopyToVector()
+            values = [port.Eval(context) for port in outputs]
+        assert derivatives.shape == (16,)
+        if not np.all(np.isfinite(x)):
+            assert np.isnan(derivatives[7:14]).all()  # the accelerations: the integrator rejects
+        assert all(np.asarray(v).shape for v in values)
+
+
 # ---------------------------------------------------------------------- walking
+RATES = [0.29821, 0.31739, 0.33273, 0.34420]  # measured, PD, accuracy 1e-4 (1e-6 agrees to 1e-6)
+
+
 def test_hzd_controller_walks_on_compliant_ground(gait):
     steps = 4
     rigid = walk(build_closed_loop(gait), 1).steps[0]
@@ -223,13 +371,18 @@ def test_hzd_controller_walks_on_compliant_ground(gait):
     assert [s.step for s in result.steps] == list(range(1, steps + 1))
     rates = result.rates()
     # The first step starts on the rigid orbit; then the robot speeds up on compliant ground
-    # (20 steps: 0.384 m/s, where the paper's compliant model walked 0.35 for the designed 0.30).
-    assert rates[0] == pytest.approx(rigid.rate, abs=0.01)
-    assert np.all(np.diff(rates) > 0) and 0.32 < rates[-1] < 0.40, rates
+    # (20 steps: 0.384 m/s with PD, 0.3465 with the paper's FiniteTime: the paper's compliant
+    # model walked 0.35 for the designed 0.30).
+    assert rates[0] == pytest.approx(rigid.rate, abs=0.002)
+    np.testing.assert_allclose(rates, RATES, atol=1e-4)
     for s in result.steps:
-        assert s.step_length == pytest.approx(rigid.step_length, rel=0.05)
+        # The stance foot sinks about 2 mm, so the swing foot meets the ground 2.7 % earlier.
+        assert s.step_length == pytest.approx(0.9732 * rigid.step_length, rel=1e-3)
         assert s.impulse_normal == 0.0 and s.impulse_tangential == 0.0
-        assert s.min_normal_force >= 0.0 and s.max_friction_ratio <= GroundContactParams().mu_static + 1e-6
+        # The landing foot slides for a few ms at up to 1 m/s: friction mu_c + sigma2 v, up to the
+        # static limit (measured 0.693 - 0.696); the single-support steps need 0.184.
+        assert s.min_normal_force >= 0.0 and s.max_friction_ratio <= GroundContactParams().mu_static
+    assert result.steps[0].max_friction_ratio == pytest.approx(0.184, abs=1e-3)
     t_rec, rec = result.logs["step_record"]
     rows = [np.flatnonzero(rec[StepRecord.STEP_COUNT] == k)[0] for k in range(1, steps + 1)]
     record = rec[:, rows]
@@ -249,10 +402,171 @@ def test_hzd_controller_walks_on_compliant_ground(gait):
         assert (model.swing_foot_jacobian(pre[:NQ]) @ pre[NQ:])[1] < 0
 
 
-def test_walk_backwards_is_stopped_not_fallen(gait):
-    from rabbit_drake.closed_loop import HipForce
+@pytest.mark.parametrize("integrator", ["rk5", "bs3"])
+def test_integrators_agree(gait, integrator):
+    # Issue 14: rk5 used to abort (a diverged stage raised before the step could be rejected, and the
+    # floating MultibodyPlant's caches kept rejected trial states); every integrator gives the rates
+    # of rk3 (measured within 1e-5; the issue asks 1e-3).
+    result = walk(
+        build_closed_loop(gait, plant=CompliantRabbit(gait.params)), 4, integrator=integrator, accuracy=1e-4
+    )
+    assert result.status == WalkStatus.WALKING.value, result.reason
+    np.testing.assert_allclose(result.rates(), RATES, atol=1e-4)
 
+
+def test_time_to_impact_predicts_touchdown(gait):
+    loop = build_closed_loop(gait, plant=CompliantRabbit(gait.params))
+    plant = loop.plant
+    context = loop.diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    q0, v0 = fixed_point_state(gait)
+    plant.set_state(plant_context, q0, v0)
+    simulator = make_simulator(loop.diagram, context)
+    port = plant.get_time_to_impact_output_port()
+    assert port.Eval(plant_context)[0] == math.inf  # the swing foot is behind: not armed
+    predictions = []
+
+    def monitor(root_context):
+        c = plant.GetMyContextFromRoot(root_context)
+        predictions.append((root_context.get_time(), port.Eval(c)[0]))
+        if plant.get_step_record_output_port().Eval(c)[StepRecord.STEP_COUNT] >= 1:
+            return EventStatus.ReachedTermination(loop.diagram, "touchdown")
+        return EventStatus.DidNothing()
+
+    simulator.set_monitor(monitor)
+    simulator.AdvanceTo(2.0)
+    t_touchdown = plant.get_step_record_output_port().Eval(plant_context)[StepRecord.T_IMPACT]
+    t, prediction = np.array(predictions).T
+    for ahead, tolerance in ((0.02, 2e-4), (0.01, 3e-5), (0.001, 1e-6)):
+        k = np.flatnonzero(t <= t_touchdown - ahead)[-1]  # measured: 85, 16 and 0.3 us
+        assert t[k] + prediction[k] == pytest.approx(t_touchdown, abs=tolerance)
+
+
+def test_low_friction_walk_ends_when_the_stance_foot_slips(gait):
+    # Issue 14: at mu_s 0.35 / mu_c 0.30 each landing foot slides at about 1 m/s for a few ms, where
+    # the friction ratio is mu_c + sigma2 v = 0.40 > mu_s. With a slip tolerance the run ends there,
+    # with a status that says so; every step before it stays within mu_s + 0.005.
+    contact = GroundContactParams(mu_static=0.35, mu_coulomb=0.30)
+    loop = build_closed_loop(gait, plant=CompliantRabbit(gait.params, contact, slip_tolerance=0.005))
+    result = walk(loop, 4)
+    assert result.status == WalkStatus.FOOT_SLIPPED.value, result.reason
+    assert "stance foot slides in step 2" in result.reason
+    assert all(s.max_friction_ratio <= 0.355 for s in result.steps)
+    t, F = result.logs["stance_force"]
+    assert (np.abs(F[0]) / np.maximum(F[1], 1e-9)).max() == pytest.approx(
+        0.355, abs=1e-4
+    )  # ends at the limit
+    # Without the tolerance the robot walks on, each landing slide above mu_s.
+    free = walk(build_closed_loop(gait, plant=CompliantRabbit(gait.params, contact)), 3)
+    assert free.status == WalkStatus.WALKING.value
+    assert all(s.max_friction_ratio > 0.39 for s in free.steps[1:])
+
+
+def test_walk_backwards_is_stopped_not_fallen(gait):
     loop = build_closed_loop(gait, plant=CompliantRabbit(gait.params), hip_force=HipForce((-10.0, 0.0)))
     result = walk(loop, 3)
     assert result.status == WalkStatus.STOPPED.value, result.reason
     assert "walking backwards" in result.reason
+
+
+# ------------------------------------------------------------------- contexts
+def run_state(diagram, context):
+    """What a run leaves behind: time, continuous and discrete state."""
+    return (
+        context.get_time(),
+        context.get_continuous_state_vector().CopyToVector(),
+        np.concatenate(
+            [context.get_discrete_state(i).CopyToVector() for i in range(context.num_discrete_state_groups())]
+        ),
+    )
+
+
+def assert_same(a, b):
+    assert a[0] == b[0]
+    np.testing.assert_array_equal(a[1], b[1])
+    np.testing.assert_array_equal(a[2], b[2])
+
+
+def test_one_diagram_two_contexts_interleaved(gait):
+    # Issue 9: all state and scratch live in the Context. Two walks of one closed-loop diagram from
+    # different states, advanced alternately, end exactly where each ends alone.
+    loop = build_closed_loop(gait, plant=CompliantRabbit(gait.params))
+    q0, v0 = fixed_point_state(gait)
+    starts = [(q0, v0), (q0, 1.05 * v0)]  # first touchdowns at 0.86 and 0.75 s
+    times = np.arange(0.1, 1.05, 0.1)  # through the first touchdown
+
+    def start(q, v):
+        context = loop.diagram.CreateDefaultContext()
+        loop.plant.set_state(loop.plant.GetMyMutableContextFromRoot(context), q, v)
+        return context, make_simulator(loop.diagram, context)
+
+    alone = []
+    for q, v in starts:
+        context, simulator = start(q, v)
+        for t in times:
+            simulator.AdvanceTo(t)
+        alone.append(run_state(loop.diagram, context))
+    runs = [start(q, v) for q, v in starts]
+    for t in times:
+        for _, simulator in runs:
+            simulator.AdvanceTo(t)
+    for (context, _), expected in zip(runs, alone):
+        assert_same(run_state(loop.diagram, context), expected)
+        assert (
+            loop.plant.get_step_record_output_port().Eval(loop.plant.GetMyContextFromRoot(context))[
+                StepRecord.STEP_COUNT
+            ]
+            == 1
+        )
+    assert not np.array_equal(alone[0][1], alone[1][1])
+
+
+def test_two_threads_give_the_serial_results(gait):
+    # Two Contexts of one diagram (the compliant plant with a pure-function joint hold and a push),
+    # simulated in two threads with the interpreter switching threads as often as it can: each
+    # gives exactly its serial result. (A scratch plant context on a System would be shared.)
+    q0, _ = fixed_point_state(gait)
+    plant = CompliantRabbit(gait.params, rest_time=100.0)
+    push = PiecewisePolynomial.FirstOrderHold([0.0, 0.4], np.array([[0.0, 60.0], [0.0, 0.0]]))
+    diagram = standing_diagram(plant, q0, push=push)
+    starts = [q0, q0 + np.array([0.05, -0.05, 0.02, 0.0, 0.03])]
+
+    def simulate(q):
+        context, _, simulator = start_standing(diagram, plant, q)
+        simulator.AdvanceTo(0.4)
+        return run_state(diagram, context)
+
+    serial = [simulate(q) for q in starts]
+    results = [None, None]
+
+    def worker(i):
+        results[i] = simulate(starts[i])
+
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    try:
+        threads = [threading.Thread(target=worker, args=(i,)) for i in range(2)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+    finally:
+        sys.setswitchinterval(interval)
+    for result, expected in zip(results, serial):
+        assert_same(result, expected)
+    assert not np.array_equal(serial[0][1], serial[1][1])
+
+
+def test_a_cloned_context_continues_alike(gait):
+    # Scratch values copy as fresh scratch: Context.Clone works and the clone runs on identically.
+    loop = build_closed_loop(gait, plant=CompliantRabbit(gait.params))
+    q0, v0 = fixed_point_state(gait)
+    context = loop.diagram.CreateDefaultContext()
+    loop.plant.set_state(loop.plant.GetMyMutableContextFromRoot(context), q0, v0)
+    simulator = make_simulator(loop.diagram, context)
+    simulator.AdvanceTo(0.3)
+    clone = context.Clone()
+    assert copy.deepcopy(context) is not None  # deep copies too
+    for c in (context, clone):  # the same fresh simulator on each
+        make_simulator(loop.diagram, c).AdvanceTo(0.6)
+    assert_same(run_state(loop.diagram, clone), run_state(loop.diagram, context))
