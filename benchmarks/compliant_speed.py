@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from rabbit_drake.closed_loop import build_closed_loop, walk
-from rabbit_drake.compliant import FloatingRabbit
+from rabbit_drake.compliant import CompliantDynamics
 from rabbit_drake.controller import FiniteTime
 from rabbit_drake.gaits import load_gait
 
@@ -31,15 +31,15 @@ _evaluations = 0
 
 def _count_evaluations() -> None:
     """Counts derivative evaluations: every evaluation of the closed loop's derivatives calls the
-    floating plant's once (benchmark-only instrumentation)."""
-    original = FloatingRabbit.DoCalcTimeDerivatives
+    compliant dynamics' once (benchmark-only instrumentation)."""
+    original = CompliantDynamics.DoCalcTimeDerivatives
 
     def counted(self, context, derivatives):
         global _evaluations
         _evaluations += 1
         original(self, context, derivatives)
 
-    FloatingRabbit.DoCalcTimeDerivatives = counted
+    CompliantDynamics.DoCalcTimeDerivatives = counted
 
 
 def run(integrator: str, steps: int, accuracy: float | None) -> dict:

@@ -33,9 +33,8 @@ from pydrake.systems.framework import (
     ValueProducer,
     WitnessFunctionDirection,
 )
-from pydrake.systems.primitives import Adder
 
-from .contact import TIBIAS, GroundContact, GroundContactParams, PlantScratch
+from .contact import TIBIAS, ContactSample, GroundContact, GroundContactParams
 from .model import NQ, NU, B, R, RabbitModel, build_rabbit_plant, coordinate_map
 from .params import RabbitParams
 from .walking import (
@@ -50,8 +49,8 @@ from .walking import (
 )
 
 __all__ = [
+    "CompliantDynamics",
     "CompliantRabbit",
-    "FloatingRabbit",
     "GroundContact",
     "GroundContactParams",
     "JointTorques",
@@ -60,19 +59,22 @@ __all__ = [
 ]
 
 
-class _DynamicsScratch(PlantScratch):
-    """A scratch plant context with its applied generalized force input fixed (and settable)."""
+class _Scratch:
+    """A context of the floating MultibodyPlant for one Drake Context (cache value), its applied
+    generalized force input fixed (and settable). Copying a Context (Clone) gives the copy fresh
+    scratch: it holds no state, only room to compute in."""
 
-    __slots__ = ("force",)
+    __slots__ = ("plant", "context", "force")
 
     def __init__(self, plant: MultibodyPlant):
-        super().__init__(plant)
+        self.plant = plant
+        self.context = plant.CreateDefaultContext()
         self.force = plant.get_applied_generalized_force_input_port().FixValue(
             self.context, np.zeros(plant.num_velocities())
         )
 
     def __deepcopy__(self, memo):
-        return _DynamicsScratch(self.plant)
+        return _Scratch(self.plant)
 
 
 class _ModelScratch:
@@ -87,80 +89,120 @@ class _ModelScratch:
         return _ModelScratch(self.model)
 
 
-def _declare_model_scratch(system: LeafSystem, model: RabbitModel):
+def _declare_scratch(system: LeafSystem, name: str, make):
+    """A cache entry whose value `make()` allocates with each Context; it depends on nothing, so it is
+    never recomputed: the per-Context, thread-safe place for a system's scratch."""
     return system.DeclareCacheEntry(
-        "scratch model",
-        ValueProducer(
-            allocate=lambda: AbstractValue.Make(_ModelScratch(model)), calc=lambda context, value: None
-        ),
+        name,
+        ValueProducer(allocate=lambda: AbstractValue.Make(make()), calc=lambda context, value: None),
         prerequisites_of_calc={system.nothing_ticket()},
     )
 
 
-class FloatingRabbit(LeafSystem):
-    """The floating 7-DOF MultibodyPlant of RABBIT as a continuous system with Context-safe caches.
+class _Accelerations:
+    """v' at one state and input (cache value), with the state and input it was computed at."""
+
+    __slots__ = ("value", "key")
+
+    def __init__(self, nv: int):
+        self.value = np.zeros(nv)
+        self.key = None
+
+
+class CompliantDynamics(LeafSystem):
+    """The floating 7-DOF MultibodyPlant of RABBIT on compliant ground, as one continuous system.
 
     .. pydrake_system::
 
-        name: FloatingRabbit
+        name: CompliantDynamics
         input_ports:
         - applied_generalized_force
         output_ports:
         - state
+        - contact_forces
+        - feet
         - generalized_acceleration
 
     Input ports:
-      - ``applied_generalized_force`` (7): generalized forces on the plant's velocities.
+      - ``applied_generalized_force`` (7): joint torques and external forces as generalized forces
+        on the plant's velocities (`JointTorques`).
 
-    State: continuous, the plant's 7 positions and 7 velocities (q' = v: its joints are
-    prismatic and revolute).
+    State (continuous): the plant's 7 positions and 7 velocities (q' = v: its joints are
+    prismatic and revolute), and the bristle friction s = sigma0 z_b of leg 0's and leg 1's
+    foot (`contact`; leg 0 is the plant's "stance" chain, leg 1 its "swing" chain).
 
     Output ports:
-      - ``state`` (14): positions and velocities.
+      - ``state`` (14): the plant's positions and velocities.
+      - ``contact_forces`` (4): (F_T0, F_N0, F_T1, F_N1), the tangential (world x) and normal
+        (world z) ground force on the foot of leg 0 and of leg 1, N.
+      - ``feet`` (8): world (x, z, x', z') of the foot of leg 0, then of leg 1.
       - ``generalized_acceleration`` (7): v'.
 
-    The dynamics are MultibodyPlant's own forward dynamics (articulated-body algorithm) on a
+    The accelerations are MultibodyPlant's own forward dynamics (articulated-body algorithm)
+    under the input plus the ground's generalized forces (`GroundContact`), evaluated on a
     scratch plant context that each Drake Context owns (a cache entry). The MultibodyPlant is
-    not itself a subsystem because, measured on drake 1.51.1, after a step that
-    runge_kutta5 or bogacki_shampine3 rejects, Drake restores the continuous state without
-    notifying state-only cache entries, and the plant's kinematics and accelerations then
-    still belong to the rejected trial state: the retried step starts from the wrong
-    derivative. Here every state-dependent value lists the time among its prerequisites
-    (Drake does reset the time).
+    not itself a subsystem: measured on drake 1.51.1, after a step that runge_kutta5 or
+    bogacki_shampine3 rejects, Drake restores the continuous state without notifying
+    state-only cache entries, so a plant's kinematics and accelerations still belong to the
+    rejected trial state and the retried step starts from the wrong derivative. Here the
+    contact and the accelerations are cache entries that list the time among their
+    prerequisites (Drake does reset the time), and each keeps the state it was computed at:
+    Drake marks every state-dependent value out of date at the start of each integrator step,
+    and a value whose state is unchanged (the state at which the last step ended and the
+    witnesses and loggers evaluated it) is then not computed again.
     """
 
-    def __init__(self, plant: MultibodyPlant):
+    def __init__(self, plant: MultibodyPlant, contact: GroundContactParams | None = None):
         super().__init__()
         self.plant = plant
+        self.contact = GroundContact(plant, contact)
         nq, nv = plant.num_positions(), plant.num_velocities()
-        self._nq = nq
-        self.DeclareContinuousState(nq, nv, 0)
+        self._nq, self._nx = nq, nq + nv
+        self.DeclareContinuousState(nq, nv, 2)
         self._force = self.DeclareVectorInputPort("applied_generalized_force", nv)
-        self._scratch = self.DeclareCacheEntry(
-            "scratch plant context",
-            ValueProducer(
-                allocate=lambda: AbstractValue.Make(_DynamicsScratch(plant)), calc=lambda context, value: None
-            ),
-            prerequisites_of_calc={self.nothing_ticket()},
-        )
+        self._scratch = _declare_scratch(self, "scratch plant context", lambda: _Scratch(plant))
         state = {self.time_ticket(), self.xc_ticket()}
+        self._sample = self.DeclareCacheEntry(
+            "contact",
+            ValueProducer(allocate=lambda: AbstractValue.Make(ContactSample(nv)), calc=self._calc_contact),
+            prerequisites_of_calc=state,
+        )
         self._acceleration = self.DeclareCacheEntry(
             "generalized acceleration",
-            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(nv)), calc=self._calc_acceleration),
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(_Accelerations(nv)), calc=self._calc_acceleration
+            ),
             prerequisites_of_calc=state | {self._force.ticket()},
         )
         self.DeclareVectorOutputPort(
             "state",
-            nq + nv,
-            lambda c, o: o.SetFromVector(c.get_continuous_state_vector().CopyToVector()),
+            self._nx,
+            lambda c, o: o.SetFromVector(c.get_continuous_state_vector().CopyToVector()[: self._nx]),
             prerequisites_of_calc=state,
+        )
+        contact = {self._sample.ticket()}
+        self.DeclareVectorOutputPort(
+            "contact_forces",
+            4,
+            lambda c, o: o.SetFromVector(self._sample.Eval(c).forces.reshape(-1)),
+            prerequisites_of_calc=contact,
+        )
+        self.DeclareVectorOutputPort(
+            "feet",
+            8,
+            lambda c, o: o.SetFromVector(self._sample.Eval(c).feet.reshape(-1)),
+            prerequisites_of_calc=contact,
         )
         self.DeclareVectorOutputPort(
             "generalized_acceleration",
             nv,
-            lambda c, o: o.SetFromVector(self._acceleration.Eval(c)),
+            lambda c, o: o.SetFromVector(self._acceleration.Eval(c).value),
             prerequisites_of_calc={self._acceleration.ticket()},
         )
+
+    @property
+    def params(self) -> GroundContactParams:
+        return self.contact.params
 
     def get_applied_generalized_force_input_port(self):
         return self._force
@@ -168,26 +210,63 @@ class FloatingRabbit(LeafSystem):
     def get_state_output_port(self):
         return self.GetOutputPort("state")
 
+    def get_contact_forces_output_port(self):
+        return self.GetOutputPort("contact_forces")
+
+    def get_feet_output_port(self):
+        return self.GetOutputPort("feet")
+
     def get_generalized_acceleration_output_port(self):
         return self.GetOutputPort("generalized_acceleration")
 
+    def sample(self, context) -> ContactSample:
+        """Feet, ground forces, bristle rates and the ground's generalized force in this context (cached)."""
+        return self._sample.Eval(context)
+
+    def bristles(self, context) -> np.ndarray:
+        """The bristle frictions s = sigma0 z_b of leg 0's and leg 1's foot."""
+        return context.get_continuous_state_vector().CopyToVector()[self._nx :]
+
+    def _calc_contact(self, context, value: AbstractValue) -> None:
+        sample = value.get_mutable_value()
+        xc = context.get_continuous_state_vector().CopyToVector()
+        key = xc.tolist()
+        if key == sample.key:
+            return  # out of date by Drake's bookkeeping only: the state is the one it was computed at
+        self.contact.evaluate(self._scratch.Eval(context).context, xc[: self._nx], key[self._nx :], sample)
+        sample.key = key
+
     def _calc_acceleration(self, context, value: AbstractValue) -> None:
-        x = context.get_continuous_state_vector().CopyToVector()
-        tau = self._force.Eval(context)
-        if not math.isfinite(sum(x.tolist()) + sum(tau.tolist())):
+        acceleration = value.get_mutable_value()
+        xc = context.get_continuous_state_vector().CopyToVector()
+        sample = self._sample.Eval(context)
+        tau = self._force.Eval(context) + sample.generalized_force
+        key = xc.tolist() + tau.tolist()
+        if key == acceleration.key:
+            return
+        if not math.isfinite(sum(key)):
             # MultibodyPlant throws on NaN; NaN accelerations make an error-controlled integrator
             # reject the trial step and retry a shorter one.
-            value.set_value(np.full(len(tau), np.nan))
-            return
-        scratch = self._scratch.Eval(context)
-        self.plant.SetPositionsAndVelocities(scratch.context, x)
-        scratch.force.GetMutableData().get_mutable_value().SetFromVector(tau)
-        value.set_value(self.plant.get_generalized_acceleration_output_port().Eval(scratch.context))
+            acceleration.value = np.full(len(tau), np.nan)
+        else:
+            scratch = self._scratch.Eval(context)
+            self.plant.SetPositionsAndVelocities(scratch.context, xc[: self._nx])
+            scratch.force.GetMutableData().get_mutable_value().SetFromVector(tau)
+            acceleration.value = (
+                self.plant.get_generalized_acceleration_output_port().Eval(scratch.context).copy()
+            )
+        acceleration.key = key
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        x = context.get_continuous_state_vector().CopyToVector()
+        xc = context.get_continuous_state_vector().CopyToVector()
         derivatives.get_mutable_vector().SetFromVector(
-            np.concatenate((x[self._nq :], self._acceleration.Eval(context)))
+            np.concatenate(
+                (
+                    xc[self._nq : self._nx],
+                    self._acceleration.Eval(context).value,
+                    self._sample.Eval(context).bristle_rates,
+                )
+            )
         )
 
 
@@ -234,7 +313,7 @@ class JointTorques(LeafSystem):
         self._hip_force = self.DeclareVectorInputPort("hip_force", 2)
         self._stance = self.DeclareVectorInputPort("stance_leg", 1)
         self._state = self.DeclareVectorInputPort("plant_state", n)
-        self._scratch = _declare_model_scratch(self, model)
+        self._scratch = _declare_scratch(self, "scratch model", lambda: _ModelScratch(model))
         self.DeclareVectorOutputPort("generalized_force", plant.num_velocities(), self._calc)
 
     def generalized_force(self, u, stance_leg: int, model: RabbitModel, x=None, hip_force=None) -> np.ndarray:
@@ -398,6 +477,7 @@ class StanceEstimator(LeafSystem):
         # (q, q') in leg `leg`'s coordinates from the plant state: one matrix per stance leg.
         S = np.kron(np.eye(2), self.T_inv[:NQ])
         self._S = tuple(np.kron(np.eye(2), P) @ S for P in self._P)
+        self._torso = self.T_inv[NQ - 1]  # q1, the torso's absolute angle, from the plant positions
         self._foot_z_v = plant.GetJointByName("foot_z").velocity_start()
 
         n = plant.num_positions() + plant.num_velocities()
@@ -407,7 +487,7 @@ class StanceEstimator(LeafSystem):
         self._acceleration = self.DeclareVectorInputPort("plant_acceleration", plant.num_velocities())
         self._record = self.DeclareDiscreteState(StepRecord.SIZE)
         self._aux = self.DeclareDiscreteState(self.initial_aux())
-        self._scratch = _declare_model_scratch(self, model)
+        self._scratch = _declare_scratch(self, "scratch model", lambda: _ModelScratch(model))
         xd = self.xd_ticket()
         self.DeclareVectorOutputPort(
             "state", 2 * NQ, self._calc_state, prerequisites_of_calc={self._state.ticket(), xd}
@@ -627,10 +707,10 @@ class StanceEstimator(LeafSystem):
     def _fall_margins(self, context) -> tuple[float, float, float]:
         """The `WalkLimits` margins: hip height, torso tilt and the time left for the step."""
         x = self._state.Eval(context)
-        hip, _ = self.hip(x, self._model(context))
-        torso = self.coordinates(x, 0)[NQ - 1]
+        q_e = self.T_inv @ x[: self.nq]
+        hip_height = q_e[NQ + 1] + self._model(context).hip_position(q_e[:NQ])[1]
         t_switch = context.get_discrete_state(1).GetAtIndex(self.Aux.T_SWITCH)
-        return self.limits.margins(self.model.params, hip[1], torso, context.get_time() - t_switch)
+        return self.limits.margins(self.model.params, hip_height, q_e[NQ - 1], context.get_time() - t_switch)
 
     def _on_fall(self, context, event):
         status, text = self.limits.ending(self._fall_margins(context))
@@ -651,7 +731,7 @@ class StanceEstimator(LeafSystem):
     def at_rest_now(self, x: np.ndarray, model: RabbitModel | None = None) -> bool:
         """Hip forward speed below rest_speed, torso within rest_tilt of upright, hip high enough."""
         hip, dhip = self.hip(x, model)
-        torso = self.coordinates(x, 0)[NQ - 1]
+        torso = self._torso @ x[: self.nq]
         return bool(
             abs(dhip[0]) < self.rest_speed and abs(torso) < self.rest_tilt and hip[1] > self.min_hip_height
         )
@@ -701,11 +781,10 @@ class CompliantRabbit(WalkerPorts, Diagram):
         - contact_forces
         - feet
 
-    Inside: `FloatingRabbit` (the continuous floating 7-DOF MultibodyPlant of
-    `build_rabbit_plant(params, floating=True)`), `GroundContact`, `JointTorques` (u in the
-    current stance leg's coordinates and the hip force to generalized forces), an Adder of
-    the two generalized forces, and `StanceEstimator` (touchdown, stance leg, step record,
-    falls, rest).
+    Inside: `CompliantDynamics` (the floating 7-DOF MultibodyPlant of
+    `build_rabbit_plant(params, floating=True)` with the ground of `contact`), `JointTorques`
+    (u in the current stance leg's coordinates and the hip force to generalized forces) and
+    `StanceEstimator` (touchdown, stance leg, step record, falls, rest).
 
     Input ports:
       - ``u`` (4): joint torques on (q31, q32, q41, q42) relative to the current stance leg, N m.
@@ -760,36 +839,32 @@ class CompliantRabbit(WalkerPorts, Diagram):
             slip_ratio = self.contact_params.mu_static + positive("slip_tolerance", slip_tolerance)
         mbp = build_rabbit_plant(self.model.params, floating=True)
         builder = DiagramBuilder()
-        plant = builder.AddNamedSystem("floating_plant", FloatingRabbit(mbp))
-        ground = builder.AddNamedSystem("ground_contact", GroundContact(mbp, self.contact_params))
+        dynamics = builder.AddNamedSystem("dynamics", CompliantDynamics(mbp, self.contact_params))
         torques = builder.AddNamedSystem("joint_torques", JointTorques(self.model, mbp))
-        forces = builder.AddNamedSystem("generalized_forces", Adder(2, mbp.num_velocities()))
         estimator = builder.AddNamedSystem(
             "stance_estimator", StanceEstimator(self.model, mbp, slip_ratio=slip_ratio, **estimator_options)
         )
-        state = plant.get_state_output_port()
-        builder.Connect(state, ground.get_plant_state_input_port())
+        state = dynamics.get_state_output_port()
         builder.Connect(state, torques.GetInputPort("plant_state"))
         builder.Connect(state, estimator.GetInputPort("plant_state"))
-        builder.Connect(ground.get_generalized_force_output_port(), forces.get_input_port(0))
-        builder.Connect(torques.GetOutputPort("generalized_force"), forces.get_input_port(1))
-        builder.Connect(forces.get_output_port(), plant.get_applied_generalized_force_input_port())
-        builder.Connect(ground.get_contact_forces_output_port(), estimator.GetInputPort("contact_forces"))
-        builder.Connect(ground.get_feet_output_port(), estimator.GetInputPort("feet"))
         builder.Connect(
-            plant.get_generalized_acceleration_output_port(), estimator.GetInputPort("plant_acceleration")
+            torques.GetOutputPort("generalized_force"), dynamics.get_applied_generalized_force_input_port()
+        )
+        builder.Connect(dynamics.get_contact_forces_output_port(), estimator.GetInputPort("contact_forces"))
+        builder.Connect(dynamics.get_feet_output_port(), estimator.GetInputPort("feet"))
+        builder.Connect(
+            dynamics.get_generalized_acceleration_output_port(), estimator.GetInputPort("plant_acceleration")
         )
         builder.Connect(estimator.GetOutputPort("stance_leg"), torques.GetInputPort("stance_leg"))
         builder.ExportInput(torques.GetInputPort("u"), "u")
         builder.ExportInput(torques.GetInputPort("hip_force"), "hip_force")
         for name in ("state", "step_record", "stance_force", "floating_positions", "guard", "time_to_impact"):
             builder.ExportOutput(estimator.GetOutputPort(name), name)
-        builder.ExportOutput(ground.get_contact_forces_output_port(), "contact_forces")
-        builder.ExportOutput(ground.get_feet_output_port(), "feet")
+        builder.ExportOutput(dynamics.get_contact_forces_output_port(), "contact_forces")
+        builder.ExportOutput(dynamics.get_feet_output_port(), "feet")
         builder.BuildInto(self)
         self.set_name("compliant_rabbit")
-        self.plant = plant
-        self.ground = ground
+        self.dynamics = dynamics
         self.torques = torques
         self.estimator = estimator
         self.T_floating = coordinate_map(mbp)
@@ -822,18 +897,28 @@ class CompliantRabbit(WalkerPorts, Diagram):
                 ]
             ),
         )
-        self.GetMutableSubsystemContext(self.ground, context).SetContinuousState(np.zeros(2))
         estimator_context = self.GetMutableSubsystemContext(self.estimator, context)
         estimator_context.SetDiscreteState(0, StepRecord.initial(foot, step_count, t_impact))
         estimator_context.SetDiscreteState(1, StanceEstimator.initial_aux(0, t_impact, foot[0]))
 
-    def set_plant_state(self, context, x) -> None:
-        """Sets the floating plant's 14 positions and velocities (in its own joint coordinates)."""
-        self.GetMutableSubsystemContext(self.plant, context).SetContinuousState(vector("x", x, 14))
+    def set_plant_state(self, context, x, bristles=(0.0, 0.0)) -> None:
+        """Sets the floating plant's 14 positions and velocities (in its own joint coordinates) and the
+        bristle frictions sigma0 z_b of leg 0's and leg 1's foot."""
+        x = vector("x", x, 14)
+        bristles = vector("bristles", bristles, 2)
+        self.GetMutableSubsystemContext(self.dynamics, context).SetContinuousState(
+            np.concatenate([x, bristles])
+        )
 
     def plant_state(self, context) -> np.ndarray:
         """The floating plant's 14 positions and velocities."""
-        return self.GetSubsystemContext(self.plant, context).get_continuous_state_vector().CopyToVector()
+        return (
+            self.GetSubsystemContext(self.dynamics, context).get_continuous_state_vector().CopyToVector()[:14]
+        )
+
+    def bristles(self, context) -> np.ndarray:
+        """The bristle frictions sigma0 z_b of leg 0's and leg 1's foot."""
+        return self.dynamics.bristles(self.GetSubsystemContext(self.dynamics, context))
 
     def stance_leg(self, context) -> int:
         """The current stance leg in this diagram's context (0: the plant's "stance" chain, 1: "swing")."""

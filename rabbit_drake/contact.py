@@ -9,14 +9,15 @@ Each foot, a point at the lower end of a tibia, touches the ground z = 0 through
   F_T = -(sigma0 z_b + sigma1(v_t) z_b' + sigma2 v_t) F_N,  sigma1(v) = sigma1 exp(-(v / v_d)^2)
   (the velocity-faded bristle damping of Olsson et al. 1998).
 
-`GroundContactParams` holds the numbers and the law; `GroundContact` is the Drake System that
-applies it to the floating RABBIT plant. Its state is the bristle friction s = sigma0 z_b of
-each foot (dimensionless: the part of the friction coefficient the bristles hold, |s| <= mu_s)
-rather than z_b itself. z_b is at most mu_s / sigma0 = 0.35 mm (3.5 um at mu_s = 0.07), far
-below what an error-controlled integrator resolves at accuracy 1e-4 in metres: in metres the
-bristles escape error control and the integrator, not the physics, breaks the friction cone
-(sigma0 |z_b| reached 1.85 mu_s under a push at mu_s = 0.07). In s the integrator's accuracy
-is an accuracy of the friction coefficient itself, whatever mu.
+`GroundContactParams` holds the numbers and the law; `GroundContact` applies it to the feet of
+the floating RABBIT plant (the System that integrates it is `compliant.CompliantDynamics`). The
+contact's state is the bristle friction s = sigma0 z_b of each foot (dimensionless: the part of
+the friction coefficient the bristles hold, |s| <= mu_s) rather than z_b itself. z_b is at most
+mu_s / sigma0 = 0.35 mm (3.5 um at mu_s = 0.07), far below what an error-controlled integrator
+resolves at accuracy 1e-4 in metres: in metres the bristles escape error control and the
+integrator, not the physics, breaks the friction cone (sigma0 |z_b| reached 1.85 mu_s under a
+push at mu_s = 0.07). In s the integrator's accuracy is an accuracy of the friction coefficient
+itself, whatever mu.
 """
 
 from __future__ import annotations
@@ -26,10 +27,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import LeafSystem, ValueProducer
 
 # Legs of the floating plant: leg 0 is the plant's "stance" chain (its foot is the floating base),
 # leg 1 the "swing" chain. Which of them is the current stance leg is the estimator's business.
@@ -162,95 +161,43 @@ class GroundContactParams:
 
 
 class ContactSample:
-    """Everything the contact gives at one state (the cache value of `GroundContact`).
+    """Everything the contact gives at one state (a cache value of `CompliantDynamics`).
 
     - ``feet`` (2 x 4): world (x, z, x', z') of the foot of leg 0 and of leg 1;
     - ``forces`` (2 x 2): ground force (F_T, F_N) on each foot, N;
     - ``bristle_rates`` (2): s' of each foot's bristle friction s = sigma0 z_b, 1/s;
-    - ``generalized_force`` (7): the ground forces as generalized forces of the floating plant.
+    - ``generalized_force`` (nv): the ground forces as generalized forces of the floating plant;
+    - ``key``: the state it was computed at (plant state, then bristles), or None.
     """
 
-    __slots__ = ("feet", "forces", "bristle_rates", "generalized_force")
+    __slots__ = ("feet", "forces", "bristle_rates", "generalized_force", "key")
 
     def __init__(self, nv: int):
         self.feet = np.zeros((2, 4))
         self.forces = np.zeros((2, 2))
         self.bristle_rates = np.zeros(2)
         self.generalized_force = np.zeros(nv)
+        self.key = None
 
 
-class PlantScratch:
-    """A context of a MultibodyPlant for one Drake Context of the system that owns it (cache value).
+class GroundContact:
+    """The contact law at the two feet of the floating RABBIT plant: kinematics, forces, bristle rates.
 
-    Copying a Context (Clone) gives the copy a fresh scratch context: it holds no state, only room
-    to compute in.
-    """
+    The ground is the plane z = 0; the feet are points at the tibias' lower ends. Leg 0 is the
+    plant's "stance" chain, whose foot is the floating base, leg 1 its "swing" chain.
 
-    __slots__ = ("plant", "context")
-
-    def __init__(self, plant: MultibodyPlant):
-        self.plant = plant
-        self.context = plant.CreateDefaultContext()
-
-    def __deepcopy__(self, memo):
-        return PlantScratch(self.plant)
-
-
-def declare_scratch(system: LeafSystem, plant: MultibodyPlant, name: str = "scratch plant context"):
-    """A cache entry of `system` whose value is a `PlantScratch` of `plant`, one per Context.
-
-    It depends on nothing, so it is allocated with the Context and never recomputed: the
-    per-context, thread-safe place for a system's scratch plant context.
-    """
-    return system.DeclareCacheEntry(
-        name,
-        ValueProducer(
-            allocate=lambda: AbstractValue.Make(PlantScratch(plant)), calc=lambda context, value: None
-        ),
-        prerequisites_of_calc={system.nothing_ticket()},
-    )
-
-
-class GroundContact(LeafSystem):
-    """Compliant ground contact of the two feet of the floating RABBIT plant.
-
-    .. pydrake_system::
-
-        name: GroundContact
-        input_ports:
-        - plant_state
-        output_ports:
-        - generalized_force
-        - contact_forces
-        - feet
-
-    Input ports:
-      - ``plant_state`` (14): positions and velocities of the floating plant.
-
-    State:
-      - continuous (2): the bristle friction s = sigma0 z_b of leg 0's and leg 1's foot (leg 0
-        is the plant's "stance" chain, leg 1 its "swing" chain); see the module notes.
-
-    Output ports:
-      - ``generalized_force`` (7): the ground forces as generalized forces of the floating
-        plant (J' F for each foot), for its ``applied_generalized_force`` input.
-      - ``contact_forces`` (4): (F_T0, F_N0, F_T1, F_N1), the tangential (world x) and normal
-        (world z) ground force on the foot of leg 0 and of leg 1, N.
-      - ``feet`` (8): world (x, z, x', z') of the foot of leg 0, then of leg 1.
-
-    The ground is the plane z = 0; the feet are points at the tibias' lower ends. All outputs
-    come from one cache entry per Context, computed once per state on the Context's own
-    scratch plant context; it lists the time among its prerequisites (after a rejected
-    integrator step Drake restores the state without notifying state-only dependents).
+    The state of the contact is the bristle friction s = sigma0 z_b of each foot (see the module
+    notes); a System that owns it (`compliant.CompliantDynamics`) calls `evaluate` with a scratch
+    context of the plant that belongs to its Drake Context, so nothing here is shared between
+    Contexts or threads.
     """
 
     def __init__(self, plant: MultibodyPlant, params: GroundContactParams | None = None):
-        super().__init__()
         self.params = params if params is not None else GroundContactParams()
         if not isinstance(self.params, GroundContactParams):
             raise ValueError(f"params must be a GroundContactParams, got {type(self.params).__name__}")
-        self._plant = plant
-        self._nq, nv = plant.num_positions(), plant.num_velocities()
+        self.plant = plant
+        self._nq, self._nv = plant.num_positions(), plant.num_velocities()
         # Leg 0's foot is the floating base: its world position and velocity are the prismatic joints'
         # coordinates, and a force there does work only through them.
         foot_x, foot_z = plant.GetJointByName("foot_x"), plant.GetJointByName("foot_z")
@@ -263,66 +210,18 @@ class GroundContact(LeafSystem):
         self._swing_tibia = plant.GetBodyByName(TIBIAS[1]).body_frame()
         self._world = plant.world_frame()
 
-        self.DeclareContinuousState(2)
-        self._state = self.DeclareVectorInputPort("plant_state", self._nq + nv)
-        self._scratch = declare_scratch(self, plant)
-        self._sample = self.DeclareCacheEntry(
-            "contact sample",
-            ValueProducer(allocate=lambda: AbstractValue.Make(ContactSample(nv)), calc=self._calc_sample),
-            prerequisites_of_calc={self.time_ticket(), self.xc_ticket(), self._state.ticket()},
-        )
-        ticket = {self._sample.ticket()}
-        self.DeclareVectorOutputPort(
-            "generalized_force",
-            nv,
-            lambda c, o: o.SetFromVector(self._sample.Eval(c).generalized_force),
-            prerequisites_of_calc=ticket,
-        )
-        self.DeclareVectorOutputPort(
-            "contact_forces",
-            4,
-            lambda c, o: o.SetFromVector(self._sample.Eval(c).forces.reshape(-1)),
-            prerequisites_of_calc=ticket,
-        )
-        self.DeclareVectorOutputPort(
-            "feet",
-            8,
-            lambda c, o: o.SetFromVector(self._sample.Eval(c).feet.reshape(-1)),
-            prerequisites_of_calc=ticket,
-        )
+    def evaluate(self, scratch, x: np.ndarray, bristles: list, out: ContactSample) -> None:
+        """Fills `out` for plant state x and bristle frictions (s0, s1), using the plant context `scratch`.
 
-    def get_plant_state_input_port(self):
-        return self._state
-
-    def get_generalized_force_output_port(self):
-        return self.GetOutputPort("generalized_force")
-
-    def get_contact_forces_output_port(self):
-        return self.GetOutputPort("contact_forces")
-
-    def get_feet_output_port(self):
-        return self.GetOutputPort("feet")
-
-    def sample(self, context) -> ContactSample:
-        """Feet, forces, bristle rates and generalized force at this context's state (cached)."""
-        return self._sample.Eval(context)
-
-    def _calc_sample(self, context, value: AbstractValue) -> None:
-        s = value.get_mutable_value()
-        x = self._state.Eval(context)
+        A non-finite state (a diverged integrator stage; MultibodyPlant refuses non-finite
+        positions) gives NaN everywhere, so an error-controlled integrator rejects the step.
+        """
         xl = x.tolist()
-        bristles = context.get_continuous_state_vector().CopyToVector().tolist()
         if not math.isfinite(sum(xl) + sum(bristles)):
-            # A wild trial state (MultibodyPlant refuses non-finite positions): NaN everywhere, so an
-            # error-controlled integrator rejects the step and retries a shorter one.
-            s.feet, s.forces = np.full((2, 4), np.nan), np.full((2, 2), np.nan)
-            s.bristle_rates, s.generalized_force = (
-                np.full(2, np.nan),
-                np.full(len(s.generalized_force), np.nan),
-            )
+            out.feet, out.forces = np.full((2, 4), np.nan), np.full((2, 2), np.nan)
+            out.bristle_rates, out.generalized_force = np.full(2, np.nan), np.full(self._nv, np.nan)
             return
-        plant, scratch = self._plant, self._scratch.Eval(context).context
-        nq = self._nq
+        plant, nq = self.plant, self._nq
         plant.SetPositions(scratch, x[:nq])
         p1 = plant.CalcPointsPositions(scratch, self._swing_tibia, self._p_foot, self._world).ravel().tolist()
         J1 = plant.CalcJacobianTranslationalVelocity(
@@ -331,15 +230,15 @@ class GroundContact(LeafSystem):
         v1 = (J1 @ x[nq:]).tolist()
         (ix, iz), (jx, jz) = self._base_q, self._base_v
         feet = ((xl[ix], xl[iz], xl[nq + jx], xl[nq + jz]), (p1[0], p1[2], v1[0], v1[1]))
-        (F_T0, F_N0, rate0), (F_T1, F_N1, rate1) = (self._foot(foot, b) for foot, b in zip(feet, bristles))
-        s.feet = np.array(feet)
-        s.forces = np.array(((F_T0, F_N0), (F_T1, F_N1)))
-        s.bristle_rates = np.array((rate0, rate1))
+        (F_T0, F_N0, rate0), (F_T1, F_N1, rate1) = (self.foot(foot, b) for foot, b in zip(feet, bristles))
+        out.feet = np.array(feet)
+        out.forces = np.array(((F_T0, F_N0), (F_T1, F_N1)))
+        out.bristle_rates = np.array((rate0, rate1))
         if math.isfinite(F_T0 + F_N0 + F_T1 + F_N1):
-            s.generalized_force = self._generalized_force(J1, s.forces)
+            out.generalized_force = self._generalized_force(J1, out.forces)
         else:  # an overflowing force: inf * 0 and inf - inf are NaN, no warning wanted
             with np.errstate(invalid="ignore", over="ignore"):
-                s.generalized_force = self._generalized_force(J1, s.forces)
+                out.generalized_force = self._generalized_force(J1, out.forces)
 
     def _generalized_force(self, J1: np.ndarray, forces: np.ndarray) -> np.ndarray:
         """J0' F0 + J1' F1: leg 0's foot is the floating base (J0 selects its prismatic joints)."""
@@ -349,7 +248,7 @@ class GroundContact(LeafSystem):
         tau[jz] += forces[0, 1]
         return tau
 
-    def _foot(self, foot, s: float) -> tuple[float, float, float]:
+    def foot(self, foot, s: float) -> tuple[float, float, float]:
         """(F_T, F_N, s') of one foot at world (x, z, x', z') with bristle friction s = sigma0 z_b."""
         p = self.params
         _, z, vx, vz = foot
@@ -361,15 +260,5 @@ class GroundContact(LeafSystem):
         F_N = p.normal_force(-z, -vz)
         return p.friction_force(z_b, z_dot, vx, F_N), F_N, p.sigma0 * z_dot
 
-    def DoCalcTimeDerivatives(self, context, derivatives):
-        derivatives.get_mutable_vector().SetFromVector(self._sample.Eval(context).bristle_rates)
 
-
-__all__ = [
-    "ContactSample",
-    "GroundContact",
-    "GroundContactParams",
-    "PlantScratch",
-    "TIBIAS",
-    "declare_scratch",
-]
+__all__ = ["ContactSample", "GroundContact", "GroundContactParams", "TIBIAS"]

@@ -73,7 +73,7 @@ def world_feet(plant, plant_context):
 
 def bristles(plant, plant_context) -> np.ndarray:
     """The bristle frictions s = sigma0 z_b of both feet."""
-    return plant.GetSubsystemContext(plant.ground, plant_context).get_continuous_state_vector().CopyToVector()
+    return plant.bristles(plant_context)
 
 
 # ------------------------------------------------------------------ contact law
@@ -204,7 +204,7 @@ def test_ramped_push_stays_in_the_cone_then_slips_at_the_friction_limit(gait):
 
     def monitor(root_context):
         c = plant.GetMyContextFromRoot(root_context)
-        sample = plant.ground.sample(plant.GetSubsystemContext(plant.ground, c))
+        sample = plant.dynamics.sample(plant.GetSubsystemContext(plant.dynamics, c))
         rows.append((root_context.get_time(), sample.feet.copy(), sample.forces.copy(), bristles(plant, c)))
 
     simulator.set_monitor(monitor)
@@ -227,7 +227,7 @@ def test_ramped_push_stays_in_the_cone_then_slips_at_the_friction_limit(gait):
 # ------------------------------------------------------------------ coordinates
 def by_hand(plant, plant_context):
     """(q, q') of the reference notes with leg 0 in stance, from the floating plant's joints."""
-    mbp = plant.plant.plant
+    mbp = plant.dynamics.plant
     mbp_context = mbp.CreateDefaultContext()
     mbp.SetPositionsAndVelocities(mbp_context, plant.plant_state(plant_context))
     angle = {n: mbp.GetJointByName(n).get_angle(mbp_context) for n in _JOINTS}
@@ -305,11 +305,9 @@ def test_ground_forces_do_the_work_of_the_feet(gait):
     plant.set_state(context, q, v, foot=(0.3, -2e-3))
     x = plant.plant_state(context) + np.concatenate([np.zeros(7), rng.uniform(-0.2, 0.2, 7)])
     x[1], x[8] = -1e-3, 0.0  # leg 0's foot 1 mm in the ground, not moving vertically
-    plant.set_plant_state(context, x)
-    plant.GetMutableSubsystemContext(plant.ground, context).SetContinuousState([0.3, -0.2])
+    plant.set_plant_state(context, x, bristles=[0.3, -0.2])
     plant.get_u_input_port().FixValue(context, np.zeros(4))
-    ground_context = plant.GetSubsystemContext(plant.ground, context)
-    tau = plant.ground.get_generalized_force_output_port().Eval(ground_context)
+    tau = plant.dynamics.sample(plant.GetSubsystemContext(plant.dynamics, context)).generalized_force
     feet = plant.get_feet_output_port().Eval(context).reshape(2, 4)
     F = plant.get_contact_forces_output_port().Eval(context).reshape(2, 2)
     assert feet[0, 1] < 0 and F[0, 1] > 0  # leg 0's foot is in contact
@@ -347,8 +345,7 @@ def test_wild_trial_states_do_not_raise(gait, u):
     plant.get_hip_force_input_port().FixValue(context, np.array([1e30, 5.0]))
     outputs = [plant.get_output_port(i) for i in range(plant.num_output_ports())]
     for x, s in wild_states(np.random.default_rng(0)):
-        plant.GetMutableSubsystemContext(plant.plant, context).SetContinuousState(x)
-        plant.GetMutableSubsystemContext(plant.ground, context).SetContinuousState(s)
+        plant.GetMutableSubsystemContext(plant.dynamics, context).SetContinuousState(np.concatenate([x, s]))
         with np.errstate(all="raise"):  # no numpy warning either
             derivatives = plant.EvalTimeDerivatives(context).CopyToVector()
             values = [port.Eval(context) for port in outputs]
