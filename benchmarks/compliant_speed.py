@@ -19,42 +19,25 @@ import time
 import numpy as np
 
 from rabbit_drake.closed_loop import build_closed_loop, walk
-from rabbit_drake.compliant import CompliantDynamics
 from rabbit_drake.controller import FiniteTime
 from rabbit_drake.gaits import load_gait
 
 GAIT = "wgk2003-0.30"
 REFERENCE_RATE = 0.3465  # steady rate without PI before issue 9 (README, experiment C)
 
-_evaluations = 0
-
-
-def _count_evaluations() -> None:
-    """Counts derivative evaluations: every evaluation of the closed loop's derivatives calls the
-    compliant dynamics' once (benchmark-only instrumentation)."""
-    original = CompliantDynamics.DoCalcTimeDerivatives
-
-    def counted(self, context, derivatives):
-        global _evaluations
-        _evaluations += 1
-        original(self, context, derivatives)
-
-    CompliantDynamics.DoCalcTimeDerivatives = counted
-
 
 def run(integrator: str, steps: int, accuracy: float | None) -> dict:
-    global _evaluations
     gait = load_gait(GAIT)
     loop = build_closed_loop(gait, ground="compliant", stabiliser=FiniteTime())
-    _evaluations = 0
     wall, cpu = time.perf_counter(), time.process_time()
     result = walk(loop, steps, integrator=integrator, accuracy=accuracy)
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    evaluations = result.stats["derivative_evaluations"]
     rates = result.rates()
     steady = float(np.mean(rates[-5:])) if len(rates) >= 5 else float("nan")
     return {
         "integrator": integrator,
-        "accuracy": accuracy,
+        "accuracy": result.stats["accuracy"],
         "status": result.status,
         "steps": len(result.steps),
         "sim_seconds": result.duration,
@@ -62,9 +45,10 @@ def run(integrator: str, steps: int, accuracy: float | None) -> dict:
         "cpu_seconds": cpu,
         "sim_per_wall": result.duration / wall,
         "sim_per_cpu": result.duration / cpu,
-        "evaluations": _evaluations,
-        "evaluations_per_step": _evaluations / max(len(result.steps), 1),
-        "us_per_evaluation": 1e6 * wall / max(_evaluations, 1),
+        "evaluations": evaluations,
+        "integrator_steps": result.stats["steps_taken"],
+        "evaluations_per_step": evaluations / max(len(result.steps), 1),
+        "us_per_evaluation": 1e6 * wall / max(evaluations, 1),
         "steady_rate": steady,
         "rate_minus_reference": steady - REFERENCE_RATE,
         "max_friction_ratio": float(max(s.max_friction_ratio for s in result.steps)),
@@ -79,7 +63,6 @@ def main() -> None:
     parser.add_argument("--accuracy", type=float, default=None, help="default: walk()'s")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    _count_evaluations()
     rows = []
     for integrator in args.integrators.split(","):
         runs = [run(integrator, args.steps, args.accuracy) for _ in range(args.repeat)]
@@ -89,13 +72,13 @@ def main() -> None:
         return
     print(f"compliant ground, {GAIT}, {args.steps} steps, FiniteTime, no PI (best of {args.repeat})")
     print(
-        f"{'integrator':<11}{'status':<10}{'sim/wall':>9}{'sim/cpu':>9}{'evals/step':>11}{'us/eval':>9}"
-        f"{'steady m/s':>12}{'- 0.3465':>10}{'max F_T/F_N':>12}"
+        f"{'integrator':<11}{'accuracy':>9} {'status':<10}{'sim/wall':>9}{'sim/cpu':>9}"
+        f"{'evals/step':>11}{'us/eval':>9}{'steady m/s':>12}{'- 0.3465':>10}{'max F_T/F_N':>12}"
     )
     for r in rows:
         print(
-            f"{r['integrator']:<11}{r['status']:<10}{r['sim_per_wall']:>9.2f}{r['sim_per_cpu']:>9.2f}"
-            f"{r['evaluations_per_step']:>11.0f}{r['us_per_evaluation']:>9.0f}{r['steady_rate']:>12.5f}"
+            f"{r['integrator']:<11}{r['accuracy']:>9.0e} {r['status']:<10}"
+            f"{r['sim_per_wall']:>9.2f}{r['sim_per_cpu']:>9.2f}{r['evaluations_per_step']:>11.0f}{r['us_per_evaluation']:>9.0f}{r['steady_rate']:>12.5f}"
             f"{r['rate_minus_reference']:>+10.1e}{r['max_friction_ratio']:>12.4f}"
         )
 

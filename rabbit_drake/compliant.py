@@ -34,7 +34,7 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
-from .contact import TIBIAS, ContactSample, GroundContact, GroundContactParams
+from .contact import ContactSample, GroundContact, GroundContactParams
 from .model import NQ, NU, B, R, RabbitModel, build_rabbit_plant, coordinate_map
 from .params import RabbitParams
 from .walking import (
@@ -55,7 +55,6 @@ __all__ = [
     "GroundContactParams",
     "JointTorques",
     "StanceEstimator",
-    "TIBIAS",
 ]
 
 
@@ -366,8 +365,8 @@ class StanceEstimator(LeafSystem):
 
     Input ports:
       - ``plant_state`` (14): the floating plant's state.
-      - ``contact_forces`` (4): (F_T, F_N) on the foot of leg 0, then leg 1 (GroundContact).
-      - ``feet`` (8): world (x, z, x', z') of the foot of leg 0, then leg 1 (GroundContact).
+      - ``contact_forces`` (4): (F_T, F_N) on the foot of leg 0, then leg 1 (`CompliantDynamics`).
+      - ``feet`` (8): world (x, z, x', z') of the foot of leg 0, then leg 1 (`CompliantDynamics`).
       - ``plant_acceleration`` (7): the floating plant's v' (for `time_to_impact` only).
 
     State (discrete, changed only by events):

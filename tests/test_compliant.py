@@ -53,13 +53,23 @@ def standing_diagram(plant, q0, hold=True, push=None):
     return builder.Build()
 
 
-def start_standing(diagram, plant, q0, hold=True, **simulator_options):
+def compliant_simulator(diagram, context):
+    """A Simulator with the compliant plant's default integrator and accuracy (what `walk` uses)."""
+    return make_simulator(
+        diagram,
+        context,
+        integrator=CompliantRabbit.default_integrator,
+        accuracy=CompliantRabbit.default_accuracy,
+    )
+
+
+def start_standing(diagram, plant, q0, hold=True):
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)
     if not hold:
         plant.get_u_input_port().FixValue(plant_context, np.zeros(4))
     plant.set_state(plant_context, q0, np.zeros(NQ))
-    return context, plant_context, make_simulator(diagram, context, **simulator_options)
+    return context, plant_context, compliant_simulator(diagram, context)
 
 
 def standing(plant, q0, hold=True):
@@ -418,7 +428,7 @@ def test_time_to_impact_predicts_touchdown(gait):
     plant_context = plant.GetMyMutableContextFromRoot(context)
     q0, v0 = fixed_point_state(gait)
     plant.set_state(plant_context, q0, v0)
-    simulator = make_simulator(loop.diagram, context)
+    simulator = compliant_simulator(loop.diagram, context)
     port = plant.get_time_to_impact_output_port()
     assert port.Eval(plant_context)[0] == math.inf  # the swing foot is behind: not armed
     predictions = []
@@ -495,7 +505,7 @@ def test_one_diagram_two_contexts_interleaved(gait):
     def start(q, v):
         context = loop.diagram.CreateDefaultContext()
         loop.plant.set_state(loop.plant.GetMyMutableContextFromRoot(context), q, v)
-        return context, make_simulator(loop.diagram, context)
+        return context, compliant_simulator(loop.diagram, context)
 
     alone = []
     for q, v in starts:
@@ -555,15 +565,16 @@ def test_two_threads_give_the_serial_results(gait):
 
 
 def test_a_cloned_context_continues_alike(gait):
-    # Scratch values copy as fresh scratch: Context.Clone works and the clone runs on identically.
-    loop = build_closed_loop(gait, plant=CompliantRabbit(gait.params))
-    q0, v0 = fixed_point_state(gait)
-    context = loop.diagram.CreateDefaultContext()
-    loop.plant.set_state(loop.plant.GetMyMutableContextFromRoot(context), q0, v0)
-    simulator = make_simulator(loop.diagram, context)
+    # Scratch values copy as fresh scratch: Context.Clone works mid-run and the clone runs on
+    # identically (the compliant plant with a pure-function joint hold and a push).
+    q0, _ = fixed_point_state(gait)
+    plant = CompliantRabbit(gait.params, rest_time=100.0)
+    push = PiecewisePolynomial.FirstOrderHold([0.0, 0.6], np.array([[0.0, 60.0], [0.0, 0.0]]))
+    diagram = standing_diagram(plant, q0, push=push)
+    context, _, simulator = start_standing(diagram, plant, q0)
     simulator.AdvanceTo(0.3)
     clone = context.Clone()
     assert copy.deepcopy(context) is not None  # deep copies too
     for c in (context, clone):  # the same fresh simulator on each
-        make_simulator(loop.diagram, c).AdvanceTo(0.6)
-    assert_same(run_state(loop.diagram, clone), run_state(loop.diagram, context))
+        compliant_simulator(diagram, c).AdvanceTo(0.6)
+    assert_same(run_state(diagram, clone), run_state(diagram, context))
