@@ -366,7 +366,7 @@ def test_wild_trial_states_do_not_raise(gait, u):
 
 
 # ---------------------------------------------------------------------- walking
-RATES = [0.29821, 0.31739, 0.33273, 0.34420]  # measured, PD, accuracy 1e-4 (1e-6 agrees to 1e-6)
+RATES = [0.29821, 0.31739, 0.33273, 0.34420]  # measured, PD, accuracy 1e-4 (rk3 at 1e-6 agrees to 1e-6)
 
 
 def test_hzd_controller_walks_on_compliant_ground(gait):
@@ -409,11 +409,11 @@ def test_hzd_controller_walks_on_compliant_ground(gait):
         assert (model.swing_foot_jacobian(pre[:NQ]) @ pre[NQ:])[1] < 0
 
 
-@pytest.mark.parametrize("integrator", ["rk5", "bs3"])
+@pytest.mark.parametrize("integrator", ["rk3", "rk5", "bs3"])
 def test_integrators_agree(gait, integrator):
-    # Issue 14: rk5 used to abort (a diverged stage raised before the step could be rejected, and the
-    # floating MultibodyPlant's caches kept rejected trial states); every integrator gives the rates
-    # of rk3 (measured within 1e-5; the issue asks 1e-3).
+    # Issue 14: rk5 used to abort (a diverged stage raised before the step could be rejected) and bs3
+    # walked 2.6e-3 m/s too fast (the floating MultibodyPlant's caches kept rejected trial states);
+    # every integrator gives the same rates (measured within 1e-5; the issue asks 1e-3).
     result = walk(
         build_closed_loop(gait, plant=CompliantRabbit(gait.params)), 4, integrator=integrator, accuracy=1e-4
     )
@@ -444,9 +444,13 @@ def test_time_to_impact_predicts_touchdown(gait):
     simulator.AdvanceTo(2.0)
     t_touchdown = plant.get_step_record_output_port().Eval(plant_context)[StepRecord.T_IMPACT]
     t, prediction = np.array(predictions).T
-    for ahead, tolerance in ((0.02, 2e-4), (0.01, 3e-5), (0.001, 1e-6)):
-        k = np.flatnonzero(t <= t_touchdown - ahead)[-1]  # measured: 85, 16 and 0.3 us
-        assert t[k] + prediction[k] == pytest.approx(t_touchdown, abs=tolerance)
+    ahead = t_touchdown - t
+    near = (ahead > 0) & (ahead < 0.03)
+    assert near.sum() >= 5 and np.all(np.isfinite(prediction[near]))
+    # A quadratic through the guard and its first two derivatives: the error shrinks like the lead
+    # time squared (measured 197 us at 29 ms, 10 us at 8.6 ms, 0.02 us below 1 ms).
+    error = np.abs(t[near] + prediction[near] - t_touchdown)
+    assert np.all(error <= 0.3 * ahead[near] ** 2 + 1e-6), np.column_stack([ahead[near], error])
 
 
 def test_low_friction_walk_ends_when_the_stance_foot_slips(gait):
