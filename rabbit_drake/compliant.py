@@ -816,10 +816,10 @@ class CompliantRabbit(WalkerPorts, Diagram):
 
     # How `closed_loop.walk` integrates this plant unless told otherwise. Measured on the 25 steps of
     # experiment C without PI (benchmarks/compliant_speed.py): at 1e-4, rk3, rk5 and bs3 all give the
-    # steady rate within 4e-5 of accuracy 1e-6's (0.34649 m/s); bs3 needs the fewest evaluations of
-    # the plant and the controller (its last stage is the next step's first, which the plant's
-    # caches keep), rk3 the most (one more controller evaluation per step, at its end).
-    default_integrator = "bs3"
+    # steady rate within 4e-5 of accuracy 1e-6's (0.34649 m/s; rk5 within 2e-5); rk5 was the fastest
+    # or level with bs3 (fewest integrator steps, each with its witnesses and loggers; its last stage
+    # is the next step's first, which the plant's caches keep), rk3 the slowest.
+    default_integrator = "rk5"
     default_accuracy = 1e-4
 
     def __init__(
