@@ -18,7 +18,7 @@ from .closed_loop import build_closed_loop, pre_impact_states, walk
 from .controller import PD, FiniteTime
 from .model import NQ, NU, RabbitModel
 from .supervisor import PiGains
-from .virtual_constraints import Gait, default_delta_alpha, pre_impact_configuration, validate_delta_alpha
+from .virtual_constraints import Gait, pre_impact_configuration, validate_delta_alpha
 from .zero_dynamics import ZeroDynamics
 
 
@@ -55,11 +55,9 @@ def _zero_dynamics_with_fixed_point(gait: Gait, model: RabbitModel) -> ZeroDynam
 
 
 def linearise(gait: Gait, delta_alpha=None, model: RabbitModel | None = None) -> StepMapLinearisation:
-    """a11, b1, a21, b2 of eq. (16) by AutoDiffXd with respect to (zeta-, w)."""
+    """a11, b1, a21, b2 of eq. (16) by AutoDiffXd with respect to (zeta-, w); delta_alpha: the gait's."""
     model = model if model is not None else RabbitModel(gait.params)
-    delta_alpha = validate_delta_alpha(
-        default_delta_alpha(gait.order) if delta_alpha is None else delta_alpha, gait.order
-    )
+    delta_alpha = validate_delta_alpha(gait.delta_alpha if delta_alpha is None else delta_alpha, gait.order)
     zd0 = _zero_dynamics_with_fixed_point(gait, model)
     zeta_star = float(zd0.zeta_star)
     z, w = InitializeAutoDiff(np.array([zeta_star, 0.0])).flatten()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import math
@@ -16,7 +17,9 @@ from .model import H0, NQ, NU, H_inv, R, RabbitModel, c
 from .params import RabbitParams
 
 GAIT_FORMAT = "rabbit-drake-gait"
-GAIT_VERSION = 1
+# Version 2 adds the gait's delta_alpha (eq. 12); version 1 files (without it) still load.
+GAIT_VERSION = 2
+READABLE_GAIT_VERSIONS = (1, 2)
 DEFAULT_ORDER = 6
 
 
@@ -172,6 +175,11 @@ class Gait:
     alpha is 4 x (M+1); alpha_0, alpha_1, theta+ and theta- follow from the
     last columns by the impact-invariance conditions (9)-(10): build gaits
     with `Gait.from_free`, and the constructor checks them.
+
+    delta_alpha is the direction alpha + w delta_alpha along which the
+    event-based PI supervisor moves the constraints (eq. 13); it must vanish
+    in columns 0, 1, M-1 and M (eq. 12). None gives the paper's
+    delta_alpha_3^2 = 1.
     """
 
     alpha: np.ndarray
@@ -180,6 +188,7 @@ class Gait:
     params: RabbitParams
     name: str = "gait"
     report: dict = field(default_factory=dict)
+    delta_alpha: np.ndarray | None = None
 
     def __post_init__(self):
         alpha = np.array(self.alpha, dtype=float)
@@ -198,6 +207,20 @@ class Gait:
         object.__setattr__(self, "theta_minus", float(self.theta_minus))
         if not self.theta_plus < self.theta_minus:
             raise ValueError(f"Gait needs theta+ < theta-, got {self.theta_plus} and {self.theta_minus}")
+        M = alpha.shape[1] - 1
+        try:
+            d = default_delta_alpha(M) if self.delta_alpha is None else self.delta_alpha
+            d = validate_delta_alpha(d, M)
+        except ValueError as err:
+            raise ValueError(f"Gait.{err}") from None
+        d = d.copy()  # never freeze the caller's array
+        d.setflags(write=False)
+        object.__setattr__(self, "delta_alpha", d)
+
+    @property
+    def has_default_delta_alpha(self) -> bool:
+        """True when delta_alpha is the paper's delta_alpha_3^2 = 1."""
+        return bool(np.array_equal(self.delta_alpha, default_delta_alpha(self.order)))
 
     @property
     def order(self) -> int:
@@ -211,10 +234,11 @@ class Gait:
         name: str = "gait",
         report: dict | None = None,
         model: RabbitModel | None = None,
+        delta_alpha=None,
     ) -> Gait:
         model = model if model is not None else RabbitModel(params)
         alpha, theta_plus, theta_minus = complete_alpha(model, np.asarray(alpha_free, dtype=float))
-        return cls(alpha, theta_plus, theta_minus, params, name, dict(report or {}))
+        return cls(alpha, theta_plus, theta_minus, params, name, dict(report or {}), delta_alpha)
 
     def check_impact_invariance(self, model: RabbitModel | None = None, tol: float = 1e-8) -> float:
         """Largest deviation from eqs. (9)-(10); raises ValueError when above `tol`."""
@@ -229,7 +253,11 @@ class Gait:
         return err
 
     def with_report(self, report: dict) -> Gait:
-        return Gait(self.alpha, self.theta_plus, self.theta_minus, self.params, self.name, dict(report))
+        return dataclasses.replace(self, report=dict(report))
+
+    def with_delta_alpha(self, delta_alpha, name: str | None = None) -> Gait:
+        """The same gait with another delta_alpha (validated: eq. 12)."""
+        return dataclasses.replace(self, delta_alpha=delta_alpha, name=self.name if name is None else name)
 
     # --------------------------------------------------------------- outputs
     def outputs(self, q, qdot, alpha=None):
@@ -251,6 +279,7 @@ class Gait:
             "alpha": self.alpha.tolist(),
             "theta_plus": self.theta_plus,
             "theta_minus": self.theta_minus,
+            "delta_alpha": self.delta_alpha.tolist(),
             "report": self.report,
         }
 
@@ -268,8 +297,14 @@ class Gait:
             fail("not a JSON object")
         if data.get("format") != GAIT_FORMAT:
             fail(f"not a rabbit-drake gait (format {data.get('format')!r}, expected {GAIT_FORMAT!r})")
-        if data.get("version") != GAIT_VERSION:
-            fail(f"unsupported gait file version {data.get('version')!r}; this package reads {GAIT_VERSION}")
+        version = data.get("version")
+        if isinstance(version, bool) or version not in READABLE_GAIT_VERSIONS:
+            fail(
+                f"unsupported gait file version {version!r}; this package reads versions "
+                + ", ".join(map(str, READABLE_GAIT_VERSIONS))
+            )
+        if version == 1 and "delta_alpha" in data:
+            fail("field 'delta_alpha' needs gait file version 2 (version 1 files use the paper's)")
         for key in ("alpha", "theta_plus", "theta_minus", "params"):
             if key not in data:
                 fail(f"missing field {key!r}")
@@ -281,6 +316,12 @@ class Gait:
             fail(f"alpha must have shape (4, M+1) with M >= 3, got {alpha.shape}")
         if "order" in data and data["order"] != alpha.shape[1] - 1:
             fail(f"order {data['order']} does not match alpha with {alpha.shape[1]} columns")
+        delta_alpha = None
+        if data.get("delta_alpha") is not None:
+            try:
+                delta_alpha = np.array(data["delta_alpha"], dtype=float)
+            except (TypeError, ValueError):
+                fail(f"delta_alpha must be a 4 x {alpha.shape[1]} array of numbers")
         try:
             params = RabbitParams.from_dict(data["params"])
             gait = cls(
@@ -290,6 +331,7 @@ class Gait:
                 params,
                 str(data.get("name", source)),
                 dict(data.get("report") or {}),
+                delta_alpha,
             )
             gait.check_impact_invariance()
         except (TypeError, ValueError) as err:
