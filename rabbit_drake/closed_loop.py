@@ -113,7 +113,7 @@ def build_closed_loop(
     `plant_params` makes the simulated robot differ from the design model
     (experiment B); the controller always keeps `gait.params`. `ground`
     chooses rigid impacts or compliant ground (experiment C); `plant`
-    replaces the simulated robot altogether.
+    replaces the simulated robot altogether. `delta_alpha` defaults to the gait's.
     """
     builder = DiagramBuilder()
     if plant is None:
@@ -121,7 +121,12 @@ def build_closed_loop(
     plant = builder.AddNamedSystem("plant", plant)
     controller = builder.AddNamedSystem(
         "hzd_controller",
-        HzdController(gait, stabiliser=stabiliser, delta_alpha=delta_alpha, torque_limit=torque_limit),
+        HzdController(
+            gait,
+            stabiliser=stabiliser,
+            delta_alpha=gait.delta_alpha if delta_alpha is None else delta_alpha,
+            torque_limit=torque_limit,
+        ),
     )
     builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
     builder.Connect(controller.get_u_output_port(), plant.get_u_input_port())
