@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
+import os
 import sys
 import warnings
 from pathlib import Path
@@ -177,16 +179,57 @@ def cmd_gaits(args) -> int:
     return 0
 
 
-def cmd_design(args) -> int:
-    from .gait_design import DesignSpec, design_gait, print_progress
+def _check_output_file(option: str, path: Path) -> None:
+    """Fail before any work when `path` cannot be written."""
+    if path.exists() and path.is_dir():
+        raise CliError(f"{option} {path} is a directory; give a file name")
+    parent = path.resolve().parent
+    if not parent.is_dir():
+        raise CliError(f"{option}: directory {path.parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise CliError(f"{option}: directory {path.parent} is not writable")
 
+
+def _design_spec(args, speed: float):
+    from .gait_design import DesignSpec
+
+    return DesignSpec(speed=speed, params=RabbitParams.named(args.params), order=args.order, cost=args.cost)
+
+
+def _design_seeds(args):
+    """None (the shipped gaits), [] for --cold, or the shipped gaits plus every --seed."""
+    from .gaits import load_gait, seed_gaits
+
+    if args.cold:
+        if args.seed:
+            raise CliError("--cold starts from the posture guess only; it cannot take --seed")
+        return []
+    if not args.seed:
+        return None
+    return seed_gaits() + [load_gait(g) for g in args.seed]
+
+
+def cmd_design(args) -> int:
+    from .gait_design import design_gait, design_speed, print_progress
+
+    if (args.speed is None) == (args.speeds is None):
+        raise CliError(
+            "give either --speed V (one gait, with --out) or --speeds A:B:STEP (a family, with --out-dir)"
+        )
+    if args.speeds is not None:
+        return _design_family(args)
+    if args.out is None or args.out_dir is not None:
+        raise CliError("--speed designs one gait: give --out FILE (--out-dir is for --speeds)")
     out = Path(args.out)
-    if out.exists() and out.is_dir():
-        raise CliError(f"--out {out} is a directory; give a file name such as gait.json")
-    if not out.parent.exists():
-        raise CliError(f"--out: directory {out.parent} does not exist")
-    spec = DesignSpec(speed=args.speed, params=RabbitParams.named(args.params), order=args.order)
-    result = design_gait(spec, name=args.name or out.stem, progress=None if args.quiet else print_progress)
+    _check_output_file("--out", out)
+    spec = _design_spec(args, args.speed)
+    seeds = _design_seeds(args)
+    progress = None if args.quiet else print_progress
+    name = args.name or out.stem
+    if seeds == []:
+        result = design_gait(spec, name=name, progress=progress)
+    else:
+        result = design_speed(spec, seeds, name=name, progress=progress)
     result.gait.save(out)
     r = result.report
     if args.json:
@@ -196,10 +239,110 @@ def cmd_design(args) -> int:
             f"wrote {out}: rate {r['rate']:.4f} m/s, "
             f"step {r['step_length']:.4f} m in {r['step_time']:.4f} s, "
             f"delta_zero^2 {r['delta_zero_sq']:.4f}, peak torque {r['peak_torque']:.1f} N m, "
-            f"min F_N {r['min_normal_force']:.1f} N, max F_T/F_N {r['max_friction_ratio']:.3f} "
-            f"({result.wall_time:.1f} s, {result.evaluations} evaluations)"
+            f"min F_N {r['min_normal_force']:.1f} N, max F_T/F_N {r['max_friction_ratio']:.3f}, "
+            f"{spec.cost} cost {r['design']['cost_value']:.4g} "
+            f"({result.wall_time:.1f} s, {r['design'].get('route', 'cold start from the posture guess')})"
         )
     return 0
+
+
+FAMILY_COLUMNS = (  # key, header, width, format
+    ("speed", "speed m/s", 10, "{:.3f}"),
+    ("delta_zero_sq", "delta^2", 9, "{:.4f}"),
+    ("step_length", "step m", 8, "{:.4f}"),
+    ("step_time", "time s", 8, "{:.4f}"),
+    ("peak_torque", "peak Nm", 9, "{:.2f}"),
+    ("stable", "stable", 7, "{}"),
+    ("wall_time_s", "wall s", 8, "{:.1f}"),
+)
+
+
+def family_table(rows: list[dict]) -> str:
+    """The summary table of a family as text: one line per speed, the reason where there is no gait."""
+    lines = ["".join(f"{h:>{w}}" for _, h, w, _ in FAMILY_COLUMNS) + "  gait file / reason"]
+    for r in rows:
+        cells = "".join(
+            f"{fmt.format(r[k]):>{w}}" if r["designed"] or k in ("speed", "wall_time_s") else " " * w
+            for k, _, w, fmt in FAMILY_COLUMNS
+        )
+        lines.append(f"{cells}  {r['file'] if r['designed'] else 'no gait: ' + r['reason']}")
+    return "\n".join(lines)
+
+
+def _family_names(params: str, speeds: list[float]) -> list[str]:
+    for decimals in (2, 3, 4, 6):
+        names = [f"{params}-{v:.{decimals}f}" for v in speeds]
+        if len(set(names)) == len(names):
+            return names
+    return [f"{params}-{v!r}" for v in speeds]
+
+
+def _design_family(args) -> int:
+    import csv
+
+    from .design_figures import family_figure
+    from .gait_design import design_family, parse_speeds, print_progress
+
+    if args.out_dir is None or args.out is not None:
+        raise CliError("--speeds designs a family: give --out-dir DIR (--out is for --speed)")
+    if args.name is not None:
+        raise CliError("--name names one gait; a family's gaits are named PARAMS-SPEED")
+    speeds = parse_speeds(args.speeds)
+    out = Path(args.out_dir)
+    if out.exists() and not out.is_dir():
+        raise CliError(f"--out-dir {out} exists and is not a directory")
+    if not out.resolve().parent.is_dir():
+        raise CliError(f"--out-dir: directory {out.parent} does not exist")
+    spec = _design_spec(args, speeds[0])
+    seeds = _design_seeds(args)
+    out.mkdir(exist_ok=True)
+    if not os.access(out, os.W_OK):
+        raise CliError(f"--out-dir {out} is not writable")
+    progress = None if args.quiet else print_progress
+    rows = design_family(speeds, spec, seeds, progress=progress)
+    table = []
+    for row, name in zip(rows, _family_names(spec.params.name, speeds)):
+        entry = row.to_dict()
+        entry["file"] = None
+        if row.designed:
+            path = out / f"{name}.json"
+            dataclasses.replace(row.gait, name=name).save(path)
+            entry["name"], entry["file"] = name, str(path)
+        table.append(entry)
+    text = family_table(table)
+    (out / "summary.txt").write_text(text + "\n")
+    keys = ["speed", "designed", "name", "rate", "delta_zero_sq", "step_length", "step_time", "peak_torque"]
+    keys += ["stable", "cost", "cost_value", "route", "wall_time_s", "file", "reason"]
+    with open(out / "summary.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=keys)
+        writer.writeheader()
+        writer.writerows({k: r[k] for k in keys} for r in table)
+    summary = {
+        "format": "rabbit-drake-family",
+        "version": 1,
+        "params": spec.params.name,
+        "order": spec.order,
+        "cost": spec.cost,
+        "units": {
+            "speed": "m/s",
+            "rate": "m/s",
+            "step_length": "m",
+            "step_time": "s",
+            "peak_torque": "N m",
+            "wall_time_s": "s",
+        },
+        "rows": [{k: r[k] for k in keys} for r in table],
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    figure = family_figure(
+        table, out / "family.png", f"{spec.params.name}: gaits designed for {spec.cost} cost, against speed"
+    )
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(text)
+        print(f"wrote {out / 'summary.txt'}, summary.csv, summary.json and {figure.name} in {out}")
+    return 0 if all(r["designed"] for r in table) else 1
 
 
 STEP_COLUMNS = (
@@ -370,6 +513,8 @@ def cmd_reproduce(args) -> int:
 
 
 def make_parser() -> argparse.ArgumentParser:
+    from .gait_design import COSTS
+
     parser = argparse.ArgumentParser(
         prog="rabbit-drake",
         description="Hybrid zero dynamics and event-based PI control of the biped RABBIT, on Drake.",
@@ -380,14 +525,47 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_gaits)
 
-    p = sub.add_parser("design", help="design a gait by optimisation (SNOPT)")
-    p.add_argument("--speed", type=float, required=True, help="average walking rate, m/s")
+    p = sub.add_parser(
+        "design",
+        help="design a gait (or a family of gaits) by optimisation (SNOPT)",
+        description=(
+            "Design a gait by optimisation. By default the optimiser starts from the shipped gaits of "
+            "the same robot (interpolated between the two that bracket the speed) and continues in speed "
+            "from the nearest one when that fails; a speed without a feasible gait ends with the "
+            "constraint that binds."
+        ),
+    )
+    p.add_argument("--speed", type=float, help="average walking rate of one gait, m/s (with --out)")
+    p.add_argument(
+        "--speeds",
+        metavar="A:B:STEP",
+        help="a family: one gait per speed, A to B m/s in steps of STEP, or V1,V2,... (with --out-dir)",
+    )
     p.add_argument("--params", choices=["wgk2003", "as_built"], default="wgk2003")
     p.add_argument("--order", type=int, default=6, help="Bezier order M (default 6)")
-    p.add_argument("--out", required=True, help="gait JSON file to write")
+    p.add_argument(
+        "--cost",
+        choices=list(COSTS),
+        default="torque",
+        help="; ".join(f"{k}: {v}" for k, v in COSTS.items()) + " (default torque)",
+    )
+    p.add_argument(
+        "--seed",
+        action="append",
+        metavar="GAIT",
+        help="also start from this gait (a shipped name or a gait file, e.g. designed before); repeatable",
+    )
+    p.add_argument(
+        "--cold", action="store_true", help="start from the documented posture guess only (no warm start)"
+    )
+    p.add_argument("--out", help="gait JSON file to write (with --speed)")
+    p.add_argument(
+        "--out-dir",
+        help="directory for a family: one gait file per speed, summary.txt/.csv/.json and family.png",
+    )
     p.add_argument("--name", help="gait name (default: the file name)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the report (or the family's summary) as JSON")
     p.set_defaults(func=cmd_design)
 
     p = sub.add_parser("simulate", help="walk a gait in closed loop and print one row per step")

@@ -6,25 +6,73 @@ Every constraint is evaluated on the periodic orbit of the zero dynamics,
 which is known in closed form once alpha is (reference notes, section 5), so
 no simulation is needed inside the optimiser. Gradients come from Drake's
 AutoDiffXd through the MultibodyPlant.
+
+`design_gait` is one SNOPT solve from one starting point. `design_speed`
+reaches a speed the way a user needs: a warm start from the nearest known
+gaits (the shipped ones, or any given), then continuation in speed when the
+warm start fails; an unreachable speed ends in a reason naming the
+constraint that binds. `design_family` designs one gait per speed.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import math
 import sys
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.solvers import MathematicalProgram, SnoptSolver, SolverOptions
 
-from .autodiff import value
+from .autodiff import matmul, value
 from .impact import impact_velocity_map
 from .model import H0, NQ, NU, R, RabbitModel, c
 from .params import RabbitParams
 from .virtual_constraints import DEFAULT_ORDER, Gait, complete_alpha
-from .zero_dynamics import ZeroDynamics
+from .zero_dynamics import ZeroDynamics, chebyshev_rule
 
 MIN_PHASE_RANGE = 0.1  # rad: theta- - theta+ of any candidate
+
+# The design objectives J (all per metre walked, on the periodic orbit; L step length, T step time):
+COSTS = {
+    # J = (1/L) integral_0^T |u|^2 dt   [N^2 m^2 s / m]: the paper-study's "torque" cost (WGK sec. V).
+    "torque": "integral of squared torque per metre, (1/L) int_0^T |u|^2 dt (N^2 m^2 s/m)",
+    # J = (1/L) integral_0^T sum_i max(u_i q_i', 0) dt   [J/m]: positive actuator work per metre.
+    "energy": "positive actuator work per metre, (1/L) int_0^T sum_i max(u_i q_i', 0) dt (J/m)",
+    # J = delta_zero^2 (1/L) integral_0^T |u|^2 dt: a smaller delta_zero^2 = drho/dzeta (faster
+    # return to the orbit after a disturbance) at a bounded price in torque: minimising the product,
+    # 1% less delta_zero^2 is worth 1% more torque cost. (Minimising delta_zero^2 alone, or the basin
+    # ratio max V_zero / zeta+*, drives the gait onto the torque and friction limits.)
+    "robust": "delta_zero^2 times the torque cost, delta_zero^2 (1/L) int_0^T |u|^2 dt (N^2 m^2 s/m)",
+}
+# Smoothing of max(p, 0) in the energy cost: (p + sqrt(p^2 + eps^2)) / 2 with eps in W.
+POWER_SMOOTHING = 0.2
+
+# Where the constraint names of the optimiser point, in words.
+CONSTRAINT_MEANING = {
+    "rate": "the walking rate equals the speed asked for",
+    "delta_zero_sq": "delta_zero^2 within its bounds",
+    "zeta_margin": "kinetic-energy margin zeta >= zeta_margin zeta+ along the step (the step completes)",
+    "theta_monotone": "theta increases along the step",
+    "normal_force": "stance normal force >= min_normal_force_fraction m g",
+    "friction+": "stance friction cone",
+    "friction-": "stance friction cone",
+    "clearance": "swing-foot clearance",
+    "torque": "torque limit",
+    "impact_normal": "impact impulse pushes into the ground",
+    "impact_friction+": "impact impulse in the friction cone",
+    "impact_friction-": "impact impulse in the friction cone",
+    "liftoff": "old stance foot lifts off at impact",
+    "knee_alpha1_stance": "stance knee not hyperextended after impact",
+    "knee_alpha1_swing": "swing knee not hyperextended after impact",
+    "joint_range": "joint-angle range of the Bezier coefficients",
+    "knee_straight": "knee at its straight limit (no hyperextension)",
+    "phase_range": "legs in walking order (theta- - theta+ >= 0.1 rad)",
+}
+JOINT_NAMES = ("stance hip", "swing hip", "stance knee", "swing knee")
 
 
 class GaitDesignError(RuntimeError):
@@ -47,9 +95,15 @@ class DesignSpec:
     min_liftoff_velocity: float = 0.02  # m/s of the old stance foot per rad/s of theta'-
     nodes: int = 24  # Chebyshev nodes for the orbit inside the optimiser
     max_iterations: int = 400
+    cost: str = "torque"  # a key of COSTS
 
     def __post_init__(self):
-        if not (isinstance(self.speed, (int, float)) and np.isfinite(self.speed) and self.speed > 0):
+        if not (
+            isinstance(self.speed, (int, float))
+            and not isinstance(self.speed, bool)
+            and np.isfinite(self.speed)
+            and self.speed > 0
+        ):
             raise ValueError(f"speed must be a positive number of m/s, got {self.speed!r}")
         if self.speed > 3.0:
             raise ValueError(f"speed {self.speed} m/s is beyond what a 0.8 m leg can walk (max 3 m/s)")
@@ -66,6 +120,15 @@ class DesignSpec:
         for name in ("torque_limit", "friction_coefficient", "swing_clearance", "nodes", "max_iterations"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+        if self.cost not in COSTS:
+            raise ValueError(f"cost must be one of {', '.join(COSTS)}, got {self.cost!r}")
+
+    def at_speed(self, speed: float) -> DesignSpec:
+        return dataclasses.replace(self, speed=speed)
+
+    def describe(self) -> dict:
+        """The spec as JSON-ready data (the parameter set by name)."""
+        return {k: v for k, v in self.__dict__.items() if k != "params"}
 
 
 @dataclass(frozen=True)
@@ -109,6 +172,47 @@ class InitialGuess:
         free[3, :-2] -= self.swing_knee_lift * np.sin(np.pi * s[:-2])
         return free
 
+    def describe(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass(frozen=True, eq=False)
+class WarmStart:
+    """A starting point taken from known gaits: their free columns alpha_2..alpha_M.
+
+    `between` interpolates linearly in speed between two gaits that bracket
+    the target: the optimal alpha varies smoothly with speed, so this lands
+    much nearer the solution than either gait alone.
+    """
+
+    free: np.ndarray  # 4 x (M-1)
+    source: str
+
+    @classmethod
+    def from_gait(cls, gait: Gait) -> WarmStart:
+        return cls(np.array(gait.alpha[:, 2:]), f"gait {gait.name} ({gait_rate(gait):.4g} m/s)")
+
+    @classmethod
+    def between(cls, a: Gait, b: Gait, speed: float) -> WarmStart:
+        va, vb = gait_rate(a), gait_rate(b)
+        lam = (speed - va) / (vb - va)
+        free = (1 - lam) * a.alpha[:, 2:] + lam * b.alpha[:, 2:]
+        return cls(free, f"gaits {a.name} and {b.name} interpolated to {speed:.4g} m/s")
+
+    @classmethod
+    def extrapolated(cls, a: Gait, b: Gait, speed: float) -> WarmStart:
+        """The secant through two solutions of a continuation, evaluated at `speed`."""
+        start = cls.between(a, b, speed)
+        return cls(start.free, f"secant through {a.name} and {b.name} at {speed:.4g} m/s")
+
+    def alpha_free(self, model: RabbitModel, order: int) -> np.ndarray:
+        if self.free.shape != (NU, order - 1):
+            raise ValueError(f"warm start from {self.source} has order {self.free.shape[1] + 1}, not {order}")
+        return self.free
+
+    def describe(self) -> dict:
+        return {"warm_start": self.source}
+
 
 @dataclass(frozen=True)
 class DesignResult:
@@ -116,6 +220,17 @@ class DesignResult:
     report: dict
     wall_time: float
     evaluations: int
+
+
+def gait_rate(gait: Gait) -> float:
+    """The walking rate of a gait's periodic orbit (from its report, else computed)."""
+    rate = gait.report.get("rate")
+    if isinstance(rate, (int, float)) and math.isfinite(rate):
+        return float(rate)
+    zd = ZeroDynamics.of(gait)
+    if not zd.has_fixed_point:
+        raise ValueError(f"gait {gait.name!r} has no periodic orbit, hence no rate")
+    return float(zd.rate(zd.zeta_star))
 
 
 class _Evaluator:
@@ -131,6 +246,8 @@ class _Evaluator:
         self.started = time.perf_counter()
         self.n_nodes = spec.nodes + 1
         self.names = self._constraint_names()
+        self.lb, self.ub = self.bounds()
+        self.last = {}  # readable figures of the last point, for the progress display
 
     def _constraint_names(self):
         n = self.n_nodes
@@ -168,18 +285,31 @@ class _Evaluator:
         self._out = self._compute(x)
         self.evaluations += 1
         if self.progress and self.evaluations % 10 == 0:
-            cost, cons = self._out
-            lb, ub = self.bounds()
-            violation, worst = self.worst_violation(value(cons))
-            self.progress(
-                f"  evaluation {self.evaluations:4d}  cost {float(value(cost)):9.4f}  "
-                f"worst violation {violation:8.2e} ({worst})  ({time.perf_counter() - self.started:5.1f} s)"
-            )
+            self.progress(self.progress_line())
         return self._out
 
+    def progress_line(self) -> str:
+        """One line a user can read: where the candidate gait stands, not the optimiser's merit."""
+        cost, cons = self._out
+        violation, worst = self.worst_violation(value(cons))
+        f = self.last
+        elapsed = f"{time.perf_counter() - self.started:5.1f} s"
+        head = f"  evaluation {self.evaluations:4d} ({elapsed})"
+        if not f.get("orbit"):
+            return (
+                f"{head}: no periodic orbit yet (delta_zero^2 = {f['delta_zero_sq']:.3f}, "
+                f"step length {f['step_length']:.3f} m); searching"
+            )
+        status = (
+            "feasible" if violation <= 1e-6 else f"worst: {describe_constraint(worst)} off by {violation:.1e}"
+        )
+        return (
+            f"{head}: rate {f['rate']:.4f} m/s (target {self.spec.speed:g}), step {f['step_length']:.3f} m, "
+            f"delta_zero^2 {f['delta_zero_sq']:.3f}, {self.spec.cost} cost {f['cost']:.4g}; {status}"
+        )
+
     def worst_violation(self, c) -> tuple[float, str]:
-        lb, ub = self.bounds()
-        excess = np.maximum(lb - c, c - ub)
+        excess = np.maximum(self.lb - c, c - self.ub)
         j = int(np.argmax(excess))
         return max(float(excess[j]), 0.0), self.names[j]
 
@@ -228,33 +358,86 @@ class _Evaluator:
                 ],
             ]
         )
-        # Energy per distance: integral of |u|^2 dt over a step, per metre walked.
-        cost = prof.torque_integral / step_length / 100.0
+        cost = self._cost(zd, prof, step_length, zeta_plus)
+        self.last = {
+            "delta_zero_sq": float(value(d2)),
+            "step_length": float(value(step_length)),
+            "orbit": bool(value(zeta_plus) > float(np.max(value(zd.V_zero))) and 0 < value(d2) < 1),
+            "rate": float(value(step_length / prof.step_time)),
+            "cost": float(value(cost)) * COST_SCALE[spec.cost],
+        }
         return cost, cons
+
+    def _cost(self, zd: ZeroDynamics, prof, step_length, zeta_plus):
+        """The objective of `spec.cost` (see COSTS), divided by COST_SCALE so that it is of order one."""
+        kind = self.spec.cost
+        if kind == "torque":
+            return prof.torque_integral / step_length / COST_SCALE[kind]
+        if kind == "energy":
+            _, Q = chebyshev_rule(self.spec.nodes)
+            theta_dot = matmul(c, prof.qdot)
+            power = prof.u * prof.qdot[:NU]
+            positive = 0.5 * (power + np.sqrt(power * power + POWER_SMOOTHING**2))
+            work = zd.dtheta * (Q[-1] @ (np.sum(positive, axis=0) / theta_dot))
+            return work / step_length / COST_SCALE[kind]
+        # robust: delta_zero^2 times the torque cost.
+        return zd.delta_zero_sq * prof.torque_integral / step_length / COST_SCALE[kind]
+
+
+# The objectives are divided by these inside the optimiser (order one near typical gaits).
+COST_SCALE = {"torque": 100.0, "energy": 10.0, "robust": 100.0}
+
+
+def describe_constraint(name: str) -> str:
+    """A constraint name of the optimiser (such as torque[2,5]) in words."""
+    group, _, index = name.partition("[")
+    meaning = CONSTRAINT_MEANING.get(group, group)
+    if group in ("torque", "joint_range", "knee_straight") and index:
+        joint = int(index.split(",")[0])
+        return f"{meaning} ({JOINT_NAMES[joint]})"
+    return meaning
+
+
+def binding_constraints(names: Sequence[str], duals: np.ndarray, top: int = 3) -> list[dict]:
+    """The constraint groups with the largest Lagrange multipliers at a solution (the ones that bind)."""
+    strength: dict[str, float] = {}
+    for name, dual in zip(names, np.abs(np.asarray(duals, dtype=float))):
+        if name == "rate" or not dual > 0:
+            continue
+        label = describe_constraint(name)
+        strength[label] = max(strength.get(label, 0.0), float(dual))
+    largest = max(strength.values(), default=0.0)
+    ranked = sorted(((k, m) for k, m in strength.items() if m >= 1e-3 * largest), key=lambda kv: -kv[1])[:top]
+    return [{"constraint": label, "multiplier": round(m, 6)} for label, m in ranked]
+
+
+def coefficient_bounds(order: int) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds on every Bezier coefficient (4 x (M+1)): knees never hyperextend (q4 <= 0, by the
+    convex-hull property of Bezier polynomials); hips within +-1.5 rad, knees bent at most 2 rad."""
+    lower = np.tile(np.array([-1.5, -1.5, -2.0, -2.0])[:, None], (1, order + 1))
+    upper = np.tile(np.array([1.5, 1.5, 0.0, 0.0])[:, None], (1, order + 1))
+    return lower, upper
 
 
 def design_gait(
     spec: DesignSpec,
-    guess: InitialGuess | None = None,
+    guess: InitialGuess | WarmStart | None = None,
     name: str | None = None,
     progress=None,
 ) -> DesignResult:
-    """Solve for a gait meeting `spec` with SNOPT; GaitDesignError when there is none."""
+    """Solve for a gait meeting `spec` with SNOPT from one starting point; GaitDesignError when none."""
     model = RabbitModel(spec.params)
     guess = guess if guess is not None else InitialGuess.for_speed(spec.speed)
-    x0 = guess.alpha_free(model, spec.order).reshape(-1)
+    x0 = np.asarray(guess.alpha_free(model, spec.order), dtype=float).reshape(-1)
     ev = _Evaluator(spec, model, progress)
     prog = MathematicalProgram()
     x = prog.NewContinuousVariables(len(x0), "alpha")
-    # Knees never hyperextend (q4 <= 0); joint angles stay in a plausible range.
-    lower = np.tile(np.array([-1.5, -1.5, -2.0, -2.0])[:, None], (1, spec.order - 1)).reshape(-1)
-    upper = np.tile(np.array([1.5, 1.5, 0.0, 0.0])[:, None], (1, spec.order - 1)).reshape(-1)
-    prog.AddBoundingBoxConstraint(lower, upper, x)
+    lower, upper = (b[:, 2:].reshape(-1) for b in coefficient_bounds(spec.order))
+    box = prog.AddBoundingBoxConstraint(lower, upper, x)
     # theta- - theta+ = (c - c R) q- involves only alpha_M: keep the legs in walking order.
     alpha_M = x.reshape(NU, spec.order - 1)[:, -1]
-    prog.AddLinearConstraint((c[:NU] - (c @ R)[:NU])[None, :], [MIN_PHASE_RANGE], [np.inf], alpha_M)
-    lb, ub = ev.bounds()
-    prog.AddConstraint(lambda z: ev.evaluate(z)[1], lb, ub, x, description="gait")
+    phase = prog.AddLinearConstraint((c[:NU] - (c @ R)[:NU])[None, :], [MIN_PHASE_RANGE], [np.inf], alpha_M)
+    gait_binding = prog.AddConstraint(lambda z: ev.evaluate(z)[1], ev.lb, ev.ub, x, description="gait")
     prog.AddCost(lambda z: ev.evaluate(z)[0], x)
     prog.SetInitialGuess(x, np.clip(x0, lower, upper))
     options = SolverOptions()
@@ -266,12 +449,17 @@ def design_gait(
     options.SetOption(sid, "Iterations limit", 100000)
     started = time.perf_counter()
     if progress:
-        progress(f"designing a gait at {spec.speed} m/s for parameter set {spec.params.name} (SNOPT)")
+        start = guess.describe()
+        how = start.get("warm_start", "the documented posture guess")
+        progress(
+            f"designing a gait at {spec.speed:g} m/s for {spec.params.name} ({spec.cost} cost, SNOPT) "
+            f"from {how}"
+        )
     try:
         result = solver.Solve(prog, None, options)
     except RuntimeError as err:
         raise GaitDesignError(
-            f"no gait found at {spec.speed} m/s for {spec.params.name}: the optimiser stopped at a point "
+            f"no gait found at {spec.speed:g} m/s for {spec.params.name}: the optimiser stopped at a point "
             f"where the gait is undefined ({str(err).splitlines()[0][:200]})"
         ) from None
     wall = time.perf_counter() - started
@@ -284,20 +472,32 @@ def design_gait(
         model=model,
     )
     report = gait_report(gait, spec, model)
+    box_duals = result.GetDualSolution(box)
+    # An upper bound (negative multiplier) on a knee coefficient is the straight knee.
+    box_names = [
+        f"{'knee_straight' if i >= 2 and box_duals[j] < 0 else 'joint_range'}[{i},{k}]"
+        for j, (i, k) in enumerate((i, k) for i in range(NU) for k in range(2, spec.order + 1))
+    ]
+    names = list(ev.names) + box_names + ["phase_range"]
+    duals = np.concatenate([result.GetDualSolution(gait_binding), box_duals, result.GetDualSolution(phase)])
     report["design"] = {
         "speed_target": spec.speed,
+        "cost": spec.cost,
+        "cost_value": float(ev.evaluate(x_opt)[0]) * COST_SCALE[spec.cost],
         "snopt_info": int(info),
         "wall_time_s": round(wall, 2),
         "evaluations": ev.evaluations,
-        "initial_guess": guess.__dict__,
-        "spec": {k: v for k, v in spec.__dict__.items() if k != "params"},
+        "initial_guess": guess.describe(),
+        "binding": binding_constraints(names, duals),
+        "spec": spec.describe(),
     }
     problems = report["violations"]
     if not result.is_success() or problems:
+        _, worst = ev.worst_violation(value(ev.evaluate(x_opt)[1]))
         raise GaitDesignError(
-            f"no gait found at {spec.speed} m/s for {spec.params.name}: SNOPT info {info} "
+            f"no gait found at {spec.speed:g} m/s for {spec.params.name}: SNOPT info {info} "
             f"({'converged' if result.is_success() else 'did not converge'}); "
-            + ("violated: " + "; ".join(problems) if problems else "")
+            + ("violated: " + "; ".join(problems) if problems else f"worst: {describe_constraint(worst)}")
         )
     return DesignResult(gait.with_report(report), report, wall, ev.evaluations)
 
@@ -324,6 +524,11 @@ def gait_report(
     impact = impact_velocity_map(model, zd.q_minus) @ zd.omega_minus
     I_T, I_N = impact[NQ + 2 :]
     s = zd.s
+    _, Q = chebyshev_rule(nodes)
+    theta_dot = c @ prof.qdot
+    positive_power = np.sum(np.maximum(prof.u * prof.qdot[:NU], 0.0), axis=0)
+    positive_work = float(zd.dtheta * (Q[-1] @ (positive_power / theta_dot)))
+    p = gait.params
     report.update(
         {
             "zeta_star": zeta_star,
@@ -340,6 +545,9 @@ def gait_report(
             ),
             "min_swing_height_ratio": float(np.min(prof.swing_foot[1][1:-1] / (s * (1 - s))[1:-1])),
             "torque_integral_per_m": float(prof.torque_integral / zd.step_length),
+            "positive_work_per_m": positive_work / float(zd.step_length),
+            "cost_of_transport": positive_work / float(zd.step_length) / (p.total_mass * p.gravity),
+            "basin_ratio": float(zd.V_max) / (d2 * zeta_star),
             "torso_angle_at_impact": float(zd.q_minus[NQ - 1]),
         }
     )
@@ -359,6 +567,297 @@ def gait_report(
     if report["min_swing_height_ratio"] <= 0:
         v.append("swing foot touches the ground between lift-off and strike")
     return report
+
+
+# ------------------------------------------------------------------ reaching a speed
+CONTINUATION_STEP = 0.05  # m/s: the largest step of a continuation in speed
+CONTINUATION_MIN_STEP = 0.005  # m/s: below this a continuation gives up
+ANCHOR_SPEEDS = (0.5, 0.4, 0.7, 0.3)  # m/s: cold starts tried for a robot without known gaits
+
+
+def _same_robot(a: RabbitParams, b: RabbitParams) -> bool:
+    da, db = a.to_dict(), b.to_dict()
+    da.pop("name"), db.pop("name")
+    return da == db
+
+
+def usable_seeds(spec: DesignSpec, seeds: Sequence[Gait]) -> list[Gait]:
+    """Seeds for `spec`: gaits of the same robot and Bezier order with a periodic orbit, by rate.
+
+    Gaits whose delta_zero^2 lies within the spec's bounds are preferred; if
+    none does, all are used.
+    """
+    usable = []
+    for g in seeds:
+        if g.order != spec.order or not _same_robot(g.params, spec.params):
+            continue
+        try:
+            usable.append((gait_rate(g), g))
+        except ValueError:
+            continue
+    lo, hi = spec.delta_zero_sq_bounds
+    inside = [(v, g) for v, g in usable if lo <= g.report.get("delta_zero_sq", float("nan")) <= hi]
+    chosen = inside or usable
+    chosen.sort(key=lambda vg: (vg[0], vg[1].name))
+    return [g for _, g in chosen]
+
+
+def warm_start(seeds: Sequence[Gait], speed: float) -> tuple[WarmStart, Gait]:
+    """The start from `seeds` (sorted by rate) for `speed`, and the nearest seed.
+
+    Between two seeds: linear interpolation in speed; outside: the nearest.
+    """
+    rates = [gait_rate(g) for g in seeds]
+    nearest = min(range(len(seeds)), key=lambda j: (abs(rates[j] - speed), j))
+    if abs(rates[nearest] - speed) <= 1e-6:
+        return WarmStart.from_gait(seeds[nearest]), seeds[nearest]
+    for j in range(len(seeds) - 1):
+        if rates[j] < speed < rates[j + 1]:
+            return WarmStart.between(seeds[j], seeds[j + 1], speed), seeds[nearest]
+    return WarmStart.from_gait(seeds[nearest]), seeds[nearest]
+
+
+def _frontier_reason(spec: DesignSpec, reached: DesignResult, seed: Gait, solves: int) -> str:
+    binding = reached.report["design"].get("binding") or []
+    what = binding[0]["constraint"] if binding else "no single constraint"
+    reached_speed = reached.report["design"]["speed_target"]
+    others = ", ".join(b["constraint"] for b in binding[1:])
+    return (
+        f"no gait at {spec.speed:g} m/s for {spec.params.name}: continuation in speed from {seed.name} "
+        f"stopped at {reached_speed:.4g} m/s ({solves} solves), where the binding constraint is: {what}"
+        + (f" (also active: {others})" if others else "")
+    )
+
+
+def continue_in_speed(
+    spec: DesignSpec, seed: Gait, name: str | None = None, progress=None
+) -> tuple[DesignResult, int]:
+    """Homotopy in speed: walk from `seed`'s rate to spec.speed in steps of at most CONTINUATION_STEP.
+
+    Each step starts from the secant through the last two solutions (the
+    seed alone for the first). A failed step is halved; below
+    CONTINUATION_MIN_STEP the continuation stops with GaitDesignError naming
+    the constraint that binds where it stopped. Returns the result and the
+    number of solves.
+    """
+    v = v0 = gait_rate(seed)
+    target = spec.speed
+    n = max(1, math.ceil(abs(target - v0) / CONTINUATION_STEP - 1e-9))
+    h = (target - v0) / n
+    history: list[Gait] = []
+    reached: DesignResult | None = None
+    solves = 0
+    while v != target:
+        v_next = target if abs(target - v) <= abs(h) * (1 + 1e-9) else v + h
+        if len(history) >= 2:
+            start = WarmStart.extrapolated(history[-2], history[-1], v_next)
+        else:
+            start = WarmStart.from_gait(history[-1] if history else seed)
+        if progress:
+            progress(f"continuation: {v:.4g} -> {v_next:.4g} m/s")
+        solves += 1
+        try:
+            result = design_gait(spec.at_speed(v_next), start, name=f"{spec.params.name}-{v_next:.4f}")
+        except GaitDesignError:
+            h /= 2
+            if abs(h) >= CONTINUATION_MIN_STEP:
+                continue
+            if reached is None:  # stuck at the seed: what binds there, under this spec?
+                solves += 1
+                try:
+                    reached = design_gait(spec.at_speed(v0), WarmStart.from_gait(seed), name=seed.name)
+                except GaitDesignError as err:
+                    raise GaitDesignError(
+                        f"no gait at {spec.speed:g} m/s for {spec.params.name}: seed {seed.name} does not "
+                        f"meet this spec at its own speed ({err})"
+                    ) from None
+            raise GaitDesignError(_frontier_reason(spec, reached, seed, solves)) from None
+        reached, v = result, v_next
+        history.append(result.gait)
+    gait = dataclasses.replace(reached.gait, name=name or f"{spec.params.name}-{target:.2f}")
+    return DesignResult(gait, reached.report, reached.wall_time, reached.evaluations), solves
+
+
+def design_speed(
+    spec: DesignSpec,
+    seeds: Sequence[Gait] | None = None,
+    name: str | None = None,
+    progress=None,
+) -> DesignResult:
+    """A gait at spec.speed wherever one exists in the design space.
+
+    1. Warm start from `seeds` (default: the shipped gaits) of the same robot
+       and order: interpolated between the two that bracket the speed, or
+       the nearest one.
+    2. If that fails, continuation in speed from the nearest seed
+       (`continue_in_speed`).
+    3. Without usable seeds: the documented cold start at the speed, and if
+       that fails, a cold start at one of ANCHOR_SPEEDS followed by continuation.
+
+    The result only depends on spec and seeds (not on earlier calls), so
+    speeds can be designed in any order or in parallel. The route taken is
+    recorded in report["design"]["route"].
+    """
+    started = time.perf_counter()
+    if seeds is None:
+        from .gaits import seed_gaits
+
+        seeds = seed_gaits()
+    usable = usable_seeds(spec, seeds)
+    name = name or f"{spec.params.name}-{spec.speed:.2f}"
+    if usable:
+        start, nearest = warm_start(usable, spec.speed)
+        try:
+            result = design_gait(spec, start, name=name, progress=progress)
+            return _with_route(result, f"warm start from {start.source}", started)
+        except GaitDesignError as err:
+            if progress:
+                progress(f"warm start failed ({err}); continuation in speed from {nearest.name}")
+        result, solves = continue_in_speed(spec, nearest, name, progress)
+        return _with_route(result, f"continuation in speed from {nearest.name} ({solves} solves)", started)
+    try:
+        result = design_gait(spec, name=name, progress=progress)
+        return _with_route(result, "cold start from the documented posture guess", started)
+    except GaitDesignError as err:
+        first_error = err
+    for anchor_speed in ANCHOR_SPEEDS:
+        if anchor_speed == spec.speed:
+            continue
+        try:
+            anchor = design_gait(
+                spec.at_speed(anchor_speed), name=f"{spec.params.name}-anchor", progress=progress
+            )
+        except GaitDesignError:
+            continue
+        result, solves = continue_in_speed(spec, anchor.gait, name, progress)
+        route = f"cold start at {anchor_speed:g} m/s, then continuation in speed ({solves} solves)"
+        return _with_route(result, route, started)
+    raise GaitDesignError(f"{first_error}; no cold start at {', '.join(map(str, ANCHOR_SPEEDS))} m/s either")
+
+
+def _with_route(result: DesignResult, route: str, started: float) -> DesignResult:
+    report = dict(result.report)
+    wall = time.perf_counter() - started
+    report["design"] = {**report["design"], "route": route, "wall_time_s": round(wall, 2)}
+    return DesignResult(result.gait.with_report(report), report, wall, result.evaluations)
+
+
+# ------------------------------------------------------------------ families
+@dataclass(frozen=True)
+class FamilyRow:
+    """One speed of a family: the gait, or why there is none."""
+
+    speed: float
+    gait: Gait | None
+    reason: str = ""
+    wall_time: float = 0.0
+
+    @property
+    def designed(self) -> bool:
+        return self.gait is not None
+
+    def to_dict(self) -> dict:
+        r = self.gait.report if self.gait is not None else {}
+        return {
+            "speed": self.speed,
+            "designed": self.designed,
+            "name": self.gait.name if self.gait is not None else None,
+            "rate": r.get("rate"),
+            "delta_zero_sq": r.get("delta_zero_sq"),
+            "step_length": r.get("step_length"),
+            "step_time": r.get("step_time"),
+            "peak_torque": r.get("peak_torque"),
+            "stable": r.get("has_stable_orbit"),
+            "cost": r.get("design", {}).get("cost"),
+            "cost_value": r.get("design", {}).get("cost_value"),
+            "route": r.get("design", {}).get("route"),
+            "wall_time_s": round(self.wall_time, 2),
+            "reason": self.reason,
+        }
+
+
+def design_one(spec: DesignSpec, seeds: Sequence[Gait] | None = None, progress=None) -> FamilyRow:
+    """One row of a family: `design_speed`, a failure turned into a row with its reason.
+
+    `progress` gets one line for the row when it is done (not the optimiser's).
+    """
+    started = time.perf_counter()
+    try:
+        result = design_speed(spec, seeds)
+        row = FamilyRow(spec.speed, result.gait, "", time.perf_counter() - started)
+    except (GaitDesignError, ValueError) as err:
+        row = FamilyRow(spec.speed, None, str(err), time.perf_counter() - started)
+    if progress:
+        if row.designed:
+            r = row.gait.report
+            what = f"delta_zero^2 {r['delta_zero_sq']:.4f}, step {r['step_length']:.3f} m"
+            progress(
+                f"{spec.speed:g} m/s: designed in {row.wall_time:.1f} s ({r['design']['route']}): {what}"
+            )
+        else:
+            progress(f"{spec.speed:g} m/s: {row.reason} ({row.wall_time:.1f} s)")
+    return row
+
+
+def design_family(
+    speeds: Sequence[float],
+    spec: DesignSpec,
+    seeds: Sequence[Gait] | None = None,
+    progress=None,
+    map_rows: Callable | None = None,
+) -> list[FamilyRow]:
+    """One gait per speed (spec with its speed replaced), each designed independently by `design_speed`.
+
+    Every speed starts from the same seeds, so the rows do not depend on one
+    another: `map_rows(function, specs)` (default: the serial built-in
+    `map`) may run them in parallel and gives the same numbers. A robot
+    without usable seeds gets one anchor gait first (the cold start at the
+    requested speed nearest 0.5 m/s, as `design_speed` would), shared by all rows.
+    """
+    speeds = [float(v) for v in speeds]
+    if not speeds:
+        raise ValueError("speeds must hold at least one speed")
+    specs = [spec.at_speed(v) for v in speeds]  # validates every speed first
+    if seeds is None:
+        from .gaits import seed_gaits
+
+        seeds = seed_gaits()
+    seeds = list(seeds)
+    if not usable_seeds(spec, seeds):
+        for v in sorted(speeds, key=lambda v: (abs(v - 0.5), v)):
+            row = design_one(spec.at_speed(v), [], progress)
+            if row.designed:
+                seeds.append(row.gait)
+                break
+    run = map_rows or map
+    return list(run(functools.partial(design_one, seeds=seeds, progress=progress), specs))
+
+
+def parse_speeds(text: str) -> list[float]:
+    """'A:B:STEP' (A to B inclusive) or 'V1,V2,...' in m/s."""
+    text = text.strip()
+    try:
+        if ":" in text:
+            a, b, step = (float(x) for x in text.split(":"))
+            if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(step) and step > 0 and b >= a):
+                raise ValueError
+            n = (b - a) / step
+            if abs(n - round(n)) > 1e-6 or round(n) > 200:
+                raise ValueError
+            speeds = [round(a + k * step, 10) for k in range(int(round(n)) + 1)]
+        else:
+            speeds = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise ValueError(
+            f"malformed speeds {text!r}: use A:B:STEP such as 0.2:0.8:0.1 (B - A a whole number of steps, "
+            "at most 200) or a list such as 0.15,0.5,0.8"
+        ) from None
+    for v in speeds:
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"speeds must be positive m/s, got {v:g} in {text!r}")
+    if len(set(speeds)) != len(speeds):
+        raise ValueError(f"speeds must not repeat, got {text!r}")
+    return speeds
 
 
 def print_progress(message: str) -> None:

@@ -9,15 +9,50 @@ from pathlib import Path
 
 from .virtual_constraints import Gait, GaitFileError
 
-# name -> how it was designed: parameter set, speed (m/s), bounds on delta_zero^2.
+# name -> how it was designed: parameter set, speed (m/s), bounds on delta_zero^2, and for gaits
+# designed by warm start / continuation (`gait_design.design_speed`) the shipped gaits it started from;
+# the others come from the documented posture guess (`gait_design.InitialGuess`).
 SHIPPED = {
     "wgk2003-0.50": {"params": "wgk2003", "speed": 0.50, "delta_zero_sq_bounds": (0.05, 0.85)},
     "wgk2003-0.30": {"params": "wgk2003", "speed": 0.30, "delta_zero_sq_bounds": (0.05, 0.85)},
     "as_built-0.50": {"params": "as_built", "speed": 0.50, "delta_zero_sq_bounds": (0.05, 0.85)},
     # An exponentially unstable orbit (delta_zero^2 > 1), for Remark 5's PI + K3 extension.
     "wgk2003-0.50-unstable": {"params": "wgk2003", "speed": 0.50, "delta_zero_sq_bounds": (1.05, 1.3)},
+    # A slow and a fast member for each robot, reached from the gaits above.
+    "wgk2003-0.20": {
+        "params": "wgk2003",
+        "speed": 0.20,
+        "delta_zero_sq_bounds": (0.05, 0.85),
+        "seeds": ("wgk2003-0.50", "wgk2003-0.30"),
+    },
+    "wgk2003-0.80": {
+        "params": "wgk2003",
+        "speed": 0.80,
+        "delta_zero_sq_bounds": (0.05, 0.85),
+        "seeds": ("wgk2003-0.50", "wgk2003-0.30"),
+    },
+    "as_built-0.20": {
+        "params": "as_built",
+        "speed": 0.20,
+        "delta_zero_sq_bounds": (0.05, 0.85),
+        "seeds": ("as_built-0.50",),
+    },
+    "as_built-0.80": {
+        "params": "as_built",
+        "speed": 0.80,
+        "delta_zero_sq_bounds": (0.05, 0.85),
+        "seeds": ("as_built-0.50",),
+    },
 }
-STABLE = ("wgk2003-0.50", "wgk2003-0.30", "as_built-0.50")
+STABLE = (
+    "wgk2003-0.50",
+    "wgk2003-0.30",
+    "as_built-0.50",
+    "wgk2003-0.20",
+    "wgk2003-0.80",
+    "as_built-0.20",
+    "as_built-0.80",
+)
 
 
 def design_spec(name: str):
@@ -39,6 +74,11 @@ def gait_path(name: str) -> Path:
 
 def shipped_gaits() -> list[str]:
     return list(SHIPPED)
+
+
+def seed_gaits() -> list[Gait]:
+    """The shipped gaits (those whose file exists), as starting points for `gait_design.design_speed`."""
+    return [Gait.load(gait_path(name)) for name in SHIPPED if gait_path(name).exists()]
 
 
 def load_gait(name_or_path: str | Path) -> Gait:

@@ -1,0 +1,346 @@
+"""Choosing delta_alpha by optimisation (paper section III, eq. 12, Remark 3), and what each choice gives.
+
+The supervisor walks on alpha + w delta_alpha. With delta_alpha in the
+interior columns 2..M-2 (eq. 12), b1 = sum delta_alpha_k^i d rho / d alpha_k^i
+and b2 = sum delta_alpha_k^i d vbar / d alpha_k^i (the sums of eq. 22), so the
+DC gain of the step map (eq. 17),
+
+    G(delta_alpha) = a21 b1 + (1 - a11) b2 = g . delta_alpha,
+
+is linear in delta_alpha, and so is the change of the feed-forward torque on
+the periodic orbit per unit w, tau(delta_alpha) = T delta_alpha (u at the
+shifted fixed point zeta*(w), differentiated with AutoDiffXd). The most DC
+gain per unit of peak-torque change is therefore a linear programme:
+
+    maximise g . d   subject to   |T d|_inf <= tau_ref,  |d|_inf <= 1,
+                                   b1(d) >= m1 > 0, b2(d) >= m2 > 0   (Remark 3, eq. 22),
+
+over the unit directions |d|_inf <= 1 (no coefficient moves more than 1 rad
+per unit w), with tau_ref the peak torque change of the paper's
+delta_alpha_3^2 = 1. The paper's direction is a feasible point of this
+programme, so the optimum has at least its DC gain for the same torque per
+unit w. m1, m2 are 5 % of the largest b1, b2 that the same budget allows.
+Coefficients resting on a design bound (the straight stance knee of the
+shipped gaits) are not moved: either sign of w would push them through it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff
+from pydrake.solvers import MathematicalProgram, Solve
+
+from .autodiff import split
+from .gait_design import DesignSpec, coefficient_bounds, gait_report
+from .model import NU, RabbitModel
+from .step_map import linearise, recommend_gains
+from .virtual_constraints import Gait, default_delta_alpha, validate_delta_alpha
+from .zero_dynamics import ZeroDynamics
+
+BOUND_TOLERANCE = 1e-6  # rad: a coefficient this near a design bound stays where it is
+MARGIN_FRACTION = 0.05  # b1, b2 >= this times the largest the torque budget allows (eq. 22 with margin)
+NODES = 32
+
+
+def interior_entries(gait: Gait) -> list[tuple[int, int]]:
+    """The (i, k) that delta_alpha may move: columns 2..M-2 (eq. 12; i from 0), except coefficients
+    resting on a design bound (a straight knee, say), which either sign of w would push through it."""
+    lower, upper = coefficient_bounds(gait.order)
+    free = (gait.alpha > lower + BOUND_TOLERANCE) & (gait.alpha < upper - BOUND_TOLERANCE)
+    return [(i, k) for i in range(NU) for k in range(2, gait.order - 1) if free[i, k]]
+
+
+@dataclass(frozen=True)
+class StepMapGradients:
+    """At the fixed point: d rho / d alpha, d vbar / d alpha over the interior entries (eq. 23), a11, a21,
+    and T = d u / d alpha of the feed-forward torque on the periodic orbit (4 x nodes rows)."""
+
+    entries: tuple[tuple[int, int], ...]
+    drho: np.ndarray
+    dvbar: np.ndarray
+    a11: float
+    a21: float
+    torque: np.ndarray  # (4 * nodes, entries)
+
+    @property
+    def dc_gain_gradient(self) -> np.ndarray:
+        """g of G = g . delta_alpha: a21 d rho/d alpha + (1 - a11) d vbar/d alpha (eq. 17)."""
+        return self.a21 * self.drho + (1 - self.a11) * self.dvbar
+
+    def flat(self, delta_alpha: np.ndarray) -> np.ndarray:
+        return np.array([delta_alpha[i, k] for i, k in self.entries])
+
+
+def step_map_gradients(gait: Gait, model: RabbitModel | None = None) -> StepMapGradients:
+    """One AutoDiffXd pass over the interior Bezier coefficients and zeta-."""
+    model = model if model is not None else RabbitModel(gait.params)
+    zd0 = ZeroDynamics.of(gait, model, nodes=NODES)
+    if not zd0.has_fixed_point:
+        raise ValueError(f"gait {gait.name!r} has no periodic orbit: no step map to linearise")
+    zeta_star = float(zd0.zeta_star)
+    entries = tuple(interior_entries(gait))
+    seeds = InitializeAutoDiff(np.array([gait.alpha[i, k] for i, k in entries] + [zeta_star])).flatten()
+    alpha = np.array([[AutoDiffXd(float(a)) for a in row] for row in gait.alpha])
+    for (i, k), seed in zip(entries, seeds):
+        alpha[i, k] = seed
+    z = seeds[-1]
+    zd = ZeroDynamics(model, alpha, gait.theta_plus, gait.theta_minus, nodes=NODES)
+    # u on the periodic orbit of alpha: zeta+ = delta^2 zeta*(alpha); no dependence on the seed z.
+    u = zd.along_step(zd.delta_zero_sq * zd.zeta_star).u
+    _, grad = split(np.concatenate([[zd.rho(z), zd.rate(z)], u.reshape(-1)]))
+    n = len(entries)
+    return StepMapGradients(
+        entries=entries,
+        drho=grad[0, :n],
+        dvbar=grad[1, :n],
+        a11=float(zd0.delta_zero_sq),
+        a21=float(grad[1, n]),
+        torque=grad[2:, :n],
+    )
+
+
+@dataclass(frozen=True)
+class DeltaAlphaFigures:
+    """What one delta_alpha gives at a gait's fixed point (all per unit w)."""
+
+    b1: float
+    b2: float
+    dc_gain: float  # a21 b1 + b2 (1 - a11), eq. (17)
+    peak_torque_change: float  # max over the step and the joints of |d u / d w| on the orbit, N m
+    satisfies_remark3: bool  # b1 > 0 and b2 > 0 (eq. 22)
+
+    @property
+    def dc_gain_per_torque(self) -> float:
+        return self.dc_gain / self.peak_torque_change if self.peak_torque_change > 0 else float("inf")
+
+
+def figures(grads: StepMapGradients, delta_alpha: np.ndarray) -> DeltaAlphaFigures:
+    d = grads.flat(delta_alpha)
+    b1, b2 = float(grads.drho @ d), float(grads.dvbar @ d)
+    return DeltaAlphaFigures(
+        b1=b1,
+        b2=b2,
+        dc_gain=float(grads.dc_gain_gradient @ d),
+        peak_torque_change=float(np.abs(grads.torque @ d).max()),
+        satisfies_remark3=b1 > 0 and b2 > 0,
+    )
+
+
+def _lp(objective: np.ndarray, grads: StepMapGradients, tau: float, margins=None) -> np.ndarray | None:
+    """max objective . d with |T d| <= tau (and b1 >= m1, b2 >= m2); None if infeasible."""
+    n = len(grads.entries)
+    prog = MathematicalProgram()
+    d = prog.NewContinuousVariables(n, "d")
+    prog.AddLinearCost(-objective, 0.0, d)
+    prog.AddLinearConstraint(
+        grads.torque, -tau * np.ones(len(grads.torque)), tau * np.ones(len(grads.torque)), d
+    )
+    prog.AddBoundingBoxConstraint(-1.0, 1.0, d)  # unit directions: at most 1 rad per unit w
+    if margins is not None:
+        prog.AddLinearConstraint(grads.drho[None, :], [margins[0]], [np.inf], d)
+        prog.AddLinearConstraint(grads.dvbar[None, :], [margins[1]], [np.inf], d)
+    result = Solve(prog)
+    return result.GetSolution(d) if result.is_success() else None
+
+
+def optimise_delta_alpha(
+    gait: Gait, model: RabbitModel | None = None, grads: StepMapGradients | None = None
+) -> np.ndarray:
+    """The delta_alpha (4 x (M+1), eq. 12) with the most DC gain per unit of peak-torque change.
+
+    Subject to Remark 3's (22) with margins; scaled to the paper's peak
+    torque change per unit w (module docstring). ValueError when no
+    direction satisfies (22).
+    """
+    grads = grads if grads is not None else step_map_gradients(gait, model)
+    tau = figures(grads, default_delta_alpha(gait.order)).peak_torque_change
+    best_b1 = _lp(grads.drho, grads, tau)
+    best_b2 = _lp(grads.dvbar, grads, tau)
+    m1 = MARGIN_FRACTION * float(grads.drho @ best_b1) if best_b1 is not None else 0.0
+    m2 = MARGIN_FRACTION * float(grads.dvbar @ best_b2) if best_b2 is not None else 0.0
+    if not (m1 > 0 and m2 > 0):
+        raise ValueError(
+            f"gait {gait.name!r}: no delta_alpha in columns 2..M-2 makes both b1 and b2 positive"
+        )
+    d = _lp(grads.dc_gain_gradient, grads, tau, (m1, m2))
+    if d is None:
+        raise ValueError(
+            f"gait {gait.name!r}: no delta_alpha makes b1 and b2 positive together (Remark 3, eq. 22)"
+        )
+    delta_alpha = np.zeros((NU, gait.order + 1))
+    for (i, k), v in zip(grads.entries, d):
+        delta_alpha[i, k] = 0.0 if abs(v) < 1e-12 else v
+    return validate_delta_alpha(delta_alpha, gait.order)
+
+
+# ----------------------------------------------------------------------- speed band
+@dataclass(frozen=True)
+class SpeedBand:
+    """The rates of the periodic orbits of alpha + w delta_alpha over the w where they are valid gaits.
+
+    A w is valid when the orbit exists, theta increases along the step and
+    the orbit meets the physical constraints of `gait_report` (torque limit,
+    friction cones, normal force, swing foot above the ground). The edges
+    say which condition ends the band on each side.
+    """
+
+    w_low: float
+    w_high: float
+    rate_low: float
+    rate_high: float
+    limit_low: str
+    limit_high: str
+    samples: tuple[tuple[float, float], ...] = ()  # (w, rate) of the valid w visited, by w
+
+    @property
+    def width(self) -> float:
+        return self.rate_high - self.rate_low
+
+    def to_dict(self) -> dict:
+        out = {k: v for k, v in self.__dict__.items() if k != "samples"}
+        return {**out, "width": self.width, "samples": [list(p) for p in self.samples]}
+
+
+def _valid_rate(gait: Gait, delta_alpha: np.ndarray, w: float, model: RabbitModel, spec: DesignSpec):
+    """(rate, None) when alpha + w delta_alpha is a valid gait, else (None, the reason)."""
+    shifted = Gait(gait.alpha + w * delta_alpha, gait.theta_plus, gait.theta_minus, gait.params, gait.name)
+    zd = ZeroDynamics.of(shifted, model, nodes=NODES)
+    if not np.all(zd.gamma0_dPhi < 0):
+        return None, "theta stops increasing (the zero dynamics become singular)"
+    if np.max(zd.Phi[2:NU]) > BOUND_TOLERANCE:
+        return None, "a knee hyperextends"
+    report = gait_report(shifted, spec, model, nodes=NODES)
+    if report["violations"]:
+        return None, report["violations"][0]
+    return report["rate"], None
+
+
+def speed_band(
+    gait: Gait,
+    delta_alpha=None,
+    spec: DesignSpec | None = None,
+    model: RabbitModel | None = None,
+    w_step: float = 0.01,
+    w_max: float = 3.0,
+) -> SpeedBand:
+    """The predicted speed band of `delta_alpha` (default: the gait's), from the zero dynamics alone.
+
+    w steps by `w_step / max|delta_alpha|` from 0 each way until the gait
+    stops being valid (or |w| max|delta_alpha| reaches w_max); each edge is
+    then refined by bisection.
+    """
+    model = model if model is not None else RabbitModel(gait.params)
+    d = validate_delta_alpha(gait.delta_alpha if delta_alpha is None else delta_alpha, gait.order)
+    spec = spec if spec is not None else DesignSpec(speed=1.0, params=gait.params, order=gait.order)
+    rate0, why = _valid_rate(gait, d, 0.0, model, spec)
+    if rate0 is None:
+        raise ValueError(f"gait {gait.name!r} is not a valid gait itself: {why}")
+    h = w_step / np.abs(d).max()
+    samples = {0.0: rate0}
+    edges = []
+    for sign in (-1.0, 1.0):
+        good, bad, reason = 0.0, None, f"|w| max|delta_alpha| reached {w_max:g} rad"
+        for j in range(1, int(round(w_max / w_step)) + 1):
+            rate, why = _valid_rate(gait, d, sign * j * h, model, spec)
+            if rate is None:
+                bad, reason = sign * j * h, why
+                break
+            good = sign * j * h
+            samples[good] = rate
+        if bad is not None:
+            for _ in range(20):
+                mid = 0.5 * (good + bad)
+                rate, why = _valid_rate(gait, d, mid, model, spec)
+                if rate is None:
+                    bad, reason = mid, why
+                else:
+                    good = mid
+                    samples[good] = rate
+        edges.append((float(good), reason))
+    (w_lo, why_lo), (w_hi, why_hi) = edges
+    rates = list(samples.values())
+    return SpeedBand(
+        w_low=w_lo,
+        w_high=w_hi,
+        rate_low=float(min(rates)),
+        rate_high=float(max(rates)),
+        limit_low=why_lo,
+        limit_high=why_hi,
+        samples=tuple((float(w), float(samples[w])) for w in sorted(samples)),
+    )
+
+
+# ----------------------------------------------------------------------- comparison
+def experiment_a_response(gait: Gait, gains=None) -> dict:
+    """Experiment A (3 N backward hip force and PI from step 2, finite-time stabiliser) on this gait.
+
+    The set-point is the gait's own rate (experiment A's 0.5 m/s on its
+    gait); gains default to the paper's Kp = 5, KI = 2.
+    """
+    from .closed_loop import PiSettings, build_closed_loop, walk
+    from .experiments import EXPERIMENTS, peak_torque, steady_rate
+    from .supervisor import SetpointSchedule
+
+    A = EXPERIMENTS["A"]
+    gains = gains if gains is not None else A.gains
+    zd = ZeroDynamics.of(gait)
+    eta = float(zd.rate(zd.zeta_star))
+    pi = PiSettings(gains, SetpointSchedule.constant(eta), A.pi_from_step)
+    loop = build_closed_loop(gait, pi=pi, hip_force=A.hip_force, stabiliser=A.stabiliser)
+    result = walk(loop, A.steps)
+    rates = result.rates()
+    return {
+        "Kp": gains.Kp,
+        "KI": gains.KI,
+        "setpoint": eta,
+        "status": result.status,
+        "steps": len(result.steps),
+        "steady_rate": steady_rate(result),
+        "min_rate": float(rates.min()) if len(rates) else float("nan"),
+        "max_rate_error_last_10": float(np.abs(rates[-10:] - eta).max())
+        if len(rates) >= 10
+        else float("nan"),
+        "peak_torque": peak_torque(result),
+        "w_range": [float(min(s.w for s in result.steps)), float(max(s.w for s in result.steps))],
+        "rates": [float(r) for r in rates],
+    }
+
+
+def describe(gait: Gait, delta_alpha: np.ndarray, grads: StepMapGradients, experiment: bool = True) -> dict:
+    """DC gain, speed band, recommended gains and (optionally) experiment A for one delta_alpha."""
+    from .supervisor import PiGains
+
+    fig = figures(grads, delta_alpha)
+    lin = linearise(gait, delta_alpha)
+    rec = recommend_gains(lin)
+    out = {
+        "delta_alpha": delta_alpha.tolist(),
+        "b1": fig.b1,
+        "b2": fig.b2,
+        "dc_gain": fig.dc_gain,
+        "peak_torque_change_per_w": fig.peak_torque_change,
+        "dc_gain_per_torque": fig.dc_gain_per_torque,
+        "satisfies_remark3": fig.satisfies_remark3,
+        "speed_band": speed_band(gait, delta_alpha).to_dict(),
+        "recommended_gains": rec,
+    }
+    if experiment:
+        with_gait = gait.with_delta_alpha(delta_alpha)
+        out["experiment_A"] = {
+            "paper_gains": experiment_a_response(with_gait),
+            "recommended_gains": experiment_a_response(with_gait, PiGains(rec["Kp"], rec["KI"])),
+        }
+    return out
+
+
+def compare(gait: Gait, experiment: bool = True) -> dict:
+    """The paper's delta_alpha_3^2 = 1 beside the optimised one, for `analyze --optimise-delta-alpha`."""
+    grads = step_map_gradients(gait)
+    optimised = optimise_delta_alpha(gait, grads=grads)
+    return {
+        "gait": gait.name,
+        "paper": describe(gait, default_delta_alpha(gait.order), grads, experiment),
+        "optimised": describe(gait, optimised, grads, experiment),
+    }
