@@ -11,6 +11,8 @@ import sys
 import warnings
 from pathlib import Path
 
+import numpy as np
+
 from .params import RabbitParams
 
 
@@ -390,6 +392,19 @@ def cmd_analyze(args) -> int:
     from .step_map import analyze, linearise
     from .supervisor import PiGains
 
+    for option, path in (("--figure", args.figure), ("--delta-alpha-figure", args.delta_alpha_figure)):
+        if path is not None:
+            _check_output_file(option, Path(path))
+    if args.save_gait is not None:
+        _check_output_file("--save-gait", Path(args.save_gait))
+    if not args.optimise_delta_alpha:
+        for option, given in (
+            ("--save-gait", args.save_gait),
+            ("--delta-alpha-figure", args.delta_alpha_figure),
+            ("--no-experiment", args.no_experiment or None),
+        ):
+            if given is not None:
+                raise CliError(f"{option} needs --optimise-delta-alpha")
     gait = load_gait(args.gait)
     gains = PiGains.parse(args.gains)
     if gains.K3:
@@ -397,6 +412,21 @@ def cmd_analyze(args) -> int:
             "--gains takes KP,KI here; Remark 5's K3 is reported by analysis/remark5_unstable_gait.py"
         )
     result = analyze(gait, gains, full_order=not args.no_full_order, verify=args.verify)
+    if args.optimise_delta_alpha:
+        from .delta_alpha import compare
+
+        comparison = compare(gait, experiment=not args.no_experiment)
+        result["delta_alpha_comparison"] = comparison
+        if args.save_gait:
+            optimised = np.array(comparison["optimised"]["delta_alpha"])
+            name = f"{gait.name}-optimised-delta-alpha"
+            gait.with_delta_alpha(optimised, name=name).save(args.save_gait)
+            comparison["saved_gait"] = str(args.save_gait)
+        if args.delta_alpha_figure:
+            from .design_figures import delta_alpha_figure
+
+            delta_alpha_figure(comparison, args.delta_alpha_figure)
+            comparison["figure"] = str(args.delta_alpha_figure)
     if args.figure:
         from .figures import gain_region_figure
 
@@ -423,6 +453,14 @@ def cmd_analyze(args) -> int:
         print(json.dumps(result, indent=2))
         return 0
     print(f"gait {gait.name}: zeta* = {result['zeta_star']:.4f}, rate = {result['rate_star']:.4f} m/s")
+    print(
+        "  delta_alpha: "
+        + (
+            "the paper's delta_alpha_3^2 = 1 (swing hip, mid-step)"
+            if gait.has_default_delta_alpha
+            else "the gait's own: " + _matrix_text(gait.delta_alpha)
+        )
+    )
     print(
         f"  delta_zero^2 = a11 = {result['a11']:.6f}   b1 = {result['b1']:.6g}   a21 = {result['a21']:.6g}"
         f"   b2 = {result['b2']:.6g}"
@@ -460,7 +498,63 @@ def cmd_analyze(args) -> int:
         )
     if args.figure:
         print(f"  figure: {args.figure}")
+    if "delta_alpha_comparison" in result:
+        print_delta_alpha_comparison(result["delta_alpha_comparison"])
     return 0
+
+
+def _matrix_text(m) -> str:
+    """A delta_alpha as rows (outputs q31 q32 q41 q42) of its columns k = 0..M."""
+    return " / ".join(" ".join(f"{v:+.3f}" for v in row) for row in np.asarray(m))
+
+
+def print_delta_alpha_comparison(c: dict) -> None:
+    """The paper's delta_alpha beside the optimised one, as `analyze --optimise-delta-alpha` prints it."""
+    p, o = c["paper"], c["optimised"]
+
+    def band(e):
+        b = e["speed_band"]
+        return f"{b['rate_low']:.3f}-{b['rate_high']:.3f}"
+
+    def gains(e):
+        g = e["recommended_gains"]
+        return f"{g['Kp']:.3g}, {g['KI']:.3g} ({g['spectral_radius']:.3f})"
+
+    rows = [
+        ("b1 = d rho/d w", f"{p['b1']:.5g}", f"{o['b1']:.5g}"),
+        ("b2 = d vbar/d w, m/s", f"{p['b2']:.5g}", f"{o['b2']:.5g}"),
+        ("DC gain a21 b1 + b2 (1 - a11)", f"{p['dc_gain']:.5g}", f"{o['dc_gain']:.5g}"),
+        (
+            "peak torque change per w, N m",
+            f"{p['peak_torque_change_per_w']:.4g}",
+            f"{o['peak_torque_change_per_w']:.4g}",
+        ),
+        ("Remark 3: b1 > 0 and b2 > 0", str(p["satisfies_remark3"]), str(o["satisfies_remark3"])),
+        ("predicted speed band, m/s", band(p), band(o)),
+        ("recommended Kp, KI (radius)", gains(p), gains(o)),
+    ]
+    for label, key in (
+        ("experiment A, Kp = 5, KI = 2", "paper_gains"),
+        ("experiment A, recommended", "recommended_gains"),
+    ):
+        if "experiment_A" in p:
+            a, b = p["experiment_A"][key], o["experiment_A"][key]
+            rows.append((f"{label}: min rate, m/s", f"{a['min_rate']:.4f}", f"{b['min_rate']:.4f}"))
+            rows.append(("  steady rate (last 5), m/s", f"{a['steady_rate']:.5f}", f"{b['steady_rate']:.5f}"))
+            rows.append(("  peak torque, N m", f"{a['peak_torque']:.1f}", f"{b['peak_torque']:.1f}"))
+    print("  delta_alpha by optimisation (most DC gain per unit of peak-torque change, |delta_alpha| <= 1):")
+    print(f"    {'':<44}{'paper (alpha_3^2)':>22}{'optimised':>22}")
+    for label, a, b in rows:
+        print(f"    {label:<44}{a:>22}{b:>22}")
+    for key, e in (("paper", p), ("optimised", o)):
+        b = e["speed_band"]
+        ends = f"{b['limit_low']} (w = {b['w_low']:.3f}); {b['limit_high']} (w = {b['w_high']:.3f})"
+        print(f"    {key} band ends: {ends}")
+    print(f"    optimised delta_alpha (rows q31 q32 q41 q42, columns 0..M): {_matrix_text(o['delta_alpha'])}")
+    if "saved_gait" in c:
+        print(f"    wrote the gait with the optimised delta_alpha to {c['saved_gait']}")
+    if "figure" in c:
+        print(f"    figure: {c['figure']}")
 
 
 def cmd_animate(args) -> int:
@@ -600,6 +694,22 @@ def make_parser() -> argparse.ArgumentParser:
         help="also cross-check every derivative against finite differences of full simulations",
     )
     p.add_argument("--no-full-order", action="store_true", help="skip the full-order Poincare-map Jacobian")
+    p.add_argument(
+        "--optimise-delta-alpha",
+        action="store_true",
+        help="find the delta_alpha with the most DC gain per unit of peak-torque change (Remark 3's "
+        "eq. 22 held) and compare it with the paper's: DC gain, speed band, gains, experiment A "
+        "(which walks 4 x 40 steps: about half a minute)",
+    )
+    p.add_argument(
+        "--no-experiment", action="store_true", help="with --optimise-delta-alpha: skip experiment A"
+    )
+    p.add_argument("--save-gait", metavar="FILE", help="with --optimise-delta-alpha: write the gait with it")
+    p.add_argument(
+        "--delta-alpha-figure",
+        metavar="PNG",
+        help="with --optimise-delta-alpha: speed bands and experiment A",
+    )
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_analyze)
     return parser

@@ -100,7 +100,7 @@ def delta_alpha_figure(comparison: dict, path) -> Path:
     ax_band.set_xlabel("w (the supervisor's parameter, rad per unit delta_alpha)")
     ax_band.set_ylabel("predicted walking rate on the periodic orbit (m/s)")
     ax_band.set_title(f"(a) speed band of {comparison['gait']} (zero dynamics)", loc="left", fontsize=10)
-    ax_band.legend(loc="upper left", fontsize=8)
+    ax_band.legend(loc="lower right", fontsize=8)
     ax_band.grid(alpha=0.3)
     setpoints = [
         comparison[k]["experiment_A"]["paper_gains"]["setpoint"]

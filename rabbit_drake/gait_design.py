@@ -87,7 +87,10 @@ class DesignSpec:
     params: RabbitParams = field(default_factory=RabbitParams.wgk2003)
     order: int = DEFAULT_ORDER
     torque_limit: float = 150.0  # N m, the paper's actuator limit
-    friction_coefficient: float = 0.6  # stance foot and impact impulse
+    friction_coefficient: float = 0.6  # stance foot and impact impulse, as in the full model
+    # The cones are designed for mu - friction_margin: a gait on the very edge of the full model's cone
+    # (the impact of fast gaits) would fail its impact check there at the first deviation of 1e-7.
+    friction_margin: float = 0.005
     min_normal_force_fraction: float = 0.1  # F_N >= this * m g along the step
     delta_zero_sq_bounds: tuple[float, float] = (0.05, 0.85)  # exponential stability with margin
     zeta_margin: float = 0.1  # zeta(theta) >= this * zeta+ on the orbit: the step completes robustly
@@ -120,8 +123,17 @@ class DesignSpec:
         for name in ("torque_limit", "friction_coefficient", "swing_clearance", "nodes", "max_iterations"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+        if not 0 <= self.friction_margin < self.friction_coefficient:
+            raise ValueError(
+                f"friction_margin must be in [0, friction_coefficient), got {self.friction_margin!r}"
+            )
         if self.cost not in COSTS:
             raise ValueError(f"cost must be one of {', '.join(COSTS)}, got {self.cost!r}")
+
+    @property
+    def design_friction(self) -> float:
+        """The friction coefficient the design's cones use: mu - friction_margin."""
+        return self.friction_coefficient - self.friction_margin
 
     def at_speed(self, speed: float) -> DesignSpec:
         return dataclasses.replace(self, speed=speed)
@@ -204,6 +216,47 @@ class WarmStart:
         """The secant through two solutions of a continuation, evaluated at `speed`."""
         start = cls.between(a, b, speed)
         return cls(start.free, f"secant through {a.name} and {b.name} at {speed:.4g} m/s")
+
+    @classmethod
+    def along_delta_alpha(
+        cls, gait: Gait, speed: float, w_step: float = 0.01, w_max: float = 1.0
+    ) -> WarmStart:
+        """alpha + w delta_alpha of `gait` (eq. 13) with w chosen so that its periodic orbit walks at `speed`.
+
+        This is what the PI supervisor would do to reach `speed`: a start with
+        the rate constraint met (the others usually nearly so). When the orbit
+        ceases to exist before `speed` is reached, the last w with an orbit.
+        """
+        model = RabbitModel(gait.params)
+        d = gait.delta_alpha / np.abs(gait.delta_alpha).max()
+
+        def rate(w: float) -> float | None:
+            zd = ZeroDynamics.of(gait, model, w=w, delta_alpha=d, nodes=24)
+            return float(zd.rate(zd.zeta_star)) if zd.has_fixed_point else None
+
+        v0 = gait_rate(gait)
+        up = rate(w_step)
+        sign = 1.0 if (up is not None and (up - v0) * (speed - v0) > 0) else -1.0
+        w_good = 0.0
+        for j in range(1, int(round(w_max / w_step)) + 1):
+            w = sign * j * w_step
+            r = rate(w)
+            if r is None:
+                break
+            if (r - speed) * (v0 - speed) <= 0:  # crossed
+                lo, hi = w_good, w
+                for _ in range(30):
+                    mid = 0.5 * (lo + hi)
+                    r_mid = rate(mid)
+                    if r_mid is not None and (r_mid - speed) * (v0 - speed) > 0:
+                        lo = mid
+                    else:
+                        hi = mid
+                w_good = lo
+                break
+            w_good = w
+        free = (gait.alpha + w_good * d)[:, 2:]
+        return cls(free, f"gait {gait.name} ({v0:.4g} m/s) moved along its delta_alpha to {speed:.4g} m/s")
 
     def alpha_free(self, model: RabbitModel, order: int) -> np.ndarray:
         if self.free.shape != (NU, order - 1):
@@ -330,7 +383,7 @@ class _Evaluator:
         prof = zd.along_step(zeta_plus, zeta_floor=1e-4 * zeta_scale)
         step_length = zd.step_length
         F_T, F_N = prof.stance_force
-        mu = spec.friction_coefficient
+        mu = spec.design_friction
         s = zd.s
         clearance = (prof.swing_foot[1] - 4 * spec.swing_clearance * s * (1 - s))[1:-1]
         impact = impact_velocity_map(model, zd.q_minus) @ zd.omega_minus  # for theta'- = 1
@@ -560,9 +613,10 @@ def gait_report(
         v.append(f"peak torque {report['peak_torque']:.1f} N m > {spec.torque_limit}")
     if report["min_normal_force"] <= 0:
         v.append(f"normal force {report['min_normal_force']:.1f} N <= 0")
-    if report["max_friction_ratio"] > spec.friction_coefficient + tol:
-        v.append(f"friction ratio {report['max_friction_ratio']:.3f} > {spec.friction_coefficient}")
-    if not (I_N > 0 and report["impact_friction_ratio"] <= spec.friction_coefficient + tol):
+    mu = spec.design_friction
+    if report["max_friction_ratio"] > mu + tol:
+        v.append(f"friction ratio {report['max_friction_ratio']:.3f} > {mu:g} (mu less the design margin)")
+    if not (I_N > 0 and report["impact_friction_ratio"] <= mu + tol):
         v.append("impact impulse outside the friction cone")
     if report["min_swing_height_ratio"] <= 0:
         v.append("swing foot touches the ground between lift-off and strike")
@@ -605,7 +659,8 @@ def usable_seeds(spec: DesignSpec, seeds: Sequence[Gait]) -> list[Gait]:
 def warm_start(seeds: Sequence[Gait], speed: float) -> tuple[WarmStart, Gait]:
     """The start from `seeds` (sorted by rate) for `speed`, and the nearest seed.
 
-    Between two seeds: linear interpolation in speed; outside: the nearest.
+    Between two seeds: linear interpolation in speed; outside: the nearest
+    seed moved along its delta_alpha to the speed (`WarmStart.along_delta_alpha`).
     """
     rates = [gait_rate(g) for g in seeds]
     nearest = min(range(len(seeds)), key=lambda j: (abs(rates[j] - speed), j))
@@ -614,7 +669,7 @@ def warm_start(seeds: Sequence[Gait], speed: float) -> tuple[WarmStart, Gait]:
     for j in range(len(seeds) - 1):
         if rates[j] < speed < rates[j + 1]:
             return WarmStart.between(seeds[j], seeds[j + 1], speed), seeds[nearest]
-    return WarmStart.from_gait(seeds[nearest]), seeds[nearest]
+    return WarmStart.along_delta_alpha(seeds[nearest], speed), seeds[nearest]
 
 
 def _frontier_reason(spec: DesignSpec, reached: DesignResult, seed: Gait, solves: int) -> str:
@@ -635,7 +690,7 @@ def continue_in_speed(
     """Homotopy in speed: walk from `seed`'s rate to spec.speed in steps of at most CONTINUATION_STEP.
 
     Each step starts from the secant through the last two solutions (the
-    seed alone for the first). A failed step is halved; below
+    last one moved along its delta_alpha before there are two). A failed step is halved; below
     CONTINUATION_MIN_STEP the continuation stops with GaitDesignError naming
     the constraint that binds where it stopped. Returns the result and the
     number of solves.
@@ -652,7 +707,7 @@ def continue_in_speed(
         if len(history) >= 2:
             start = WarmStart.extrapolated(history[-2], history[-1], v_next)
         else:
-            start = WarmStart.from_gait(history[-1] if history else seed)
+            start = WarmStart.along_delta_alpha(history[-1] if history else seed, v_next)
         if progress:
             progress(f"continuation: {v:.4g} -> {v_next:.4g} m/s")
         solves += 1

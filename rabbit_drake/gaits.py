@@ -1,6 +1,7 @@
 """Gaits shipped with the package, designed by `rabbit_drake.gait_design`.
 
-`benchmarks/design_gaits.py --write` regenerates them from their documented initial guesses.
+`benchmarks/design_gaits.py --write` regenerates them as `SHIPPED` documents (the same files, bit
+for bit).
 """
 
 from __future__ import annotations
@@ -9,15 +10,36 @@ from pathlib import Path
 
 from .virtual_constraints import Gait, GaitFileError
 
-# name -> how it was designed: parameter set, speed (m/s), bounds on delta_zero^2, and for gaits
-# designed by warm start / continuation (`gait_design.design_speed`) the shipped gaits it started from;
-# the others come from the documented posture guess (`gait_design.InitialGuess`).
+# name -> how it was designed: parameter set, speed (m/s), bounds on delta_zero^2, the friction
+# margin where it is not DesignSpec's default (the first four predate it), and for gaits designed by
+# warm start / continuation (`gait_design.design_speed`) the shipped gaits it started from; the others
+# come from the documented posture guess (`gait_design.InitialGuess`).
 SHIPPED = {
-    "wgk2003-0.50": {"params": "wgk2003", "speed": 0.50, "delta_zero_sq_bounds": (0.05, 0.85)},
-    "wgk2003-0.30": {"params": "wgk2003", "speed": 0.30, "delta_zero_sq_bounds": (0.05, 0.85)},
-    "as_built-0.50": {"params": "as_built", "speed": 0.50, "delta_zero_sq_bounds": (0.05, 0.85)},
+    "wgk2003-0.50": {
+        "params": "wgk2003",
+        "speed": 0.50,
+        "delta_zero_sq_bounds": (0.05, 0.85),
+        "friction_margin": 0.0,
+    },
+    "wgk2003-0.30": {
+        "params": "wgk2003",
+        "speed": 0.30,
+        "delta_zero_sq_bounds": (0.05, 0.85),
+        "friction_margin": 0.0,
+    },
+    "as_built-0.50": {
+        "params": "as_built",
+        "speed": 0.50,
+        "delta_zero_sq_bounds": (0.05, 0.85),
+        "friction_margin": 0.0,
+    },
     # An exponentially unstable orbit (delta_zero^2 > 1), for Remark 5's PI + K3 extension.
-    "wgk2003-0.50-unstable": {"params": "wgk2003", "speed": 0.50, "delta_zero_sq_bounds": (1.05, 1.3)},
+    "wgk2003-0.50-unstable": {
+        "params": "wgk2003",
+        "speed": 0.50,
+        "delta_zero_sq_bounds": (1.05, 1.3),
+        "friction_margin": 0.0,
+    },
     # A slow and a fast member for each robot, reached from the gaits above.
     "wgk2003-0.20": {
         "params": "wgk2003",
@@ -61,10 +83,12 @@ def design_spec(name: str):
     from .params import RabbitParams
 
     entry = SHIPPED[name]
+    extra = {"friction_margin": entry["friction_margin"]} if "friction_margin" in entry else {}
     return DesignSpec(
         speed=entry["speed"],
         params=RabbitParams.named(entry["params"]),
         delta_zero_sq_bounds=entry["delta_zero_sq_bounds"],
+        **extra,
     )
 
 
