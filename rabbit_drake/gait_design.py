@@ -76,7 +76,11 @@ JOINT_NAMES = ("stance hip", "swing hip", "stance knee", "swing knee")
 
 
 class GaitDesignError(RuntimeError):
-    """The optimiser found no gait that meets the constraints."""
+    """The optimiser found no gait that meets the constraints; `binding` says which, in words."""
+
+    def __init__(self, message: str, binding: str = ""):
+        super().__init__(message)
+        self.binding = binding
 
 
 @dataclass(frozen=True)
@@ -415,7 +419,8 @@ class _Evaluator:
         self.last = {
             "delta_zero_sq": float(value(d2)),
             "step_length": float(value(step_length)),
-            "orbit": bool(value(zeta_plus) > float(np.max(value(zd.V_zero))) and 0 < value(d2) < 1),
+            # A fixed point of rho (stable or not) from which the step completes.
+            "orbit": bool(value(zeta_star) > 0 and value(zeta_plus) > float(np.max(value(zd.V_zero)))),
             "rate": float(value(step_length / prof.step_time)),
             "cost": float(value(cost)) * COST_SCALE[spec.cost],
         }
@@ -451,17 +456,22 @@ def describe_constraint(name: str) -> str:
     return meaning
 
 
-def binding_constraints(names: Sequence[str], duals: np.ndarray, top: int = 3) -> list[dict]:
-    """The constraint groups with the largest Lagrange multipliers at a solution (the ones that bind)."""
+def active_constraints(
+    names: Sequence[str], slack: np.ndarray, duals: np.ndarray, top: int = 3, tol: float = 1e-6
+) -> list[dict]:
+    """The constraint groups at their bounds at a solution (slack <= tol), by Lagrange multiplier.
+
+    The walking-rate equality is always active and left out.
+    """
     strength: dict[str, float] = {}
-    for name, dual in zip(names, np.abs(np.asarray(duals, dtype=float))):
-        if name == "rate" or not dual > 0:
+    for name, gap, dual in zip(names, np.asarray(slack, dtype=float), np.abs(np.asarray(duals, dtype=float))):
+        if name == "rate" or not (gap <= tol and dual > 0):
             continue
         label = describe_constraint(name)
         strength[label] = max(strength.get(label, 0.0), float(dual))
     largest = max(strength.values(), default=0.0)
-    ranked = sorted(((k, m) for k, m in strength.items() if m >= 1e-3 * largest), key=lambda kv: -kv[1])[:top]
-    return [{"constraint": label, "multiplier": round(m, 6)} for label, m in ranked]
+    ranked = sorted(((k, m) for k, m in strength.items() if m >= 1e-3 * largest), key=lambda kv: -kv[1])
+    return [{"constraint": label, "multiplier": float(f"{m:.6g}")} for label, m in ranked[:top]]
 
 
 def coefficient_bounds(order: int) -> tuple[np.ndarray, np.ndarray]:
@@ -472,87 +482,134 @@ def coefficient_bounds(order: int) -> tuple[np.ndarray, np.ndarray]:
     return lower, upper
 
 
+class _Solve:
+    """One SNOPT solve of the design programme; `torque_limit` is the limit enforced at the nodes."""
+
+    def __init__(self, spec: DesignSpec, model: RabbitModel, x0: np.ndarray, progress):
+        ev = self.ev = _Evaluator(spec, model, progress)
+        prog = MathematicalProgram()
+        x = prog.NewContinuousVariables(len(x0), "alpha")
+        lower, upper = (b[:, 2:].reshape(-1) for b in coefficient_bounds(spec.order))
+        box = prog.AddBoundingBoxConstraint(lower, upper, x)
+        # theta- - theta+ = (c - c R) q- involves only alpha_M: keep the legs in walking order.
+        phase_row = (c[:NU] - (c @ R)[:NU])[None, :]
+        alpha_M = x.reshape(NU, spec.order - 1)[:, -1]
+        phase = prog.AddLinearConstraint(phase_row, [MIN_PHASE_RANGE], [np.inf], alpha_M)
+        gait_binding = prog.AddConstraint(lambda z: ev.evaluate(z)[1], ev.lb, ev.ub, x, description="gait")
+        prog.AddCost(lambda z: ev.evaluate(z)[0], x)
+        prog.SetInitialGuess(x, np.clip(x0, lower, upper))
+        options = SolverOptions()
+        solver = SnoptSolver()
+        sid = solver.solver_id()
+        options.SetOption(sid, "Major iterations limit", spec.max_iterations)
+        options.SetOption(sid, "Major optimality tolerance", 1e-5)
+        options.SetOption(sid, "Major feasibility tolerance", 1e-7)
+        options.SetOption(sid, "Iterations limit", 100000)
+        started = time.perf_counter()
+        try:
+            result = solver.Solve(prog, None, options)
+        except RuntimeError as err:
+            raise GaitDesignError(
+                f"no gait found at {spec.speed:g} m/s for {spec.params.name}: the optimiser stopped at a "
+                f"point where the gait is undefined ({str(err).splitlines()[0][:200]})",
+                "the gait is undefined where the optimiser went",
+            ) from None
+        self.wall = time.perf_counter() - started
+        self.success = result.is_success()
+        self.info = int(result.get_solver_details().info)
+        self.x = result.GetSolution(x)
+        cost, cons = ev.evaluate(self.x)
+        self.cost_value = float(cost) * COST_SCALE[spec.cost]
+        self.violation, self.worst = ev.worst_violation(cons)
+        box_duals = result.GetDualSolution(box)
+        # An upper bound (negative multiplier) on a knee coefficient is the straight knee.
+        box_names = [
+            f"{'knee_straight' if i >= 2 and box_duals[j] < 0 else 'joint_range'}[{i},{k}]"
+            for j, (i, k) in enumerate((i, k) for i in range(NU) for k in range(2, spec.order + 1))
+        ]
+        slack = np.concatenate(
+            [
+                np.minimum(cons - ev.lb, ev.ub - cons),
+                np.minimum(self.x - lower, upper - self.x),
+                phase_row @ self.x.reshape(NU, -1)[:, -1] - MIN_PHASE_RANGE,
+            ]
+        )
+        duals = np.concatenate(
+            [result.GetDualSolution(gait_binding), box_duals, result.GetDualSolution(phase)]
+        )
+        self.active = active_constraints(list(ev.names) + box_names + ["phase_range"], slack, duals)
+
+
 def design_gait(
     spec: DesignSpec,
     guess: InitialGuess | WarmStart | None = None,
     name: str | None = None,
     progress=None,
 ) -> DesignResult:
-    """Solve for a gait meeting `spec` with SNOPT from one starting point; GaitDesignError when none."""
+    """Solve for a gait meeting `spec` with SNOPT from one starting point; GaitDesignError when none.
+
+    The torque limit is enforced at the quadrature nodes; when the peak
+    between them (checked at 64 nodes) exceeds it, the solve is repeated from
+    its solution with the node limit lowered by the excess (at most 3 times).
+    """
     model = RabbitModel(spec.params)
     guess = guess if guess is not None else InitialGuess.for_speed(spec.speed)
     x0 = np.asarray(guess.alpha_free(model, spec.order), dtype=float).reshape(-1)
-    ev = _Evaluator(spec, model, progress)
-    prog = MathematicalProgram()
-    x = prog.NewContinuousVariables(len(x0), "alpha")
-    lower, upper = (b[:, 2:].reshape(-1) for b in coefficient_bounds(spec.order))
-    box = prog.AddBoundingBoxConstraint(lower, upper, x)
-    # theta- - theta+ = (c - c R) q- involves only alpha_M: keep the legs in walking order.
-    alpha_M = x.reshape(NU, spec.order - 1)[:, -1]
-    phase = prog.AddLinearConstraint((c[:NU] - (c @ R)[:NU])[None, :], [MIN_PHASE_RANGE], [np.inf], alpha_M)
-    gait_binding = prog.AddConstraint(lambda z: ev.evaluate(z)[1], ev.lb, ev.ub, x, description="gait")
-    prog.AddCost(lambda z: ev.evaluate(z)[0], x)
-    prog.SetInitialGuess(x, np.clip(x0, lower, upper))
-    options = SolverOptions()
-    solver = SnoptSolver()
-    sid = solver.solver_id()
-    options.SetOption(sid, "Major iterations limit", spec.max_iterations)
-    options.SetOption(sid, "Major optimality tolerance", 1e-5)
-    options.SetOption(sid, "Major feasibility tolerance", 1e-7)
-    options.SetOption(sid, "Iterations limit", 100000)
-    started = time.perf_counter()
     if progress:
-        start = guess.describe()
-        how = start.get("warm_start", "the documented posture guess")
+        how = guess.describe().get("warm_start", "the documented posture guess")
         progress(
             f"designing a gait at {spec.speed:g} m/s for {spec.params.name} ({spec.cost} cost, SNOPT) "
             f"from {how}"
         )
-    try:
-        result = solver.Solve(prog, None, options)
-    except RuntimeError as err:
-        raise GaitDesignError(
-            f"no gait found at {spec.speed:g} m/s for {spec.params.name}: the optimiser stopped at a point "
-            f"where the gait is undefined ({str(err).splitlines()[0][:200]})"
-        ) from None
-    wall = time.perf_counter() - started
-    x_opt = result.GetSolution(x)
-    info = result.get_solver_details().info
-    gait = Gait.from_free(
-        x_opt.reshape(NU, spec.order - 1),
-        spec.params,
-        name=name or f"{spec.params.name}-{spec.speed:.2f}",
-        model=model,
-    )
-    report = gait_report(gait, spec, model)
-    box_duals = result.GetDualSolution(box)
-    # An upper bound (negative multiplier) on a knee coefficient is the straight knee.
-    box_names = [
-        f"{'knee_straight' if i >= 2 and box_duals[j] < 0 else 'joint_range'}[{i},{k}]"
-        for j, (i, k) in enumerate((i, k) for i in range(NU) for k in range(2, spec.order + 1))
-    ]
-    names = list(ev.names) + box_names + ["phase_range"]
-    duals = np.concatenate([result.GetDualSolution(gait_binding), box_duals, result.GetDualSolution(phase)])
+    node_limit = spec.torque_limit
+    wall, evaluations = 0.0, 0
+    for _ in range(4):
+        inner = (
+            spec if node_limit == spec.torque_limit else dataclasses.replace(spec, torque_limit=node_limit)
+        )
+        solve = _Solve(inner, model, x0, progress)
+        wall, evaluations = wall + solve.wall, evaluations + solve.ev.evaluations
+        gait = Gait.from_free(
+            solve.x.reshape(NU, spec.order - 1),
+            spec.params,
+            name=name or f"{spec.params.name}-{spec.speed:.2f}",
+            model=model,
+        )
+        report = gait_report(gait, spec, model)
+        excess = report.get("peak_torque", 0.0) / spec.torque_limit
+        torque_only = len(report["violations"]) == 1 and report["violations"][0].startswith("peak torque")
+        if not (solve.success and torque_only and excess < 1.2):
+            break
+        node_limit, x0 = node_limit / excess * (1 - 1e-4), solve.x
+        if progress:
+            progress(
+                f"peak torque between the nodes is {excess:.4f} x the limit: again with {node_limit:.4g} N m"
+            )
     report["design"] = {
         "speed_target": spec.speed,
         "cost": spec.cost,
-        "cost_value": float(ev.evaluate(x_opt)[0]) * COST_SCALE[spec.cost],
-        "snopt_info": int(info),
+        "cost_value": solve.cost_value,
+        "snopt_info": solve.info,
         "wall_time_s": round(wall, 2),
-        "evaluations": ev.evaluations,
+        "evaluations": evaluations,
         "initial_guess": guess.describe(),
-        "binding": binding_constraints(names, duals),
+        "active": solve.active,
         "spec": spec.describe(),
     }
+    if node_limit != spec.torque_limit:
+        report["design"]["torque_limit_at_nodes"] = node_limit
     problems = report["violations"]
-    if not result.is_success() or problems:
-        _, worst = ev.worst_violation(value(ev.evaluate(x_opt)[1]))
-        raise GaitDesignError(
-            f"no gait found at {spec.speed:g} m/s for {spec.params.name}: SNOPT info {info} "
-            f"({'converged' if result.is_success() else 'did not converge'}); "
-            + ("violated: " + "; ".join(problems) if problems else f"worst: {describe_constraint(worst)}")
+    if not solve.success or problems:
+        binding = (
+            problems[0] if problems else f"{describe_constraint(solve.worst)} (off by {solve.violation:.2g})"
         )
-    return DesignResult(gait.with_report(report), report, wall, ev.evaluations)
+        raise GaitDesignError(
+            f"no gait found at {spec.speed:g} m/s for {spec.params.name}: SNOPT info {solve.info} "
+            f"({'converged' if solve.success else 'did not converge'}); "
+            + ("violated: " + "; ".join(problems) if problems else f"worst: {binding}"),
+            binding,
+        )
+    return DesignResult(gait.with_report(report), report, wall, evaluations)
 
 
 def gait_report(
@@ -610,7 +667,7 @@ def gait_report(
     if not lo - tol <= d2 <= hi + tol:
         v.append(f"delta_zero^2 = {d2:.4f} outside [{lo}, {hi}]")
     if report["peak_torque"] > spec.torque_limit * (1 + tol):
-        v.append(f"peak torque {report['peak_torque']:.1f} N m > {spec.torque_limit}")
+        v.append(f"peak torque {report['peak_torque']:.4g} N m > {spec.torque_limit:g} (the torque limit)")
     if report["min_normal_force"] <= 0:
         v.append(f"normal force {report['min_normal_force']:.1f} N <= 0")
     mu = spec.design_friction
@@ -672,15 +729,13 @@ def warm_start(seeds: Sequence[Gait], speed: float) -> tuple[WarmStart, Gait]:
     return WarmStart.along_delta_alpha(seeds[nearest], speed), seeds[nearest]
 
 
-def _frontier_reason(spec: DesignSpec, reached: DesignResult, seed: Gait, solves: int) -> str:
-    binding = reached.report["design"].get("binding") or []
-    what = binding[0]["constraint"] if binding else "no single constraint"
+def _frontier_reason(spec: DesignSpec, reached: DesignResult, seed: Gait, failure: GaitDesignError) -> str:
     reached_speed = reached.report["design"]["speed_target"]
-    others = ", ".join(b["constraint"] for b in binding[1:])
+    active = ", ".join(a["constraint"] for a in reached.report["design"].get("active", []))
     return (
         f"no gait at {spec.speed:g} m/s for {spec.params.name}: continuation in speed from {seed.name} "
-        f"stopped at {reached_speed:.4g} m/s ({solves} solves), where the binding constraint is: {what}"
-        + (f" (also active: {others})" if others else "")
+        f"reached {reached_speed:.4g} m/s; beyond it the binding constraint fails: {failure.binding}"
+        + (f" (active at {reached_speed:.4g} m/s: {active})" if active else "")
     )
 
 
@@ -713,7 +768,8 @@ def continue_in_speed(
         solves += 1
         try:
             result = design_gait(spec.at_speed(v_next), start, name=f"{spec.params.name}-{v_next:.4f}")
-        except GaitDesignError:
+        except GaitDesignError as err:
+            failure = err
             h /= 2
             if abs(h) >= CONTINUATION_MIN_STEP:
                 continue
@@ -724,9 +780,10 @@ def continue_in_speed(
                 except GaitDesignError as err:
                     raise GaitDesignError(
                         f"no gait at {spec.speed:g} m/s for {spec.params.name}: seed {seed.name} does not "
-                        f"meet this spec at its own speed ({err})"
+                        f"meet this spec at its own speed ({err})",
+                        err.binding,
                     ) from None
-            raise GaitDesignError(_frontier_reason(spec, reached, seed, solves)) from None
+            raise GaitDesignError(_frontier_reason(spec, reached, seed, failure), failure.binding) from None
         reached, v = result, v_next
         history.append(result.gait)
     gait = dataclasses.replace(reached.gait, name=name or f"{spec.params.name}-{target:.2f}")
@@ -766,6 +823,8 @@ def design_speed(
             result = design_gait(spec, start, name=name, progress=progress)
             return _with_route(result, f"warm start from {start.source}", started)
         except GaitDesignError as err:
+            if abs(gait_rate(nearest) - spec.speed) < CONTINUATION_MIN_STEP:
+                raise  # the nearest seed is at this very speed: no continuation can come nearer
             if progress:
                 progress(f"warm start failed ({err}); continuation in speed from {nearest.name}")
         result, solves = continue_in_speed(spec, nearest, name, progress)
@@ -787,7 +846,10 @@ def design_speed(
         result, solves = continue_in_speed(spec, anchor.gait, name, progress)
         route = f"cold start at {anchor_speed:g} m/s, then continuation in speed ({solves} solves)"
         return _with_route(result, route, started)
-    raise GaitDesignError(f"{first_error}; no cold start at {', '.join(map(str, ANCHOR_SPEEDS))} m/s either")
+    raise GaitDesignError(
+        f"{first_error}; no cold start at {', '.join(map(str, ANCHOR_SPEEDS))} m/s either",
+        first_error.binding,
+    )
 
 
 def _with_route(result: DesignResult, route: str, started: float) -> DesignResult:
