@@ -17,7 +17,16 @@ def test_gaits_lists_shipped(capsys):
     code, out, _ = run(capsys, "gaits", "--json")
     assert code == 0
     names = [g["name"] for g in json.loads(out)]
-    assert names == ["wgk2003-0.50", "wgk2003-0.30", "as_built-0.50", "wgk2003-0.50-unstable"]
+    assert names == [
+        "wgk2003-0.50",
+        "wgk2003-0.30",
+        "as_built-0.50",
+        "wgk2003-0.50-unstable",
+        "wgk2003-0.20",
+        "wgk2003-0.80",
+        "as_built-0.20",
+        "as_built-0.80",
+    ]
 
 
 def test_simulate_json(capsys):
