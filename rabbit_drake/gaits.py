@@ -40,12 +40,19 @@ SHIPPED = {
         "delta_zero_sq_bounds": (1.05, 1.3),
         "friction_margin": 0.0,
     },
-    # A slow and a fast member for each robot, reached from the gaits above.
+    # Slow and fast members for each robot, reached from the gaits above (the optimiser needs seeds
+    # closer together at low speed, where steps are short and delta_zero^2 nears its bound).
     "wgk2003-0.20": {
         "params": "wgk2003",
         "speed": 0.20,
         "delta_zero_sq_bounds": (0.05, 0.85),
         "seeds": ("wgk2003-0.50", "wgk2003-0.30"),
+    },
+    "wgk2003-0.10": {
+        "params": "wgk2003",
+        "speed": 0.10,
+        "delta_zero_sq_bounds": (0.05, 0.85),
+        "seeds": ("wgk2003-0.50", "wgk2003-0.30", "wgk2003-0.20"),
     },
     "wgk2003-0.80": {
         "params": "wgk2003",
@@ -59,6 +66,12 @@ SHIPPED = {
         "delta_zero_sq_bounds": (0.05, 0.85),
         "seeds": ("as_built-0.50",),
     },
+    "as_built-0.10": {
+        "params": "as_built",
+        "speed": 0.10,
+        "delta_zero_sq_bounds": (0.05, 0.85),
+        "seeds": ("as_built-0.50", "as_built-0.20"),
+    },
     "as_built-0.80": {
         "params": "as_built",
         "speed": 0.80,
@@ -71,8 +84,10 @@ STABLE = (
     "wgk2003-0.30",
     "as_built-0.50",
     "wgk2003-0.20",
+    "wgk2003-0.10",
     "wgk2003-0.80",
     "as_built-0.20",
+    "as_built-0.10",
     "as_built-0.80",
 )
 
