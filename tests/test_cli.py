@@ -23,8 +23,10 @@ def test_gaits_lists_shipped(capsys):
         "as_built-0.50",
         "wgk2003-0.50-unstable",
         "wgk2003-0.20",
+        "wgk2003-0.10",
         "wgk2003-0.80",
         "as_built-0.20",
+        "as_built-0.10",
         "as_built-0.80",
     ]
 
