@@ -539,7 +539,8 @@ def print_delta_alpha_comparison(c: dict) -> None:
     ):
         if "experiment_A" in p:
             a, b = p["experiment_A"][key], o["experiment_A"][key]
-            rows.append((f"{label}: min rate, m/s", f"{a['min_rate']:.4f}", f"{b['min_rate']:.4f}"))
+            rows.append((label, f"{a['status']}, {a['steps']} steps", f"{b['status']}, {b['steps']} steps"))
+            rows.append(("  min rate, m/s", f"{a['min_rate']:.4f}", f"{b['min_rate']:.4f}"))
             rows.append(("  steady rate (last 5), m/s", f"{a['steady_rate']:.5f}", f"{b['steady_rate']:.5f}"))
             rows.append(("  peak torque, N m", f"{a['peak_torque']:.1f}", f"{b['peak_torque']:.1f}"))
     print("  delta_alpha by optimisation (most DC gain per unit of peak-torque change, |delta_alpha| <= 1):")

@@ -672,7 +672,7 @@ def gait_report(
         v.append(f"normal force {report['min_normal_force']:.1f} N <= 0")
     mu = spec.design_friction
     if report["max_friction_ratio"] > mu + tol:
-        v.append(f"friction ratio {report['max_friction_ratio']:.3f} > {mu:g} (mu less the design margin)")
+        v.append(f"friction ratio {report['max_friction_ratio']:.4f} > {mu:g} (mu less the design margin)")
     if not (I_N > 0 and report["impact_friction_ratio"] <= mu + tol):
         v.append("impact impulse outside the friction cone")
     if report["min_swing_height_ratio"] <= 0:
