@@ -744,11 +744,12 @@ def continue_in_speed(
 ) -> tuple[DesignResult, int]:
     """Homotopy in speed: walk from `seed`'s rate to spec.speed in steps of at most CONTINUATION_STEP.
 
-    Each step starts from the secant through the last two solutions (the
-    last one moved along its delta_alpha before there are two). A failed step is halved; below
-    CONTINUATION_MIN_STEP the continuation stops with GaitDesignError naming
-    the constraint that binds where it stopped. Returns the result and the
-    number of solves.
+    Each step starts from the secant through the last two solutions (before
+    there are two, from the last one moved along its delta_alpha). A failed
+    step is halved; below CONTINUATION_MIN_STEP the continuation stops with
+    GaitDesignError naming the constraint the last step could not meet (the
+    binding one) and those active where it stopped. Returns the result and
+    the number of solves.
     """
     v = v0 = gait_rate(seed)
     target = spec.speed
@@ -786,6 +787,8 @@ def continue_in_speed(
             raise GaitDesignError(_frontier_reason(spec, reached, seed, failure), failure.binding) from None
         reached, v = result, v_next
         history.append(result.gait)
+    if reached is None:  # the seed is at the target speed already
+        reached, solves = design_gait(spec, WarmStart.from_gait(seed), name=name), 1
     gait = dataclasses.replace(reached.gait, name=name or f"{spec.params.name}-{target:.2f}")
     return DesignResult(gait, reached.report, reached.wall_time, reached.evaluations), solves
 
@@ -800,7 +803,7 @@ def design_speed(
 
     1. Warm start from `seeds` (default: the shipped gaits) of the same robot
        and order: interpolated between the two that bracket the speed, or
-       the nearest one.
+       the nearest one moved along its delta_alpha to the speed.
     2. If that fails, continuation in speed from the nearest seed
        (`continue_in_speed`).
     3. Without usable seeds: the documented cold start at the speed, and if

@@ -21,3 +21,17 @@ def test_shipped_gait_walks_50_steps(name):
         assert step.min_normal_force > 0
         assert step.max_friction_ratio <= 0.6
         assert step.impulse_normal > 0 and abs(step.impulse_tangential) <= 0.6 * step.impulse_normal
+
+
+def test_shipped_gaits_document_how_they_were_designed():
+    """benchmarks/design_gaits.py regenerates them in order: every seed comes before the gait it seeds."""
+    names = list(SHIPPED)
+    for name, entry in SHIPPED.items():
+        for seed in entry.get("seeds", ()):
+            assert names.index(seed) < names.index(name) and SHIPPED[seed]["params"] == entry["params"]
+        gait = load_gait(name)
+        design = gait.report["design"]
+        assert design["speed_target"] == entry["speed"]
+        if "seeds" in entry:  # designed by design_speed: the route names one of its seeds
+            assert any(seed in design["route"] for seed in entry["seeds"])
+            assert gait.has_default_delta_alpha
