@@ -7,13 +7,16 @@ import dataclasses
 import json
 import math
 import os
+import re
 import sys
+import tempfile
 import warnings
 from pathlib import Path
 
 import numpy as np
 
 from .params import RabbitParams
+from .simulation import DEFAULT_ACCURACY
 
 
 class CliError(Exception):
@@ -21,122 +24,425 @@ class CliError(Exception):
 
 
 def _parse_mismatch(text: str) -> dict:
+    """'torso=1.1,femur=0.9,tibia=1.1' -> {link: factor}; each factor positive and finite."""
+    usage = "use LINK=FACTOR pairs such as torso=1.1,femur=0.9,tibia=1.1"
+    if not isinstance(text, str) or not text.strip():
+        raise CliError(f"--mismatch is empty: {usage}")
     out = {}
     for item in text.split(","):
         if "=" not in item:
-            raise CliError(f"malformed --mismatch {text!r}: use torso=1.1,femur=0.9,tibia=1.1")
+            raise CliError(f"malformed --mismatch {text!r}: {usage}")
         key, value = item.split("=", 1)
         key = key.strip()
         if key not in ("torso", "femur", "tibia"):
             raise CliError(f"--mismatch: unknown link {key!r}; valid: torso, femur, tibia")
+        if key in out:
+            raise CliError(f"--mismatch: {key} given twice")
         try:
-            out[key] = float(value)
+            factor = float(value)
         except ValueError:
             raise CliError(f"--mismatch: {key}={value!r} is not a number") from None
+        if not (math.isfinite(factor) and factor > 0):
+            raise CliError(f"--mismatch {key}={value.strip()}: the factor must be a positive finite number")
+        out[key] = factor
     return out
 
 
 def _parse_force(text: str) -> tuple[float, float]:
+    """'FX' or 'FX,FZ' in N -> (FX, FZ), both finite."""
+    usage = f"malformed --force {text!r}: use FX or FX,FZ in N, e.g. -3 or -3,0"
     try:
         parts = [float(x) for x in text.split(",")]
-    except ValueError:
-        raise CliError(f"malformed --force {text!r}: use FX or FX,FZ in N, e.g. -3 or -3,0") from None
+    except (ValueError, AttributeError):
+        raise CliError(usage) from None
     if len(parts) == 1:
         parts.append(0.0)
     if len(parts) != 2 or not all(math.isfinite(p) for p in parts):
-        raise CliError(f"malformed --force {text!r}: use FX or FX,FZ in N, e.g. -3 or -3,0")
+        raise CliError(usage)
     return parts[0], parts[1]
 
 
+def _parse_from_step(option: str, value: int | None, needs: str, given: bool) -> int:
+    """A `--X-from-step` value: an integer >= 1, and only together with the option it qualifies."""
+    if value is None:
+        return 1
+    if not given:
+        raise CliError(f"{option} needs {needs}: without it there is nothing to start")
+    if value < 1:
+        raise CliError(f"{option} must be >= 1 (steps count from 1), got {value}")
+    return value
+
+
+# A value such as -3,0 or -5,2 or -.5: argparse takes a word starting with "-" for an option
+# unless it is a plain negative number, so `--force -3,0` would fail with "expected one argument".
+_NEGATIVE_VALUE = re.compile(r"^-\.?\d")
+
+
+def join_negative_values(argv: list[str]) -> list[str]:
+    """`--opt -3,0` -> `--opt=-3,0` for every long option followed by a negative value.
+
+    No option of rabbit-drake starts with "-" followed by a digit, so such a word is always a value.
+    Words after a lone `--` are left alone.
+    """
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        word = argv[i]
+        if word == "--":
+            out += argv[i:]
+            break
+        if (
+            word.startswith("--")
+            and "=" not in word
+            and i + 1 < len(argv)
+            and _NEGATIVE_VALUE.match(argv[i + 1])
+        ):
+            out.append(f"{word}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(word)
+        i += 1
+    return out
+
+
+def check_output_file(option: str, path) -> Path:
+    """Fail now, naming `option`, if `path` cannot be written as a file (before any long work)."""
+    p = Path(path)
+    if p.is_dir():
+        raise CliError(f"{option} {p} is a directory; give a file name")
+    parent = p.parent
+    if parent.exists() and not parent.is_dir():
+        raise CliError(f"{option} {p}: {parent} is not a directory")
+    if not parent.is_dir():
+        raise CliError(f"{option} {p}: directory {parent} does not exist")
+    try:
+        if p.exists():
+            with p.open("a"):
+                pass
+        else:
+            fd, probe = tempfile.mkstemp(dir=parent, prefix=".rabbit-drake-")
+            os.close(fd)
+            os.unlink(probe)
+    except OSError as err:
+        raise CliError(f"{option} {p}: cannot write there ({err.strerror})") from None
+    return p
+
+
+def check_output_dir(option: str, path) -> Path:
+    """Create `path` if needed and fail now, naming `option`, if files cannot be written in it."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise CliError(f"{option} {p} exists and is not a directory")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=p, prefix=".rabbit-drake-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise CliError(f"{option} {p}: cannot write there ({err.strerror})") from None
+    return p
+
+
+def _parsed(option: str, parse, text: str | None):
+    """parse(text), with a ValueError reported as an error of `option`; None stays None."""
+    if text is None:
+        return None
+    try:
+        return parse(text)
+    except ValueError as err:
+        raise CliError(f"{option}: {err}") from None
+
+
+def warn(message: str) -> None:
+    print(f"rabbit-drake: warning: {message}", file=sys.stderr)
+
+
+JSON_HELP = "print the result as JSON on stdout instead of a table"
+
+
 def add_run_options(p: argparse.ArgumentParser) -> None:
-    """The options that define a closed-loop run (shared by simulate and animate)."""
+    """The options that define a closed-loop run, a `Scenario` (shared by simulate and animate).
+
+    Every default is None here, so that options given on the command line can override the
+    fields of a `--scenario FILE`; the Scenario's own defaults apply otherwise.
+    """
+    from .scenario import MAX_STEPS
+
     p.add_argument(
-        "--gait", required=True, help="a shipped gait name (see `rabbit-drake gaits`) or a gait JSON file"
+        "--scenario", metavar="FILE", help="run the scenario in this JSON file (options override it)"
     )
-    p.add_argument("--steps", type=int, default=10, help="number of steps to walk (default 10)")
+    p.add_argument("--save-scenario", metavar="FILE", help="write the run's scenario as JSON (then run it)")
+    p.add_argument("--gait", help="a shipped gait name (see `rabbit-drake gaits`) or a gait JSON file")
+    p.add_argument("--steps", type=int, help=f"number of steps to walk, 1 to {MAX_STEPS} (default 10)")
     p.add_argument(
         "--stabiliser",
         choices=["pd", "finite-time"],
-        default="pd",
-        help="how the controller drives y to zero off Z (default pd)",
+        help="how the controller drives y to zero off Z: pd, or the paper's finite-time stabiliser "
+        "(default pd; `reproduce` uses finite-time)",
     )
-    p.add_argument("--pi", metavar="KP,KI", help="event-based PI gains, e.g. 5,2")
+    p.add_argument(
+        "--pi",
+        metavar="KP,KI[,K3]",
+        help="event-based PI gains of eq. (18), e.g. 5,2 (negative values as -5,2); an optional third "
+        "gain K3 adds Remark 5's feedback K3 (zeta- - zeta*) of eq. (26), for unstable orbits",
+    )
     p.add_argument(
         "--setpoint", help="PI set-point in m/s, or a schedule STEP:VALUE,... (default: the gait's rate)"
     )
-    p.add_argument("--pi-from-step", type=int, default=1, help="first step on which PI acts (default 1)")
-    p.add_argument("--force", metavar="FX[,FZ]", help="constant external force on the hips, N (e.g. -3)")
-    p.add_argument("--force-from-step", type=int, default=1, help="first step with the hip force (default 1)")
+    p.add_argument(
+        "--pi-from-step", type=int, help="first step on which PI acts, >= 1 (default 1; needs --pi)"
+    )
+    p.add_argument(
+        "--force", metavar="FX[,FZ]", help="constant external force on the hips, N (e.g. -3 or -3,0)"
+    )
+    p.add_argument(
+        "--force-from-step", type=int, help="first step with the hip force, >= 1 (default 1; needs --force)"
+    )
+    p.add_argument(
+        "--push",
+        type=float,
+        metavar="P",
+        help="a horizontal push on the hips of P N s (negative: backwards), as a short force pulse",
+    )
+    p.add_argument(
+        "--push-phase", type=float, help="phase s in (0, 1) of the step where the push starts (default 0.5)"
+    )
+    p.add_argument("--push-step", type=int, help="the step with the push, >= 1 (default 2)")
+    p.add_argument("--push-duration", type=float, help="duration of the force pulse, s (default 0.05)")
     p.add_argument(
         "--mismatch",
         metavar="torso=X,femur=Y,tibia=Z",
         help="scale mass and inertia of the simulated robot's links; the controller keeps the design model",
     )
     p.add_argument(
-        "--start-zeta",
-        type=float,
-        default=1.0,
-        help="start on S cap Z with zeta- = this times zeta* (default 1: the fixed point)",
-    )
-    p.add_argument("--accuracy", type=float, default=1e-4, help="integrator accuracy (default 1e-4)")
-    p.add_argument(
         "--ground",
         choices=["rigid", "compliant"],
-        default="rigid",
-        help="rigid impacts (the design model) or compliant ground with LuGre friction",
+        help="rigid impacts (the design model, default) or compliant ground with LuGre friction",
     )
+    p.add_argument(
+        "--torque-limit",
+        type=float,
+        metavar="NM",
+        help="saturate every joint torque at +-NM N m (default: none)",
+    )
+    p.add_argument(
+        "--control-period",
+        type=float,
+        metavar="S",
+        help="run the controller digitally every S seconds with a zero-order hold (default: continuous)",
+    )
+    p.add_argument(
+        "--control-delay", type=int, metavar="N", help="torques applied N samples late (default 0)"
+    )
+    p.add_argument(
+        "--encoder-resolution", type=float, metavar="RAD", help="round measured angles to multiples of RAD"
+    )
+    p.add_argument(
+        "--sensor-noise", type=float, metavar="RAD", help="std of Gaussian noise on measured angles"
+    )
+    p.add_argument("--seed", type=int, help="seed of the sensor noise (default 0): same seed, same numbers")
+    p.add_argument(
+        "--start-zeta",
+        type=float,
+        help="start on S cap Z with zeta- = this times zeta* (default 1: the fixed point)",
+    )
+    p.add_argument(
+        "--accuracy",
+        type=float,
+        help=f"integrator accuracy (default: {DEFAULT_ACCURACY:g} on rigid ground, which holds the rate to "
+        "1e-6 m/s; 1e-4 on compliant ground)",
+    )
+    p.add_argument(
+        "--integrator",
+        choices=["rk3", "rk5", "bs3"],
+        help="error-controlled integrator (default: the plant's)",
+    )
+    p.add_argument(
+        "--progress",
+        action="store_true",
+        help="show a progress bar on stderr (default: when stderr is a terminal)",
+    )
+
+
+def scenario_from_args(args):
+    """The Scenario the run options describe (a --scenario file, overridden by options given)."""
+    from .scenario import Scenario
+    from .supervisor import PiGains, SetpointSchedule
+
+    base = Scenario.load(args.scenario) if args.scenario else None
+    if base is None and args.gait is None:
+        raise CliError("give --gait NAME (a shipped gait or a gait JSON file) or --scenario FILE")
+    changes = {}
+    for option, field in (
+        ("gait", "gait"),
+        ("steps", "steps"),
+        ("stabiliser", "stabiliser"),
+        ("ground", "ground"),
+        ("torque_limit", "torque_limit"),
+        ("control_period", "control_period"),
+        ("control_delay", "control_delay"),
+        ("encoder_resolution", "encoder_resolution"),
+        ("sensor_noise", "sensor_noise"),
+        ("seed", "seed"),
+        ("start_zeta", "start_zeta"),
+        ("accuracy", "accuracy"),
+        ("integrator", "integrator"),
+        ("push_phase", "push_phase"),
+        ("push_step", "push_step"),
+        ("push_duration", "push_duration"),
+    ):
+        value = getattr(args, option)
+        if value is not None:
+            changes[field] = value
+    if args.push is not None:
+        changes["push_impulse"] = args.push
+    pi_given = args.pi is not None or (base is not None and base.has_pi)
+    force_given = args.force is not None or (base is not None and (base.force_x or base.force_z))
+    if args.pi_from_step is not None:
+        changes["pi_from_step"] = _parse_from_step(
+            "--pi-from-step", args.pi_from_step, "--pi KP,KI", pi_given
+        )
+    if args.force_from_step is not None:
+        changes["force_from_step"] = _parse_from_step(
+            "--force-from-step", args.force_from_step, "--force FX[,FZ]", force_given
+        )
+    if args.setpoint is not None:
+        if not pi_given:
+            raise CliError("--setpoint needs --pi KP,KI")
+        _parsed("--setpoint", SetpointSchedule.parse, args.setpoint)
+        changes["setpoint"] = args.setpoint
+    if args.pi is not None:
+        gains = _parsed("--pi", PiGains.parse, args.pi)
+        changes.update(kp=gains.Kp, ki=gains.KI, k3=gains.K3)
+    if args.force is not None:
+        changes["force_x"], changes["force_z"] = _parse_force(args.force)
+    if args.mismatch is not None:
+        factors = _parse_mismatch(args.mismatch)
+        changes.update({f"mismatch_{link}": factor for link, factor in factors.items()})
+    option_of = {
+        "steps": "--steps",
+        "start_zeta": "--start-zeta",
+        "torque_limit": "--torque-limit",
+        "control_period": "--control-period",
+        "control_delay": "--control-delay",
+        "encoder_resolution": "--encoder-resolution",
+        "sensor_noise": "--sensor-noise",
+        "seed": "--seed",
+        "accuracy": "--accuracy",
+        "push_phase": "--push-phase",
+        "push_step": "--push-step",
+        "push_duration": "--push-duration",
+        "push_impulse": "--push",
+    }
+    try:
+        return (base or Scenario(gait=args.gait)).replace(**changes)
+    except ValueError as err:
+        # "scenario steps: must be >= 1" -> "--steps: must be >= 1"
+        text = str(err)
+        for field, option in option_of.items():
+            text = text.replace(f"scenario {field}: ", f"{option} ")
+        raise CliError(text) from None
 
 
 def build_run(args):
-    """(ClosedLoop, initial state) from run options."""
-    from .closed_loop import HipForce, PiSettings, build_closed_loop
-    from .controller import PD, FiniteTime
-    from .gaits import load_gait
+    """The Scenario of the run options, written if asked, with the CLI's warnings on stderr."""
+    from .step_map import check_gains, linearise
     from .supervisor import PiGains, SetpointSchedule
-    from .zero_dynamics import ZeroDynamics
 
-    if args.steps < 1:
-        raise CliError(f"--steps must be >= 1, got {args.steps}")
-    gait = load_gait(args.gait)
-    zd = ZeroDynamics.of(gait)
-    if not zd.has_fixed_point:
-        raise CliError(f"gait {gait.name!r} has no periodic orbit; nothing to start from")
-    if not (math.isfinite(args.start_zeta) and args.start_zeta > 0):
-        raise CliError(f"--start-zeta must be a positive number, got {args.start_zeta}")
-    zeta_minus = args.start_zeta * float(zd.zeta_star)
-    low, _ = zd.domain_of_attraction()
-    if zeta_minus <= low:
-        raise CliError(
-            f"--start-zeta {args.start_zeta} is outside the domain of attraction on S cap Z "
-            f"(needs > {low / float(zd.zeta_star):.3f})"
-        )
-    pi = None
-    if args.pi is not None:
-        gains = PiGains.parse(args.pi)
-        setpoint = (
-            SetpointSchedule.parse(args.setpoint)
-            if args.setpoint is not None
-            else SetpointSchedule.constant(float(zd.rate(zd.zeta_star)))
-        )
-        pi = PiSettings(gains, setpoint, args.pi_from_step)
-        from .step_map import check_gains, linearise
+    scenario = scenario_from_args(args)
+    if args.save_scenario:
+        scenario.save(check_output_file("--save-scenario", args.save_scenario))
+    from .gaits import load_gait
 
+    gait = load_gait(scenario.gait)
+    if scenario.has_pi:
+        if scenario.setpoint is not None:
+            _warn_unreachable_setpoints(gait, SetpointSchedule.parse(scenario.setpoint))
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            check_gains(linearise(gait), gains, gains.K3)
+            check_gains(linearise(gait), PiGains(scenario.kp, scenario.ki, scenario.k3))
         for w in caught:
-            print(f"rabbit-drake: warning: {w.message}", file=sys.stderr)
-    elif args.setpoint is not None:
-        raise CliError("--setpoint needs --pi KP,KI")
-    force = HipForce(_parse_force(args.force), args.force_from_step) if args.force is not None else None
-    plant_params = None
-    if args.mismatch:
-        plant_params = gait.params.scaled(**_parse_mismatch(args.mismatch))
-    stabiliser = PD() if args.stabiliser == "pd" else FiniteTime()
-    loop = build_closed_loop(
-        gait, plant_params=plant_params, ground=args.ground, pi=pi, hip_force=force, stabiliser=stabiliser
+            warn(str(w.message))
+    return scenario
+
+
+def run_with_progress(args, scenario, trajectory: bool = False, meshcat=None):
+    """run_scenario with a progress bar on stderr when asked for or when stderr is a terminal."""
+    from .progress import ProgressBar
+    from .scenario import run_scenario
+
+    bar = ProgressBar(scenario.steps, "steps") if args.progress or sys.stderr.isatty() else None
+    try:
+        return run_scenario(
+            scenario, trajectory=trajectory, progress=bar.update if bar else None, meshcat=meshcat
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _warn_unreachable_setpoints(gait, schedule) -> None:
+    """A warning for each set-point outside the rates of the gait's periodic orbits over w."""
+    from .step_map import REACH_FRICTION, REACH_TORQUE_LIMIT, REACH_W_MAX, reachable_rates
+
+    reach = reachable_rates(gait)
+    limits = (
+        f"|w| <= {REACH_W_MAX:g} rad along delta_alpha, torques <= {REACH_TORQUE_LIMIT:g} N m, "
+        f"friction ratio <= {REACH_FRICTION:g}"
     )
-    return loop, zd.post_impact_state(zeta_minus)
+    span = (
+        f"this gait has no periodic orbit within {limits}"
+        if reach is None
+        else f"its periodic orbits within {limits} walk at {reach.low:.3f} to {reach.high:.3f} m/s"
+    )
+    for step, value in schedule.changes:
+        if reach is None or not (reach.low - 1e-9 <= value <= reach.high + 1e-9):
+            warn(
+                f"set-point {value:g} m/s (from step {step}) is out of reach: {span}; the robot cannot "
+                "settle there and will slow to a stop, fall or the run will fail"
+            )
+
+
+def resolve_params(text: str) -> RabbitParams:
+    """--params: a parameter-set name or a parameter file (.json or .urdf); file warnings go to stderr."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        params = RabbitParams.named_or_file(text)
+    for w in caught:
+        print(f"rabbit-drake: warning: {w.message}", file=sys.stderr)
+    return params
+
+
+def cmd_urdf(args) -> int:
+    from .urdf import to_urdf
+
+    sys.stdout.write(to_urdf(resolve_params(args.params)))
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from . import gait_figures
+    from .gaits import load_gait
+
+    gait = load_gait(args.gait)
+    options = {
+        "--mu": ("friction_coefficient", args.mu, gait_figures.FRICTION_COEFFICIENT),
+        "--torque-limit": ("torque_limit", args.torque_limit, gait_figures.TORQUE_LIMIT),
+    }
+    settings = {}
+    for option, (key, value, default) in options.items():
+        value = default if value is None else value
+        if not (math.isfinite(value) and value > 0):
+            raise CliError(f"{option} must be a positive number, got {value}")
+        settings[key] = value
+    nodes = gait_figures.PLOT_NODES if args.nodes is None else args.nodes
+    if not 16 <= nodes <= 512:
+        raise CliError(f"--nodes must be in [16, 512], got {nodes}")
+    out = check_output_dir("--out", args.out)
+    paths = gait_figures.plot_gait(gait, out, nodes=nodes, **settings)
+    for name, path in paths.items():
+        print(f"wrote {path}: {gait_figures.FILES[name]}")
+    return 0
 
 
 def cmd_gaits(args) -> int:
@@ -169,33 +475,23 @@ def cmd_gaits(args) -> int:
         print(json.dumps(rows, indent=2))
         return 0
     print(
-        f"{'name':<23}{'params':<10}{'rate m/s':>10}{'step m':>9}{'time s':>9}{'delta^2':>9}"
+        f"{'name':<23}{'params':<10}{'stable':>7}{'rate m/s':>10}{'step m':>9}{'time s':>9}{'delta^2':>9}"
         f"{'peak Nm':>9}{'min FN N':>10}{'max FT/FN':>11}"
     )
     for r in rows:
+        stable = {True: "yes", False: "no"}.get(r["stable"], "-")
         print(
-            f"{r['name']:<23}{r['params']:<10}{r['rate']:>10.4f}{r['step_length']:>9.4f}{r['step_time']:>9.4f}"
-            f"{r['delta_zero_sq']:>9.4f}{r['peak_torque']:>9.2f}{r['min_normal_force']:>10.1f}"
-            f"{r['max_friction_ratio']:>11.3f}"
+            f"{r['name']:<23}{r['params']:<10}{stable:>7}{r['rate']:>10.4f}{r['step_length']:>9.4f}"
+            f"{r['step_time']:>9.4f}{r['delta_zero_sq']:>9.4f}{r['peak_torque']:>9.2f}"
+            f"{r['min_normal_force']:>10.1f}{r['max_friction_ratio']:>11.3f}"
         )
     return 0
-
-
-def _check_output_file(option: str, path: Path) -> None:
-    """Fail before any work when `path` cannot be written."""
-    if path.exists() and path.is_dir():
-        raise CliError(f"{option} {path} is a directory; give a file name")
-    parent = path.resolve().parent
-    if not parent.is_dir():
-        raise CliError(f"{option}: directory {path.parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise CliError(f"{option}: directory {path.parent} is not writable")
 
 
 def _design_spec(args, speed: float):
     from .gait_design import DesignSpec
 
-    return DesignSpec(speed=speed, params=RabbitParams.named(args.params), order=args.order, cost=args.cost)
+    return DesignSpec(speed=speed, params=resolve_params(args.params), order=args.order, cost=args.cost)
 
 
 def _design_seeds(args):
@@ -222,8 +518,7 @@ def cmd_design(args) -> int:
         return _design_family(args)
     if args.out is None or args.out_dir is not None:
         raise CliError("--speed designs one gait: give --out FILE (--out-dir is for --speeds)")
-    out = Path(args.out)
-    _check_output_file("--out", out)
+    out = check_output_file("--out", args.out)
     spec = _design_spec(args, args.speed)
     seeds = _design_seeds(args)
     progress = None if args.quiet else print_progress
@@ -290,16 +585,9 @@ def _design_family(args) -> int:
     if args.name is not None:
         raise CliError("--name names one gait; a family's gaits are named PARAMS-SPEED")
     speeds = parse_speeds(args.speeds)
-    out = Path(args.out_dir)
-    if out.exists() and not out.is_dir():
-        raise CliError(f"--out-dir {out} exists and is not a directory")
-    if not out.resolve().parent.is_dir():
-        raise CliError(f"--out-dir: directory {out.parent} does not exist")
     spec = _design_spec(args, speeds[0])
     seeds = _design_seeds(args)
-    out.mkdir(exist_ok=True)
-    if not os.access(out, os.W_OK):
-        raise CliError(f"--out-dir {out} is not writable")
+    out = check_output_dir("--out-dir", args.out_dir)
     progress = None if args.quiet else print_progress
     rows = design_family(speeds, spec, seeds, progress=progress)
     table = []
@@ -359,6 +647,13 @@ STEP_COLUMNS = (
 )
 
 
+def status_line(result) -> str:
+    """'walking (10 steps)' or 'stopped (hip moving backwards: ...)': the status, then why."""
+    from .reproduce import reason_detail
+
+    return f"{result.status} ({reason_detail(result.status, result.reason)})"
+
+
 def print_steps(result, pi: bool) -> None:
     cols = list(STEP_COLUMNS)
     header = "".join(f"{h:>9}" if i else f"{h:>5}" for i, (_, _, h) in enumerate(cols))
@@ -372,19 +667,69 @@ def print_steps(result, pi: bool) -> None:
             sp = "-" if d["setpoint"] is None else f"{d['setpoint']:.4f}"
             line += f"{sp:>10}{d['w']:>9.4f}{d['e']:>9.4f}"
         print(line)
-    print(f"status: {result.status} ({result.reason})")
+    print(f"status: {status_line(result)}")
+
+
+MESHCAT_HELP = (
+    "draw the run in Meshcat while it simulates (localhost only; the URL is printed on stderr; "
+    "no real-time pacing, and the server closes when the command ends)"
+)
+
+
+def check_trajectory_file(path) -> Path:
+    """--trajectory: a writable file of a known format (pyarrow present for Parquet), before the work."""
+    from .trajectory import TrajectoryFormatError, trajectory_format
+
+    try:
+        trajectory_format(path)
+    except TrajectoryFormatError as err:
+        raise CliError(f"--trajectory {err}") from None
+    return check_output_file("--trajectory", path)
+
+
+def live_view(args, command: str):
+    """With --meshcat, a Meshcat server on localhost for the run, its URL in one line on stderr."""
+    if not args.meshcat:
+        return None
+    from .animation import start_meshcat
+
+    meshcat = start_meshcat()
+    print(f"rabbit-drake {command}: Meshcat live view at {meshcat.web_url()}", file=sys.stderr, flush=True)
+    return meshcat
 
 
 def cmd_simulate(args) -> int:
-    from .closed_loop import walk
+    if args.trajectory is not None:
+        check_trajectory_file(args.trajectory)
+    scenario = build_run(args)
+    run = run_with_progress(
+        args, scenario, trajectory=args.trajectory is not None, meshcat=live_view(args, "simulate")
+    )
+    written = None
+    if args.trajectory is not None:
+        from .trajectory import write_trajectory
 
-    loop, x0 = build_run(args)
-    result = walk(loop, args.steps, initial_state=x0, accuracy=args.accuracy)
+        meta = {"gait": run.loop.gait.name, "scenario": scenario.to_dict()}
+        written = write_trajectory(args.trajectory, run.walk, meta)
     if args.json:
-        print(json.dumps(result.to_dict(), indent=2))
+        data = {"scenario": scenario.to_dict(), **run.walk.to_dict()}
+        if written is not None:
+            data["trajectory"] = {"file": str(args.trajectory), "samples": len(written)}
+        print(json.dumps(data, indent=2))
     else:
-        print_steps(result, loop.supervisor is not None)
-    return 0
+        print_steps(run.walk, scenario.has_pi)
+        if written is not None:
+            where = "header" if Path(args.trajectory).suffix.lower() == ".csv" else "metadata"
+            print(f"wrote {args.trajectory}: {len(written)} samples (columns and units in its {where})")
+    return failed(run.walk)
+
+
+def failed(result) -> int:
+    """0 for a run that is a result (walking, or a fall), 1 with the message for a numerical failure."""
+    if result.status != "numerical_failure":
+        return 0
+    print(f"rabbit-drake: error: {' '.join(result.reason.split())}", file=sys.stderr)
+    return 1
 
 
 def cmd_analyze(args) -> int:
@@ -392,11 +737,11 @@ def cmd_analyze(args) -> int:
     from .step_map import analyze, linearise
     from .supervisor import PiGains
 
-    for option, path in (("--figure", args.figure), ("--delta-alpha-figure", args.delta_alpha_figure)):
-        if path is not None:
-            _check_output_file(option, Path(path))
+    gains = _parsed("--gains", PiGains.parse, args.gains)
+    if args.delta_alpha_figure is not None:
+        check_figure_path("--delta-alpha-figure", args.delta_alpha_figure)
     if args.save_gait is not None:
-        _check_output_file("--save-gait", Path(args.save_gait))
+        check_output_file("--save-gait", args.save_gait)
     if not args.optimise_delta_alpha:
         for option, given in (
             ("--save-gait", args.save_gait),
@@ -405,12 +750,13 @@ def cmd_analyze(args) -> int:
         ):
             if given is not None:
                 raise CliError(f"{option} needs --optimise-delta-alpha")
-    gait = load_gait(args.gait)
-    gains = PiGains.parse(args.gains)
     if gains.K3:
         raise CliError(
             "--gains takes KP,KI here; Remark 5's K3 is reported by analysis/remark5_unstable_gait.py"
         )
+    if args.figure:
+        check_figure_path("--figure", args.figure)
+    gait = load_gait(args.gait)
     result = analyze(gait, gains, full_order=not args.no_full_order, verify=args.verify)
     if args.optimise_delta_alpha:
         from .delta_alpha import compare
@@ -435,7 +781,7 @@ def cmd_analyze(args) -> int:
             linearise(gait),
             args.figure,
             {
-                f"given ({gains.Kp:g}, {gains.KI:g})": (gains.Kp, gains.KI),
+                "given": (gains.Kp, gains.KI),
                 "recommended": (rec["Kp"], rec["KI"]),
             },
             f"{gait.name}: stabilising event-based PI gains",
@@ -560,20 +906,23 @@ def print_delta_alpha_comparison(c: dict) -> None:
 
 def cmd_animate(args) -> int:
     from .animation import animate
-    from .closed_loop import walk
 
-    if args.fps <= 0 or args.fps > 60:
+    if not (args.fps > 0 and args.fps <= 60):
         raise CliError(f"--fps must be in (0, 60], got {args.fps}")
-    for option, path in (("--gif", args.gif), ("--html", args.html)):
-        if not Path(path).resolve().parent.is_dir():
-            raise CliError(f"{option}: directory {Path(path).parent} does not exist")
-    loop, x0 = build_run(args)
-    result = walk(loop, args.steps, initial_state=x0, accuracy=args.accuracy)
+    if Path(args.gif).suffix.lower() != ".gif":
+        raise CliError(f"--gif {args.gif}: give a file name ending in .gif")
+    check_output_file("--gif", args.gif)
+    check_output_file("--html", args.html)
+    scenario = build_run(args)
+    run = run_with_progress(args, scenario, trajectory=True, meshcat=live_view(args, "animate"))
+    result, loop = run.walk, run.loop
+    if failed(result):
+        return 1
     if not result.steps:
         raise CliError(f"nothing to animate: the run ended before its first step ({result.reason})")
     files = animate(result, loop.plant.model.params, gif_path=args.gif, html_path=args.html, fps=args.fps)
     print(
-        f"status: {result.status} ({result.reason}); {len(result.steps)} steps, {files.frames} frames at "
+        f"status: {status_line(result)}; {len(result.steps)} steps, {files.frames} frames at "
         f"{files.fps:g} fps"
     )
     for path in (files.gif, files.html):
@@ -585,10 +934,7 @@ def cmd_animate(args) -> int:
 def cmd_diagram(args) -> int:
     from .diagrams import write_diagrams
 
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise CliError(f"--out {out} exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_output_dir("--out", args.out)
     files = write_diagrams(out)
     for path in files.dot + files.svg:
         print(f"wrote {path}")
@@ -597,14 +943,135 @@ def cmd_diagram(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
+    from .envelopes import Runner
     from .reproduce import reproduce
 
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise CliError(f"--out {out} exists and is not a directory")
-    report = reproduce(out, progress=lambda m: print(m, flush=True))
+    out = check_output_dir("--out", args.out)
+    with Runner(args.scheduler, args.workers, progress=False) as runner:
+        report = reproduce(
+            out,
+            progress=lambda m: print(m, flush=True),
+            realistic=not args.ideal_only,
+            beyond=args.beyond,
+            runner=runner,
+        )
     print(f"report: {out / 'report.md'}")
     return 0 if report["experiments"] else 1
+
+
+def cmd_sweep(args) -> int:
+    from .sweep import SweepSpec, steps_path, sweep_to_file
+
+    spec = SweepSpec.load(args.spec)
+    out = check_output_file("--out", args.out)
+    if out.suffix not in (".parquet", ".csv"):
+        raise CliError(f"--out {out}: give a .parquet or .csv file")
+    scenarios = spec.scenarios()
+    result = sweep_to_file(
+        scenarios, out, scheduler=args.scheduler, workers=args.workers, progress=not args.quiet
+    )
+    counts = {}
+    for row in result.rows:
+        counts[row["status"]] = counts.get(row["status"], 0) + 1
+    summary = {"runs": len(result.rows), "statuses": counts, "out": str(out), "steps": str(steps_path(out))}
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"{len(result.rows)} runs ({', '.join(f'{k} {v}' for k, v in sorted(counts.items()))})")
+        print(f"wrote {out} and {steps_path(out)}")
+    return 0
+
+
+def cmd_envelope(args) -> int:
+    from . import figures
+    from .envelopes import Runner, envelope, gait_rate
+    from .gaits import load_gait
+    from .supervisor import PiGains
+
+    load_gait(args.gait)
+    if args.figure:
+        check_figure_path("--figure", args.figure)
+    options = {}
+    if args.gains is not None:
+        gains = _parsed("--gains", PiGains.parse, args.gains)
+        if gains.K3:
+            raise CliError("--gains takes KP,KI for the envelopes")
+        options["gains"] = (gains.Kp, gains.KI)
+    if args.samples is not None:
+        if args.kind != "mismatch":
+            raise CliError("--samples is for the mismatch envelope")
+        if args.samples < 1:
+            raise CliError(f"--samples must be >= 1, got {args.samples}")
+        options["samples"] = args.samples
+    with Runner(args.scheduler, args.workers, progress=not args.quiet) as runner:
+        result = envelope(args.kind, args.gait, runner=runner, **options)
+    if args.figure:
+        draw = {
+            "speed-range": lambda: figures.speed_range_figure(args.figure, result),
+            "hip-force": lambda: figures.hip_force_figure(args.figure, result),
+            "mismatch": lambda: figures.mismatch_figure(args.figure, result, gait_rate(args.gait)),
+            "push": lambda: figures.push_figure(args.figure, result),
+        }
+        draw[args.kind]()
+        result["figure"] = str(args.figure)
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(envelope_summary(result))
+    if args.figure:
+        print(f"figure: {args.figure}")
+    return 0
+
+
+def envelope_summary(result: dict) -> str:
+    """Two or three lines saying what an envelope found."""
+    kind = result["kind"]
+    if kind == "speed-range":
+        sim, pred = result["simulated"], result["predicted"]
+        fmt = lambda band: "none" if band is None else f"{band[0]:.3f} to {band[1]:.3f} m/s"  # noqa: E731
+        return f"{result['gait']}: set-points reached {fmt(sim)}; predicted by the zero dynamics {fmt(pred)}"
+    if kind == "hip-force":
+        w, p = result["without_pi"], result["with_pi"]
+        return (
+            f"{result['gait']}: largest hip force survived without PI {w['backward']:.1f} N backward, "
+            f"{w['forward']:.1f} N forward; held with PI {p['backward']:.1f} N backward, "
+            f"{p['forward']:.1f} N forward"
+        )
+    if kind == "mismatch":
+        spread = result["spread"]
+        lines = [
+            f"{result['gait']}: {result['samples']} draws of link factors in [{1 - spread:g}, {1 + spread:g}]"
+        ]
+        for key in ("without_pi", "with_pi"):
+            r = result[key]
+            p95 = "-" if r["rate_error_p95"] is None else f"{r['rate_error_p95']:.3g} m/s"
+            walking = f"{100 * r['walking_fraction']:.1f} % walk 40 steps"
+            lines.append(f"  {key.replace('_', ' ')}: {walking}, rate error p95 {p95}")
+        return "\n".join(lines)
+    lines = [
+        f"{result['gait']}: largest push recovered at each phase (N s over {result['duration'] * 1000:g} ms)"
+    ]
+    for key in ("without_pi", "with_pi"):
+        largest = result[key]["largest_recovered"]
+        for direction in ("backward", "forward"):
+            cells = ", ".join(f"s={s}: {v:g}" for s, v in largest[direction].items())
+            lines.append(f"  {key.replace('_', ' ')}, {direction}: {cells}")
+    return "\n".join(lines)
+
+
+PARAMS_HELP = (
+    "parameter set: wgk2003 (default) or as_built, or a parameter file: .json (RabbitParams.save) or .urdf"
+)
+
+
+def check_figure_path(option: str, path) -> Path:
+    """A writable file whose suffix is an image format matplotlib can write."""
+    from matplotlib.figure import Figure
+
+    p = Path(path)
+    if p.suffix.lower().lstrip(".") not in Figure().canvas.get_supported_filetypes():
+        raise CliError(f"{option} {p}: give an image file name such as gains.png (or .pdf, .svg)")
+    return check_output_file(option, p)
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -617,7 +1084,7 @@ def make_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("gaits", help="list the shipped gaits")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_gaits)
 
     p = sub.add_parser(
@@ -636,7 +1103,7 @@ def make_parser() -> argparse.ArgumentParser:
         metavar="A:B:STEP",
         help="a family: one gait per speed, A to B m/s in steps of STEP, or V1,V2,... (with --out-dir)",
     )
-    p.add_argument("--params", choices=["wgk2003", "as_built"], default="wgk2003")
+    p.add_argument("--params", default="wgk2003", help=PARAMS_HELP)
     p.add_argument("--order", type=int, default=6, help="Bezier order M (default 6)")
     p.add_argument(
         "--cost",
@@ -663,9 +1130,28 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the report (or the family's summary) as JSON")
     p.set_defaults(func=cmd_design)
 
+    p = sub.add_parser("urdf", help="write the robot as a planar URDF on standard output")
+    p.add_argument("--params", default="wgk2003", help=PARAMS_HELP)
+    p.set_defaults(func=cmd_urdf)
+
+    p = sub.add_parser("plot", help="picture a gait's periodic orbit on Z (PNG files in a directory)")
+    p.add_argument("gait", help="a shipped gait name (see `rabbit-drake gaits`) or a gait JSON file")
+    p.add_argument("--out", required=True, help="output directory (created if missing)")
+    p.add_argument("--mu", type=float, help="friction coefficient of the cone shown (default 0.6)")
+    p.add_argument("--torque-limit", type=float, help="actuator limit shown, N m (default 150)")
+    p.add_argument("--nodes", type=int, help="Chebyshev nodes along the step (default 96)")
+    p.set_defaults(func=cmd_plot)
+
     p = sub.add_parser("simulate", help="walk a gait in closed loop and print one row per step")
     add_run_options(p)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
+    p.add_argument(
+        "--trajectory",
+        metavar="FILE",
+        help="write the whole time series (t, q, q', u, y, y', w, stance foot, ground force, step) to "
+        "FILE: .csv (units in the header), .npz or .parquet (units in the metadata; needs pyarrow)",
+    )
+    p.add_argument("--meshcat", action="store_true", help=MESHCAT_HELP)
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("animate", help="walk as `simulate` does and write a GIF and a Meshcat HTML animation")
@@ -673,7 +1159,34 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--gif", default="walk.gif", help="GIF file to write (default walk.gif)")
     p.add_argument("--html", default="walk.html", help="self-contained Meshcat HTML file (default walk.html)")
     p.add_argument("--fps", type=float, default=25.0, help="frames per second (default 25)")
+    p.add_argument("--meshcat", action="store_true", help=MESHCAT_HELP)
     p.set_defaults(func=cmd_animate)
+
+    schedulers = "processes (default: a local process pool), serial, dask-local, or tcp://HOST:PORT"
+    p = sub.add_parser("sweep", help="run a sweep of scenarios on this machine's cores or a Dask cluster")
+    p.add_argument("spec", help="sweep JSON file: a base scenario plus grid and random variations")
+    p.add_argument(
+        "--out",
+        required=True,
+        help="table of runs to write, .parquet or .csv (runs already in it are skipped)",
+    )
+    p.add_argument("--scheduler", default="processes", help=f"where the runs go: {schedulers}")
+    p.add_argument("--workers", type=int, help="number of worker processes (default: all cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
+    p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("envelope", help="robustness envelopes: speed-range, hip-force, mismatch, push")
+    p.add_argument("kind", choices=["speed-range", "hip-force", "mismatch", "push"], help="which envelope")
+    p.add_argument("--gait", default="wgk2003-0.50", help="a shipped gait name or a gait JSON file")
+    p.add_argument("--gains", metavar="KP,KI", help="PI gains (default: the paper's 5,2)")
+    p.add_argument("--samples", type=int, help="Monte Carlo draws of the mismatch envelope (default 200)")
+    p.add_argument("--figure", help="write the envelope's figure to this image file")
+    p.add_argument("--scheduler", default="processes", help=f"where the runs go: {schedulers}")
+    p.add_argument("--workers", type=int, help="number of worker processes (default: all cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
+    p.set_defaults(func=cmd_envelope)
 
     p = sub.add_parser("diagram", help="write Graphviz pictures of the closed loop and its subsystems")
     p.add_argument("--out", default="diagrams", help="output directory (default diagrams)")
@@ -683,11 +1196,29 @@ def make_parser() -> argparse.ArgumentParser:
         "reproduce", help="run the paper's experiments with and without PI; figures and report"
     )
     p.add_argument("--out", default="results", help="output directory (default: results)")
+    p.add_argument(
+        "--ideal-only",
+        action="store_true",
+        help="skip the digital-controller (realistic) run of each experiment",
+    )
+    p.add_argument(
+        "--beyond",
+        action="store_true",
+        help="add the four robustness envelopes of wgk2003-0.50 (speed range, hip force, mismatch, push)",
+    )
+    p.add_argument(
+        "--scheduler", default="processes", help="where the envelopes' runs go (see `sweep --help`)"
+    )
+    p.add_argument(
+        "--workers", type=int, help="number of worker processes for the envelopes (default: all cores)"
+    )
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("analyze", help="linearise the step map (AutoDiffXd), sensitivities, PI gains")
     p.add_argument("--gait", required=True, help="a shipped gait name or a gait JSON file")
-    p.add_argument("--gains", default="5,2", help="PI gains KP,KI to assess (default: the paper's 5,2)")
+    p.add_argument(
+        "--gains", default="5,2", help="PI gains KP,KI to assess, e.g. -1,2 (default: the paper's 5,2)"
+    )
     p.add_argument("--figure", help="write the stabilising-gain region to this PNG")
     p.add_argument(
         "--verify",
@@ -711,18 +1242,29 @@ def make_parser() -> argparse.ArgumentParser:
         metavar="PNG",
         help="with --optimise-delta-alpha: speed bands and experiment A",
     )
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_analyze)
     return parser
 
 
+SIGPIPE_EXIT = 141  # 128 + SIGPIPE: what the shell reports for a Unix tool whose reader went away
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = make_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     from .gait_design import GaitDesignError
 
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()
+        return code
+    except BrokenPipeError:
+        # `rabbit-drake simulate --json | head`: the reader has gone. Stop quietly, as Unix tools do;
+        # stdout goes to /dev/null so that Python's own flush at exit has nowhere to fail.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return SIGPIPE_EXIT
     except (CliError, ValueError, GaitDesignError, OSError) as err:
         print(f"rabbit-drake {args.command}: error: {err}", file=sys.stderr)
         return 2

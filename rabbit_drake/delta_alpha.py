@@ -33,9 +33,9 @@ from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff
 from pydrake.solvers import MathematicalProgram, Solve
 
 from .autodiff import split
-from .gait_design import DesignSpec, coefficient_bounds, gait_report
+from .gait_design import coefficient_bounds
 from .model import NU, RabbitModel
-from .step_map import linearise, recommend_gains
+from .step_map import admissible_orbit, linearise, recommend_gains
 from .virtual_constraints import Gait, default_delta_alpha, validate_delta_alpha
 from .zero_dynamics import ZeroDynamics
 
@@ -178,13 +178,9 @@ def optimise_delta_alpha(
 # ----------------------------------------------------------------------- speed band
 @dataclass(frozen=True)
 class SpeedBand:
-    """The rates of the periodic orbits of alpha + w delta_alpha over the w where they are valid gaits.
-
-    A w is valid when the orbit exists, theta increases along the step and
-    the orbit meets the physical constraints of `gait_report` (torque limit,
-    friction cones, normal force, swing foot above the ground). The edges
-    say which condition ends the band on each side.
-    """
+    """The rates of the periodic orbits of alpha + w delta_alpha over the w, from w = 0 out, at which
+    they stay gaits the robot can walk (`step_map.admissible_orbit`): the band the PI supervisor
+    can reach. The edges say which condition ends the band on each side."""
 
     w_low: float
     w_high: float
@@ -203,47 +199,33 @@ class SpeedBand:
         return {**out, "width": self.width, "samples": [list(p) for p in self.samples]}
 
 
-def _valid_rate(gait: Gait, delta_alpha: np.ndarray, w: float, model: RabbitModel, spec: DesignSpec):
-    """(rate, None) when alpha + w delta_alpha is a valid gait, else (None, the reason)."""
-    shifted = Gait(gait.alpha + w * delta_alpha, gait.theta_plus, gait.theta_minus, gait.params, gait.name)
-    zd = ZeroDynamics.of(shifted, model, nodes=NODES)
-    if not np.all(zd.gamma0_dPhi < 0):
-        return None, "theta stops increasing (the zero dynamics become singular)"
-    if np.max(zd.Phi[2:NU]) > BOUND_TOLERANCE:
-        return None, "a knee hyperextends"
-    report = gait_report(shifted, spec, model, nodes=NODES)
-    if report["violations"]:
-        return None, report["violations"][0]
-    return report["rate"], None
-
-
 def speed_band(
     gait: Gait,
     delta_alpha=None,
-    spec: DesignSpec | None = None,
     model: RabbitModel | None = None,
     w_step: float = 0.01,
     w_max: float = 3.0,
 ) -> SpeedBand:
     """The predicted speed band of `delta_alpha` (default: the gait's), from the zero dynamics alone.
 
-    w steps by `w_step / max|delta_alpha|` from 0 each way until the gait
-    stops being valid (or |w| max|delta_alpha| reaches w_max); each edge is
-    then refined by bisection.
+    w steps by `w_step / max|delta_alpha|` from 0 each way until the orbit is
+    no longer admissible (or |w| max|delta_alpha| reaches w_max); each edge is
+    then refined by bisection. Unlike `step_map.reachable_rates` (a scan of a
+    fixed w range) the band is the stretch connected to w = 0, which the
+    supervisor can move through step by step.
     """
     model = model if model is not None else RabbitModel(gait.params)
     d = validate_delta_alpha(gait.delta_alpha if delta_alpha is None else delta_alpha, gait.order)
-    spec = spec if spec is not None else DesignSpec(speed=1.0, params=gait.params, order=gait.order)
-    rate0, why = _valid_rate(gait, d, 0.0, model, spec)
+    rate0, why = admissible_orbit(gait, 0.0, d, model)
     if rate0 is None:
-        raise ValueError(f"gait {gait.name!r} is not a valid gait itself: {why}")
+        raise ValueError(f"gait {gait.name!r} is not a gait the robot can walk itself: {why}")
     h = w_step / np.abs(d).max()
     samples = {0.0: rate0}
     edges = []
     for sign in (-1.0, 1.0):
         good, bad, reason = 0.0, None, f"|w| max|delta_alpha| reached {w_max:g} rad"
         for j in range(1, int(round(w_max / w_step)) + 1):
-            rate, why = _valid_rate(gait, d, sign * j * h, model, spec)
+            rate, why = admissible_orbit(gait, sign * j * h, d, model)
             if rate is None:
                 bad, reason = sign * j * h, why
                 break
@@ -252,7 +234,7 @@ def speed_band(
         if bad is not None:
             for _ in range(20):
                 mid = 0.5 * (good + bad)
-                rate, why = _valid_rate(gait, d, mid, model, spec)
+                rate, why = admissible_orbit(gait, mid, d, model)
                 if rate is None:
                     bad, reason = mid, why
                 else:
@@ -276,33 +258,33 @@ def speed_band(
 def experiment_a_response(gait: Gait, gains=None) -> dict:
     """Experiment A (3 N backward hip force and PI from step 2, finite-time stabiliser) on this gait.
 
-    The set-point is the gait's own rate (experiment A's 0.5 m/s on its
-    gait); gains default to the paper's Kp = 5, KI = 2.
+    The paper's scenario (`experiments.EXPERIMENTS["A"]`) with the gait (its
+    delta_alpha included) and the set-point at the gait's own rate (0.5 m/s
+    on experiment A's gait); gains default to the paper's Kp = 5, KI = 2.
     """
-    from .closed_loop import PiSettings, build_closed_loop, walk
-    from .experiments import EXPERIMENTS, peak_torque, steady_rate
-    from .supervisor import SetpointSchedule
+    import tempfile
+    from pathlib import Path
 
-    A = EXPERIMENTS["A"]
-    gains = gains if gains is not None else A.gains
+    from .experiments import EXPERIMENTS
+    from .scenario import run_scenario
+
     zd = ZeroDynamics.of(gait)
     eta = float(zd.rate(zd.zeta_star))
-    pi = PiSettings(gains, SetpointSchedule.constant(eta), A.pi_from_step)
-    loop = build_closed_loop(gait, pi=pi, hip_force=A.hip_force, stabiliser=A.stabiliser)
-    result = walk(loop, A.steps)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = gait.save(Path(tmp) / "gait.json")  # a Scenario names its gait by file
+        scenario = EXPERIMENTS["A"].run_scenario(True, gains).replace(gait=str(path), setpoint=repr(eta))
+        result = run_scenario(scenario).walk
     rates = result.rates()
     return {
-        "Kp": gains.Kp,
-        "KI": gains.KI,
+        "Kp": scenario.kp,
+        "KI": scenario.ki,
         "setpoint": eta,
         "status": result.status,
         "steps": len(result.steps),
-        "steady_rate": steady_rate(result),
+        "steady_rate": result.steady_rate(5),
         "min_rate": float(rates.min()) if len(rates) else float("nan"),
-        "max_rate_error_last_10": float(np.abs(rates[-10:] - eta).max())
-        if len(rates) >= 10
-        else float("nan"),
-        "peak_torque": peak_torque(result),
+        "max_rate_error_last_10": float(np.abs(rates[-10:] - eta).max()) if len(rates) >= 10 else None,
+        "peak_torque": result.peak_torque(),
         "w_range": [float(min(s.w for s in result.steps)), float(max(s.w for s in result.steps))],
         "rates": [float(r) for r in rates],
     }

@@ -192,21 +192,6 @@ def coordinate_map(plant: MultibodyPlant) -> np.ndarray:
     return T
 
 
-class ImpactResult(NamedTuple):
-    """Rigid heel strike (reference notes, section 3).
-
-    q_plus, v_plus: relabelled post-impact state; impulse: (F_T, F_N) on the
-    new stance foot (N s); valid: F_N > 0, inside the friction cone, and the
-    old stance foot lifts off.
-    """
-
-    q_plus: np.ndarray
-    v_plus: np.ndarray
-    impulse: np.ndarray
-    valid: bool
-    liftoff_velocity: float
-
-
 class SupportTerms(NamedTuple):
     """Everything single support needs at one state, from one plant update."""
 
@@ -219,7 +204,7 @@ class SupportTerms(NamedTuple):
 
 
 class _Scalar:
-    """A plant and a context of one scalar type."""
+    """A plant, a context of it and buffers: one RabbitModel's scratch of one kind and scalar type."""
 
     def __init__(self, plant: MultibodyPlant):
         self.plant = plant
@@ -228,13 +213,41 @@ class _Scalar:
         self.torso = plant.GetBodyByName("torso").body_frame()
         self.stance_tibia = plant.GetBodyByName("stance_tibia").body_frame()
         self.swing_tibia = plant.GetBodyByName("swing_tibia").body_frame()
+        self.origin = np.zeros((3, 1))
+        # The foot: the tibia's lower end, in the tibia's frame (which sits at the knee).
+        self.foot = (
+            plant.GetFrameByName("stance_tibia_foot_frame").GetFixedPoseInBodyFrame().translation()[:, None]
+        )
+        self._rhs = {}
+
+    def rhs(self, first_columns: np.ndarray, extra: int) -> np.ndarray:
+        """A right-hand side buffer [first_columns, one free column, `extra` free columns], kept."""
+        if extra not in self._rhs:
+            buf = np.zeros((first_columns.shape[0], first_columns.shape[1] + 1 + extra), order="F")
+            buf[:, : first_columns.shape[1]] = first_columns
+            self._rhs[extra] = buf
+        return self._rhs[extra]
+
+
+class _Table:
+    """`model._pinned[float]` / `[object]`: the model's scratch of one kind, by scalar type."""
+
+    def __init__(self, model, kind: str):
+        self._model, self._kind = model, kind
+
+    def __getitem__(self, scalar) -> _Scalar:
+        return self._model.scratch(self._kind, scalar)
 
 
 class RabbitModel:
     """Single-support dynamics D q'' + C q' + G = B u (+ J_hip' F) and kinematics of RABBIT.
 
     Wraps a pinned single-support MultibodyPlant and the floating 7-DOF plant
-    used for the impact, each in float and AutoDiffXd.
+    used for the impact, each in float and AutoDiffXd. The plants are built
+    once and never change; each RabbitModel keeps its own scratch contexts, so
+    one RabbitModel must not be used from two threads at once: `fork()` gives
+    another with fresh contexts and the same plants (what each Drake Context of
+    a simulated system holds, in a cache entry).
     """
 
     def __init__(self, params: RabbitParams | None = None):
@@ -243,12 +256,42 @@ class RabbitModel:
             raise ValueError(f"params must be a RabbitParams, got {type(self.params).__name__}")
         pinned = build_rabbit_plant(self.params, floating=False)
         floating = build_rabbit_plant(self.params, floating=True)
+        self._plants = {"pinned": {float: pinned}, "floating": {float: floating}}
         self.T = coordinate_map(pinned)
         self.T_floating = coordinate_map(floating)
         self._T2 = np.kron(np.eye(2), self.T)  # (q, q') -> plant positions and velocities
-        self._pinned = {float: _Scalar(pinned), object: _Scalar(pinned.ToAutoDiffXd())}
-        self._floating = {float: _Scalar(floating), object: _Scalar(floating.ToAutoDiffXd())}
+        self._T_inv = np.linalg.inv(self.T)
+        self._T_inv_T_B = self._T_inv.T @ B  # joint torques as plant generalized forces
         self._foot = np.array([0.0, 0.0, -self.params.tibia_length])
+        self._scratch = {}
+
+    def fork(self) -> RabbitModel:
+        """A RabbitModel on the same (immutable) plants with its own scratch contexts."""
+        other = object.__new__(RabbitModel)
+        other.__dict__.update(self.__dict__)
+        other._scratch = {}
+        return other
+
+    def _plant(self, kind: str, scalar) -> MultibodyPlant:
+        plants = self._plants[kind]
+        if scalar not in plants:
+            plants[scalar] = plants[float].ToAutoDiffXd()
+        return plants[scalar]
+
+    @property
+    def _pinned(self):
+        return _Table(self, "pinned")
+
+    @property
+    def _floating(self):
+        return _Table(self, "floating")
+
+    def scratch(self, kind: str, scalar=float) -> _Scalar:
+        """This model's own plant and context of one kind ("pinned" or "floating") and scalar type."""
+        key = (kind, scalar)
+        if key not in self._scratch:
+            self._scratch[key] = _Scalar(self._plant(kind, scalar))
+        return self._scratch[key]
 
     # ----------------------------------------------------------------- helpers
     def _set(self, table, T, q, v=None) -> _Scalar:
@@ -308,22 +351,79 @@ class RabbitModel:
         return -matmul(self.T.T, s.plant.CalcGravityGeneralizedForces(s.context))
 
     def dynamics_terms(self, q, v) -> tuple[np.ndarray, np.ndarray]:
-        """D(q) and C(q, q') q' + G(q) from one plant update (the hot path)."""
-        T = self.T
-        if q.dtype == float and v.dtype == float and q.shape == v.shape == (NQ,):
-            # The simulation's hot path: no validation beyond the shape.
-            s = self._pinned[float]
-            plant, ctx = s.plant, s.context
-            plant.SetPositionsAndVelocities(ctx, self._T2 @ np.concatenate((q, v)))
-            return (
-                T.T @ plant.CalcMassMatrix(ctx) @ T,
-                T.T @ (plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx)),
-            )
+        """D(q) and C(q, q') q' + G(q) from one plant update."""
         s = self._pin(q, v)
         plant, ctx = s.plant, s.context
-        D = _congruence(T, plant.CalcMassMatrix(ctx))
-        h = matmul(T.T, plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx))
+        D = _congruence(self.T, plant.CalcMassMatrix(ctx))
+        h = matmul(self.T.T, plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx))
         return D, h
+
+    # ------------------------------------------------- the simulation's hot path
+    # Float states x = (q, q') only, no validation, one plant update per call, and NaN (never an
+    # exception) where the model is undefined, so an integrator's wild trial state makes it shrink
+    # the step instead of aborting the run.
+    def support_solve(self, x: np.ndarray, hip_force: bool = False) -> np.ndarray:
+        """D^-1 [B, C q' + G] (5 x 5) at x = (q, q'), with D^-1 J_hip' (5 x 2) appended if asked.
+
+        One Cholesky solve in the plant's own coordinates: D = T' M T, so D^-1 T' = T^-1 M^-1.
+        """
+        s = self.scratch("pinned")
+        plant, ctx = s.plant, s.context
+        plant.SetPositionsAndVelocities(ctx, self._T2 @ x)
+        rhs = s.rhs(self._T_inv_T_B, 2 if hip_force else 0)
+        rhs[:, NU] = plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx)
+        if hip_force:
+            J = plant.CalcJacobianTranslationalVelocity(
+                ctx, JacobianWrtVariable.kV, s.torso, s.origin, s.world, s.world
+            )
+            rhs[:, NU + 1 :] = J[[0, 2], :].T
+        _, X, info = lapack.dposv(plant.CalcMassMatrix(ctx), rhs)
+        return self._T_inv @ X if info == 0 else np.full(rhs.shape, np.nan)
+
+    def walking_kinematics(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Swing foot (p2h, p2v) and its velocity, hip position and velocity at x = (q, q')."""
+        s = self.scratch("pinned")
+        plant, ctx = s.plant, s.context
+        plant.SetPositionsAndVelocities(ctx, self._T2 @ x)
+        v = self.T @ x[NQ:]
+        J2 = plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, s.swing_tibia, s.foot, s.world, s.world
+        )
+        Jh = plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, s.torso, s.origin, s.world, s.world
+        )
+        foot = plant.CalcPointsPositions(ctx, s.swing_tibia, s.foot, s.world)[[0, 2], 0]
+        hip = plant.CalcPointsPositions(ctx, s.torso, s.origin, s.world)[[0, 2], 0]
+        return foot, (J2 @ v)[[0, 2]], hip, (Jh @ v)[[0, 2]]
+
+    def swing_foot_acceleration(self, x: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """The swing foot's acceleration J2 q'' + J2' q' at x = (q, q')."""
+        s = self.scratch("pinned")
+        plant, ctx = s.plant, s.context
+        plant.SetPositionsAndVelocities(ctx, self._T2 @ x)
+        J2 = plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, s.swing_tibia, s.foot, s.world, s.world
+        )
+        bias = plant.CalcBiasTranslationalAcceleration(
+            ctx, JacobianWrtVariable.kV, s.swing_tibia, s.foot, s.world, s.world
+        )[:, 0]
+        return (J2 @ (self.T @ qdd) + bias)[[0, 2]]
+
+    def ground_reaction(self, x: np.ndarray, qdd: np.ndarray, hip_force=None) -> np.ndarray:
+        """(F_T, F_N) on the stance foot at x = (q, q') with accelerations q'' (as `stance_force`)."""
+        s = self.scratch("pinned")
+        plant, ctx = s.plant, s.context
+        plant.SetPositionsAndVelocities(ctx, self._T2 @ x)
+        J = plant.CalcJacobianCenterOfMassTranslationalVelocity(ctx, JacobianWrtVariable.kV, s.world, s.world)
+        bias = plant.CalcBiasCenterOfMassTranslationalAcceleration(
+            ctx, JacobianWrtVariable.kV, s.world, s.world
+        )
+        m, g = self.params.total_mass, self.params.gravity
+        F = m * (J @ (self.T @ qdd) + bias)[[0, 2]]
+        F[1] += m * g
+        if hip_force is not None:
+            F -= hip_force
+        return F
 
     def support_terms(self, q, v) -> SupportTerms:
         """D, C q', G, the CoM Jacobian and bias acceleration, and the swing-foot position."""
@@ -367,6 +467,14 @@ class RabbitModel:
     def swing_foot_jacobian(self, q) -> np.ndarray:
         s = self._pin(q)
         return self._jacobian(s, s.swing_tibia, self._foot, self.T)
+
+    def swing_foot_bias_acceleration(self, q, v) -> np.ndarray:
+        """J2'(q, q') q', so that the swing foot's acceleration is J2 q'' + this."""
+        s = self._pin(q, v)
+        a = s.plant.CalcBiasTranslationalAcceleration(
+            s.context, JacobianWrtVariable.kV, s.swing_tibia, self._foot, s.world, s.world
+        )
+        return a[[0, 2], 0]
 
     def com_position(self, q) -> np.ndarray:
         s = self._pin(q)
@@ -421,9 +529,3 @@ class RabbitModel:
         """Positions of the floating plant (for visualisation) with the stance foot at `stance_foot`."""
         qe = np.concatenate([np.asarray(q, dtype=float), np.asarray(stance_foot, dtype=float)])
         return self.T_floating @ qe
-
-    def impact(self, q, v, friction_coefficient: float = 0.6) -> ImpactResult:
-        """Rigid heel strike with relabelling; see `rabbit_drake.impact`."""
-        from .impact import rigid_impact
-
-        return rigid_impact(self, q, v, friction_coefficient)

@@ -16,6 +16,7 @@ from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff
 from .autodiff import split
 from .closed_loop import build_closed_loop, pre_impact_states, walk
 from .controller import PD, FiniteTime
+from .impact import rigid_impact
 from .model import NQ, NU, RabbitModel
 from .supervisor import PiGains
 from .virtual_constraints import Gait, pre_impact_configuration, validate_delta_alpha
@@ -44,14 +45,7 @@ class StepMapLinearisation:
 
 
 def _zero_dynamics_with_fixed_point(gait: Gait, model: RabbitModel) -> ZeroDynamics:
-    zd = ZeroDynamics.of(gait, model)
-    if not zd.has_fixed_point:
-        raise ValueError(
-            f"gait {gait.name!r} has no fixed point of the restricted Poincare map "
-            f"(delta_zero^2 = {float(zd.delta_zero_sq):.4f}, zeta* = {float(zd.zeta_star):.4g}): "
-            "nothing to linearise"
-        )
-    return zd
+    return ZeroDynamics.of(gait, model).require_fixed_point(gait.name, "nothing to linearise")
 
 
 def linearise(gait: Gait, delta_alpha=None, model: RabbitModel | None = None) -> StepMapLinearisation:
@@ -124,8 +118,13 @@ def spectral_radius(lin: StepMapLinearisation, Kp: float, KI: float, K3: float =
 
 
 def gain_grid(lin: StepMapLinearisation, kp: np.ndarray, ki: np.ndarray, K3: float = 0.0) -> np.ndarray:
-    """Spectral radius of the closed loop over a (KI x Kp) grid."""
-    return np.array([[spectral_radius(lin, p, i, K3) for p in kp] for i in ki])
+    """Spectral radius of the closed loop over a (KI x Kp) grid: entry [i, j] is for (kp[j], ki[i])."""
+    KP, KI = np.meshgrid(np.asarray(kp, dtype=float), np.asarray(ki, dtype=float))
+    A = np.broadcast_to(closed_loop_matrix(lin, 0.0, 0.0, K3), KP.shape + (3, 3)).copy()
+    b = np.array([lin.b1, lin.b2, 0.0])
+    A[..., :, 1] -= b * KP[..., None]  # the -Kp deta column of (19)
+    A[..., :, 2] += b * KI[..., None]  # the KI de column
+    return np.abs(np.linalg.eigvals(A)).max(axis=-1)
 
 
 def gain_scale(lin: StepMapLinearisation) -> float:
@@ -154,17 +153,104 @@ def recommend_gains(lin: StepMapLinearisation, use_K3: bool = False) -> dict:
     return out
 
 
-def check_gains(lin: StepMapLinearisation, gains: PiGains, K3: float = 0.0) -> float:
-    """Spectral radius for these gains; a RuntimeWarning when they do not stabilise the step map."""
-    radius = spectral_radius(lin, gains.Kp, gains.KI, K3)
+def describe_gains(gains: PiGains) -> str:
+    """'Kp = 5, KI = 2' or, with Remark 5's gain, 'Kp = 5, KI = 2, K3 = 1'."""
+    text = f"Kp = {gains.Kp:g}, KI = {gains.KI:g}"
+    return text + (f", K3 = {gains.K3:g}" if gains.K3 else "")
+
+
+def check_gains(lin: StepMapLinearisation, gains: PiGains) -> float:
+    """Spectral radius of (15) with (19) for these gains, K3 included (Remark 5, eq. 26).
+
+    A RuntimeWarning naming every gain when they do not stabilise the linearised step map.
+    """
+    radius = spectral_radius(lin, gains.Kp, gains.KI, gains.K3)
     if radius >= 1:
         warnings.warn(
-            f"PI gains Kp = {gains.Kp:g}, KI = {gains.KI:g} do not stabilise this gait's linearised step map "
+            f"PI gains {describe_gains(gains)} do not stabilise this gait's linearised step map "
             f"(closed-loop spectral radius {radius:.3f} >= 1)",
             RuntimeWarning,
             stacklevel=2,
         )
     return radius
+
+
+# ------------------------------------------------------------ reachable rates
+REACH_W_MAX = 1.5  # rad: the scan of w along delta_alpha
+REACH_TORQUE_LIMIT = 150.0  # N m, the paper's actuator limit
+REACH_FRICTION = 0.6  # stance-foot friction coefficient of the gait designs
+
+
+@dataclass(frozen=True)
+class ReachableRates:
+    """The span of fixed-point rates eta*(w) of alpha + w delta_alpha, and the w that give its ends."""
+
+    low: float
+    high: float
+    w_low: float
+    w_high: float
+
+
+def admissible_orbit(gait: Gait, w: float, delta_alpha, model: RabbitModel) -> tuple[float | None, str]:
+    """(eta*, "") if alpha + w delta_alpha has a periodic orbit that the robot can walk, else (None, why).
+
+    The orbit must exist (a fixed point of the restricted Poincare map, eq. 14), theta must increase
+    along the step (the zero dynamics stay regular) and the knees must not hyperextend (q41, q42 <= 0,
+    which a delta_alpha moving knee coefficients can break); its motion on Z must need torques within
+    REACH_TORQUE_LIMIT, a positive normal force inside the friction cone REACH_FRICTION, keep the
+    swing foot above ground, and end in a valid impact (the impact on S cap Z does not move with w,
+    eq. 13, but is checked all the same).
+    """
+    from .impact import impact_velocity_map
+
+    zd = ZeroDynamics.of(gait, model, w=w, delta_alpha=delta_alpha)
+    if not zd.has_fixed_point:
+        return None, "no periodic orbit"
+    if not np.all(zd.gamma0_dPhi < 0):
+        return None, "theta stops increasing (the zero dynamics become singular)"
+    if np.max(zd.Phi[2:NU]) > 1e-6:
+        return None, "a knee hyperextends"
+    prof = zd.along_step(zd.delta_zero_sq * zd.zeta_star)
+    F_T, F_N = prof.stance_force
+    impact = impact_velocity_map(model, zd.q_minus) @ zd.omega_minus
+    I_T, I_N = impact[NQ + 2 :]
+    for bad, why in (
+        (np.abs(prof.u).max() > REACH_TORQUE_LIMIT, f"torque above {REACH_TORQUE_LIMIT:g} N m"),
+        (not np.all(F_N > 0), "normal force <= 0"),
+        (not np.all(np.abs(F_T) <= REACH_FRICTION * F_N), f"friction ratio above {REACH_FRICTION:g}"),
+        (not np.all(prof.swing_foot[1][1:-1] > 0), "swing foot below the ground"),
+        (not (I_N > 0 and abs(I_T) <= REACH_FRICTION * I_N and impact[NQ + 1] > 0), "invalid impact"),
+    ):
+        if bad:
+            return None, why
+    return float(zd.rate(zd.zeta_star)), ""
+
+
+def reachable_rates(
+    gait: Gait,
+    delta_alpha=None,
+    model: RabbitModel | None = None,
+    w_max: float = REACH_W_MAX,
+    samples: int = 61,
+) -> ReachableRates | None:
+    """Rates of the periodic orbits the PI supervisor can move the gait to (paper section III).
+
+    Scans w in [-w_max, w_max] on the zero dynamics of alpha + w delta_alpha
+    (eq. 12; default delta_alpha: the gait's) and keeps the w whose orbit is
+    admissible (`admissible_orbit`). The rate at a kept w is eta* = rate(zeta*)
+    (eq. 11). None if no w is kept.
+    """
+    model = model if model is not None else RabbitModel(gait.params)
+    delta_alpha = validate_delta_alpha(gait.delta_alpha if delta_alpha is None else delta_alpha, gait.order)
+    kept = []
+    for w in np.linspace(-w_max, w_max, samples):
+        rate, _ = admissible_orbit(gait, float(w), delta_alpha, model)
+        if rate is not None:
+            kept.append((rate, float(w)))
+    if not kept:
+        return None
+    (low, w_low), (high, w_high) = min(kept), max(kept)
+    return ReachableRates(low, high, w_low, w_high)
 
 
 # ------------------------------------------------------------ full-model checks
@@ -239,7 +325,7 @@ def full_order_jacobian(gait: Gait, settings: FullModelSettings | None = None, h
 
     def poincare(coords):
         q = pre_impact_configuration(model, coords[:NU])
-        impact = model.impact(q, coords[NU:])
+        impact = rigid_impact(model, q, coords[NU:])
         x, _ = _one_step(gait, (impact.q_plus, impact.v_plus), settings)
         return np.concatenate([x[:NU], x[NQ:]])
 
@@ -316,11 +402,14 @@ __all__ = [
     "FullModelSettings",
     "Sensitivity",
     "StepMapLinearisation",
+    "ReachableRates",
     "check_gains",
     "closed_loop_matrix",
+    "describe_gains",
     "full_order_jacobian",
     "gain_grid",
     "linearise",
+    "reachable_rates",
     "recommend_gains",
     "sensitivities",
     "sorted_eigenvalues",

@@ -151,6 +151,16 @@ class ZeroDynamics:
         zeta_star = float(value(self.zeta_star))
         return zeta_star > 0 and d2 * zeta_star > float(value(self.V_max))
 
+    def require_fixed_point(self, name: str, purpose: str) -> ZeroDynamics:
+        """This zero dynamics, or a ValueError saying that gait `name` has no periodic orbit for `purpose`."""
+        if not self.has_fixed_point:
+            d2, zeta = float(value(self.delta_zero_sq)), float(value(self.zeta_star))
+            raise ValueError(
+                f"gait {name!r} has no periodic orbit (no fixed point of the restricted Poincare map: "
+                f"delta_zero^2 = {d2:.4f}, zeta* = {zeta:.4g}); {purpose}"
+            )
+        return self
+
     @property
     def has_stable_orbit(self) -> bool:
         d2 = float(value(self.delta_zero_sq))
@@ -160,11 +170,15 @@ class ZeroDynamics:
         """Interval of zeta- on S cap Z from which every step completes and the iterates converge.
 
         A step completes iff zeta+ = delta^2 zeta- exceeds max V_zero; for
-        0 < delta^2 < 1 the iterates of rho then converge to zeta*.
+        0 < delta^2 < 1 the iterates of rho then converge to zeta* (WGK thm 4).
+        Without an exponentially stable periodic orbit (`has_stable_orbit`
+        false: delta^2 outside (0, 1), or no fixed point zeta* from which
+        the step completes) there is nothing to converge to and the interval
+        is (nan, nan); this never raises.
         """
-        d2 = float(value(self.delta_zero_sq))
-        if not 0 < d2 < 1:
+        if not self.has_stable_orbit:
             return (float("nan"), float("nan"))
+        d2 = float(value(self.delta_zero_sq))
         return (max(float(value(self.V_max)), 0.0) / d2, float("inf"))
 
     def _theta_dot(self, zeta_plus, zeta_floor: float | None = None):

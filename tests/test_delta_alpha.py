@@ -14,7 +14,8 @@ from rabbit_drake.delta_alpha import (
     step_map_gradients,
 )
 from rabbit_drake.gaits import gait_path, load_gait
-from rabbit_drake.step_map import linearise, recommend_gains
+from rabbit_drake.model import RabbitModel
+from rabbit_drake.step_map import admissible_orbit, linearise, recommend_gains
 from rabbit_drake.supervisor import PiGains, SetpointSchedule
 from rabbit_drake.virtual_constraints import Gait, GaitFileError, default_delta_alpha
 from rabbit_drake.zero_dynamics import ZeroDynamics
@@ -99,7 +100,8 @@ def test_gait_file_with_custom_delta_alpha_round_trips_and_drives_the_supervisor
     assert np.array_equal(loaded.delta_alpha, d) and np.array_equal(loaded.alpha, gait.alpha)
     # The closed loop moves the constraints along the stored delta_alpha: started on the periodic orbit of
     # alpha + w delta_alpha (w fixed), the robot walks at that orbit's rate, not at the paper's.
-    w = 0.2
+    w = 0.1  # inside this delta_alpha's band (at 0.15 the stance foot would need friction above 0.6)
+    assert admissible_orbit(loaded, w, d, RabbitModel(loaded.params))[0] is not None
     zd = ZeroDynamics.of(loaded, w=w, delta_alpha=d)
     predicted = float(zd.rate(zd.zeta_star))
     paper = ZeroDynamics.of(loaded, w=w, delta_alpha=default_delta_alpha(6))

@@ -104,12 +104,15 @@ def test_analyze_optimises_delta_alpha(capsys, tmp_path):
         (["design", "--speeds", "0.2:0.45:0.1", "--out-dir", "d"], "malformed speeds '0.2:0.45:0.1'"),
         (
             ["design", "--speed", "0.5", "--out", "/nonexistent-dir/x.json"],
-            "--out: directory /nonexistent-dir",
+            "--out /nonexistent-dir/x.json: directory /nonexistent-dir does not exist",
         ),
         (["design", "--speed", "0.5", "--out", "x.json", "--cold", "--seed", "wgk2003-0.50"], "--cold"),
         (["design", "--speed", "0.5", "--out", "x.json", "--seed", "nope"], "unknown gait 'nope'"),
         (["analyze", "--gait", "wgk2003-0.50", "--save-gait", "x.json"], "--save-gait needs --optimise"),
-        (["analyze", "--gait", "wgk2003-0.50", "--figure", "/nonexistent-dir/g.png"], "--figure: directory"),
+        (
+            ["analyze", "--gait", "wgk2003-0.50", "--figure", "/nonexistent-dir/g.png"],
+            "--figure /nonexistent-dir/g.png: directory",
+        ),
     ],
 )
 def test_bad_design_and_analyze_input_is_one_clear_line_before_any_work(capsys, argv, message, tmp_path):
