@@ -944,6 +944,8 @@ def design_family(
         seeds = seed_gaits()
     seeds = list(seeds)
     if not usable_seeds(spec, seeds):
+        if progress:
+            progress(f"no known gait of {spec.params.name} (order {spec.order}): an anchor gait first")
         for v in sorted(speeds, key=lambda v: (abs(v - 0.5), v)):
             row = design_one(spec.at_speed(v), [], progress)
             if row.designed:
