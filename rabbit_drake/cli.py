@@ -1092,9 +1092,9 @@ def make_parser() -> argparse.ArgumentParser:
         help="design a gait (or a family of gaits) by optimisation (SNOPT)",
         description=(
             "Design a gait by optimisation. By default the optimiser starts from the shipped gaits of "
-            "the same robot (interpolated between the two that bracket the speed) and continues in speed "
-            "from the nearest one when that fails; a speed without a feasible gait ends with the "
-            "constraint that binds."
+            "the same robot (interpolated between the two that bracket the speed, or the nearest one "
+            "moved along its delta_alpha) and continues in speed from the nearest one when that fails; "
+            "a speed without a feasible gait ends with the constraint that binds."
         ),
     )
     p.add_argument("--speed", type=float, help="average walking rate of one gait, m/s (with --out)")
