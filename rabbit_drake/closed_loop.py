@@ -212,6 +212,7 @@ def build_closed_loop(
     chooses rigid impacts or compliant ground (experiment C); `plant`
     replaces the simulated robot altogether. `torque_limit` (N m) saturates
     every joint; `sampled` makes the controller digital (`SampledData`).
+    `delta_alpha` defaults to the gait's.
     The step record, the state, its accelerations (rigid ground), the torques,
     the stance force and the supervisor's state are logged at the end of every
     integrator step (the per-step figures come from them); `trajectory=True`
@@ -226,7 +227,11 @@ def build_closed_loop(
     controller = builder.AddNamedSystem(
         "hzd_controller",
         HzdController(
-            gait, stabiliser=stabiliser, delta_alpha=delta_alpha, torque_limit=torque_limit, sampled=sampled
+            gait,
+            stabiliser=stabiliser,
+            delta_alpha=gait.delta_alpha if delta_alpha is None else delta_alpha,
+            torque_limit=torque_limit,
+            sampled=sampled,
         ),
     )
     builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
