@@ -24,9 +24,8 @@ import numpy as np
 from .gaits import load_gait
 from .model import RabbitModel
 from .scenario import Scenario
-from .step_map import REACH_W_MAX, admissible_orbit, reachable_rates
+from .step_map import admissible_orbit
 from .sweep import Workers, run_sweep
-from .virtual_constraints import default_delta_alpha
 from .zero_dynamics import ZeroDynamics
 
 KINDS = ("speed-range", "hip-force", "mismatch", "push")
@@ -123,30 +122,16 @@ def bisect(runner: Runner, brackets: dict, make, passes, tolerance: float) -> di
 
 
 # ------------------------------------------------------------------ speed range
-def predicted_speed_band(
-    gait_name: str, delta_alpha=None, tolerance: float = 1e-4
-) -> tuple[float, float] | None:
-    """The fixed-point rates eta*(w) over the admissible w (`step_map.admissible_orbit`): a scan,
-    then each edge refined by bisection on w to `tolerance` rad (near the existence boundary
-    the rate falls quickly, so a coarse scan would miss the lower edge)."""
-    gait = load_gait(gait_name)
-    model = RabbitModel(gait.params)
-    delta_alpha = default_delta_alpha(gait.order) if delta_alpha is None else np.asarray(delta_alpha)
-    scan = reachable_rates(gait, delta_alpha, model)
-    if scan is None:
-        return None
-    spacing = 2 * REACH_W_MAX / 60  # the scan's
+def predicted_speed_band(gait_name: str, delta_alpha=None) -> tuple[float, float] | None:
+    """The fixed-point rates eta*(w) of the admissible orbits connected to w = 0
+    (`delta_alpha.speed_band`, edges refined by bisection on w), along the gait's delta_alpha."""
+    from .delta_alpha import speed_band
 
-    def refine(w_in: float, w_out: float) -> float:
-        rate, _ = admissible_orbit(gait, w_in, delta_alpha, model)
-        while abs(w_out - w_in) > tolerance:
-            mid = 0.5 * (w_in + w_out)
-            r, _ = admissible_orbit(gait, mid, delta_alpha, model)
-            w_in, w_out, rate = (mid, w_out, r) if r is not None else (w_in, mid, rate)
-        return rate
-
-    ends = [refine(w, w + direction * spacing) for w, direction in ((scan.w_low, -1.0), (scan.w_high, 1.0))]
-    return (min(ends), max(ends))
+    try:
+        band = speed_band(load_gait(gait_name), delta_alpha)
+    except ValueError:
+        return None  # the gait itself is not admissible
+    return (band.rate_low, band.rate_high)
 
 
 def gain_stable_band(
@@ -155,14 +140,16 @@ def gain_stable_band(
     """The fixed-point rates eta*(w) at which the PI gains stabilise the linearised step map of
     alpha + w delta_alpha (closed-loop spectral radius of eqs. 15 and 19 below 1), within the
     admissible band of `predicted_speed_band`: the PI cannot hold a speed outside it."""
+    from .delta_alpha import speed_band
     from .step_map import linearise, spectral_radius
     from .virtual_constraints import Gait
 
     gait = load_gait(gait_name)
     model = RabbitModel(gait.params)
-    delta_alpha = default_delta_alpha(gait.order) if delta_alpha is None else np.asarray(delta_alpha)
-    scan = reachable_rates(gait, delta_alpha, model)
-    if scan is None:
+    delta_alpha = gait.delta_alpha if delta_alpha is None else np.asarray(delta_alpha)
+    try:
+        band = speed_band(gait, delta_alpha, model)
+    except ValueError:
         return None
 
     def rate_if_stable(w: float) -> float | None:
@@ -170,7 +157,12 @@ def gain_stable_band(
         if rate is None:
             return None
         shifted = Gait(
-            gait.alpha + w * delta_alpha, gait.theta_plus, gait.theta_minus, gait.params, gait.name
+            gait.alpha + w * delta_alpha,
+            gait.theta_plus,
+            gait.theta_minus,
+            gait.params,
+            gait.name,
+            delta_alpha=delta_alpha,
         )
         lin = linearise(shifted, delta_alpha, model)
         return rate if spectral_radius(lin, gains[0], gains[1]) < 1 else None
@@ -178,8 +170,8 @@ def gain_stable_band(
     if rate_if_stable(0.0) is None:
         return None
     ends = []
-    for w_end in (scan.w_low, scan.w_high):
-        w_in, w_out = 0.0, w_end + np.sign(w_end) * 2 * REACH_W_MAX / 60
+    for w_end in (band.w_low, band.w_high):
+        w_in, w_out = 0.0, w_end * 1.001
         # Walk out from w = 0 on a grid to the first w that fails, then bisect that interval.
         grid = np.linspace(0.0, w_out, points)
         for w in grid[1:]:
