@@ -28,7 +28,6 @@ import numpy as np
 from pydrake.solvers import MathematicalProgram, SnoptSolver, SolverOptions
 
 from .autodiff import matmul, value
-from .impact import impact_velocity_map
 from .model import H0, NQ, NU, R, RabbitModel, c
 from .params import RabbitParams
 from .virtual_constraints import DEFAULT_ORDER, Gait, complete_alpha
@@ -390,7 +389,7 @@ class _Evaluator:
         mu = spec.design_friction
         s = zd.s
         clearance = (prof.swing_foot[1] - 4 * spec.swing_clearance * s * (1 - s))[1:-1]
-        impact = impact_velocity_map(model, zd.q_minus) @ zd.omega_minus  # for theta'- = 1
+        impact = zd.impact_unit  # for theta'- = 1
         I_T, I_N = impact[NQ + 2 :]
         liftoff = impact[NQ + 1]
         impulse_scale = p.total_mass  # N s per (rad/s)
@@ -631,8 +630,7 @@ def gait_report(
     zeta_star = float(zd.zeta_star)
     prof = zd.along_step(d2 * zeta_star)
     F_T, F_N = prof.stance_force
-    impact = impact_velocity_map(model, zd.q_minus) @ zd.omega_minus
-    I_T, I_N = impact[NQ + 2 :]
+    I_T, I_N = zd.impact_unit[NQ + 2 :]
     s = zd.s
     _, Q = chebyshev_rule(nodes)
     theta_dot = c @ prof.qdot

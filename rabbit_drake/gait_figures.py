@@ -22,7 +22,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .figures import TORQUE_LABELS  # noqa: E402
-from .impact import impact_velocity_map  # noqa: E402
 from .model import NQ, H_inv, RabbitModel, c  # noqa: E402
 from .params import RabbitParams  # noqa: E402
 from .virtual_constraints import Bezier, Gait  # noqa: E402
@@ -125,7 +124,7 @@ def gait_curves(
     zeta_plus = float(zd.delta_zero_sq) * zeta_minus
     prof = zd.along_step(zeta_plus)
     _, qdot_plus = zd.post_impact_state(zeta_minus)
-    I_T, I_N = (impact_velocity_map(model, zd.q_minus) @ zd.omega_minus)[NQ + 2 :]
+    I_T, I_N = zd.impact_unit[NQ + 2 :]
     return GaitCurves(
         name=gait.name,
         params=gait.params,

@@ -201,8 +201,6 @@ def admissible_orbit(gait: Gait, w: float, delta_alpha, model: RabbitModel) -> t
     swing foot above ground, and end in a valid impact (the impact on S cap Z does not move with w,
     eq. 13, but is checked all the same).
     """
-    from .impact import impact_velocity_map
-
     zd = ZeroDynamics.of(gait, model, w=w, delta_alpha=delta_alpha)
     if not zd.has_fixed_point:
         return None, "no periodic orbit"
@@ -212,7 +210,7 @@ def admissible_orbit(gait: Gait, w: float, delta_alpha, model: RabbitModel) -> t
         return None, "a knee hyperextends"
     prof = zd.along_step(zd.delta_zero_sq * zd.zeta_star)
     F_T, F_N = prof.stance_force
-    impact = impact_velocity_map(model, zd.q_minus) @ zd.omega_minus
+    impact = zd.impact_unit
     I_T, I_N = impact[NQ + 2 :]
     for bad, why in (
         (np.abs(prof.u).max() > REACH_TORQUE_LIMIT, f"torque above {REACH_TORQUE_LIMIT:g} N m"),

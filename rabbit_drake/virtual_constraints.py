@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .autodiff import is_autodiff, matmul
+from .autodiff import is_autodiff, matmul, value
 from .impact import impact_velocity_map
 from .model import H0, NQ, NU, H_inv, R, RabbitModel, c
 from .params import RabbitParams
@@ -108,7 +108,7 @@ def pre_impact_configuration(model: RabbitModel, alpha_M):
     zero = alpha_M[0] * 0
     q = np.concatenate([alpha_M, [zero]])
     p2h, p2v = model.swing_foot_position(q)
-    if not (_value(p2h) ** 2 + _value(p2v) ** 2 > 1e-6):
+    if not (float(value(p2h)) ** 2 + float(value(p2v)) ** 2 > 1e-6):
         raise ValueError("alpha_M puts both feet at one point: no step length")
     q1 = -np.arctan2(p2v, p2h)
     return np.concatenate([alpha_M, [q1]])
@@ -137,10 +137,6 @@ def complete_alpha(model: RabbitModel, alpha_free):
     alpha_1 = alpha_0 + (theta_minus - theta_plus) / (M * (c @ qdot_plus)) * (H0 @ qdot_plus)
     alpha = np.column_stack([alpha_0, alpha_1, alpha_free])
     return alpha, theta_plus, theta_minus
-
-
-def _value(x) -> float:
-    return float(x.value()) if hasattr(x, "value") else float(x)
 
 
 def default_delta_alpha(order: int = DEFAULT_ORDER) -> np.ndarray:

@@ -94,7 +94,10 @@ class ZeroDynamics:
         self.omega_minus = self.dPhi[:, -1]
         self.q_plus = R @ self.q_minus
         impact = impact_velocity_map(model, self.q_minus)
-        self.qdot_plus_unit = R @ matmul(impact[:NQ], self.omega_minus)  # for theta'- = 1
+        # The impact of S cap Z for theta'- = 1 (it scales with theta'-): (q_e'+, F_T, F_N) before
+        # relabelling; q_e'+[NQ + 1] is the old stance foot's vertical velocity (lift-off).
+        self.impact_unit = matmul(impact, self.omega_minus)
+        self.qdot_plus_unit = R @ self.impact_unit[:NQ]
         gamma0_plus = model.mass_matrix(self.q_plus)[NQ - 1]
         self.delta_zero = (gamma0_plus @ self.qdot_plus_unit) / self.gamma0_dPhi[-1]
         self.delta_zero_sq = self.delta_zero**2
