@@ -588,8 +588,11 @@ def _design_family(args) -> int:
     spec = _design_spec(args, speeds[0])
     seeds = _design_seeds(args)
     out = check_output_dir("--out-dir", args.out_dir)
+    from .sweep import Workers
+
     progress = None if args.quiet else print_progress
-    rows = design_family(speeds, spec, seeds, progress=progress)
+    with Workers(args.scheduler, args.workers) as workers:
+        rows = design_family(speeds, spec, seeds, progress=progress, map_rows=workers.map)
     table = []
     for row, name in zip(rows, _family_names(spec.params.name, speeds)):
         entry = row.to_dict()
@@ -1101,6 +1104,12 @@ def make_parser() -> argparse.ArgumentParser:
         help="a family: one gait per speed, A to B m/s in steps of STEP, or V1,V2,... (with --out-dir)",
     )
     p.add_argument("--params", default="wgk2003", help=PARAMS_HELP)
+    p.add_argument(
+        "--scheduler",
+        default="serial",
+        help="where a family's speeds are designed: serial (default), processes, dask-local or tcp://HOST:PORT",
+    )
+    p.add_argument("--workers", type=int, help="worker processes for a family (default: all cores)")
     p.add_argument("--order", type=int, default=6, help="Bezier order M (default 6)")
     p.add_argument(
         "--cost",

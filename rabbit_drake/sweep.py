@@ -254,6 +254,30 @@ class Workers:
             self._cluster.close()
             self._cluster = None
 
+    def map(self, function, items) -> list:
+        """[function(item) for item in items] on these workers, in order (a picklable function)."""
+        items = list(items)
+        if (
+            self.scheduler == "serial"
+            or (self.scheduler == "processes" and self.workers == 1)
+            or len(items) < 2
+        ):
+            return [function(item) for item in items]
+        if self.scheduler == "processes":
+            return list(self._process_pool().map(function, items))
+        client = self._dask()
+        return client.gather(client.map(function, items, pure=False))
+
+    def _process_pool(self):
+        if self._pool is None:
+            _worker_init()
+            self._pool = concurrent.futures.ProcessPoolExecutor(
+                max_workers=self.workers or os.cpu_count() or 1,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=_worker_init,
+            )
+        return self._pool
+
     def run(self, todo: dict, finished) -> None:
         """run_one on each (key -> scenario dict); finished(key, result) as they complete."""
         if not todo:
@@ -262,14 +286,8 @@ class Workers:
             for key, data in todo.items():
                 finished(key, run_one(data))
         elif self.scheduler == "processes":
-            if self._pool is None:
-                _worker_init()
-                self._pool = concurrent.futures.ProcessPoolExecutor(
-                    max_workers=self.workers or os.cpu_count() or 1,
-                    mp_context=multiprocessing.get_context("spawn"),
-                    initializer=_worker_init,
-                )
-            futures = {self._pool.submit(run_one, data): key for key, data in todo.items()}
+            pool = self._process_pool()
+            futures = {pool.submit(run_one, data): key for key, data in todo.items()}
             for future in concurrent.futures.as_completed(futures):
                 finished(futures[future], future.result())
         else:

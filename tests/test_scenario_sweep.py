@@ -180,3 +180,14 @@ def test_sweep_on_a_running_dask_scheduler_by_address():
         assert cluster.scheduler_address.startswith("tcp://")
         remote = run_sweep(scenarios, scheduler=cluster.scheduler_address, progress=False)
     assert remote.rows == run_sweep(scenarios, scheduler="serial", progress=False).rows
+
+
+def test_workers_map_keeps_the_order():
+    import math
+
+    from rabbit_drake.sweep import Workers
+
+    items = [4.0, 9.0, 16.0, 25.0]
+    for scheduler in ("serial", "processes"):
+        with Workers(scheduler, 2) as workers:
+            assert workers.map(math.sqrt, items) == [2.0, 3.0, 4.0, 5.0]
