@@ -38,6 +38,7 @@ from .contact import ContactSample, GroundContact, GroundContactParams
 from .model import NQ, NU, B, R, RabbitModel, build_rabbit_plant, coordinate_map
 from .params import RabbitParams
 from .walking import (
+    LimitsAsAttributes,
     StepRecord,
     WalkerPorts,
     WalkLimits,
@@ -343,7 +344,7 @@ class JointTorques(LeafSystem):
         output.SetFromVector(self.generalized_force(u, leg, self._scratch.Eval(context).model, x, F))
 
 
-class StanceEstimator(LeafSystem):
+class StanceEstimator(LimitsAsAttributes, LeafSystem):
     """Tracks the stance leg of the floating robot and expresses its state as the reference notes' (q, q').
 
     .. pydrake_system::
@@ -560,23 +561,6 @@ class StanceEstimator(LeafSystem):
                 )
             )
             self.DeclarePeriodicUnrestrictedUpdateEvent(rest_check_period, 0.0, self._check_rest)
-
-    # Limits as attributes (the fields of WalkLimits).
-    @property
-    def min_step_length(self) -> float:
-        return self.limits.min_step_length
-
-    @property
-    def max_step_time(self) -> float:
-        return self.limits.max_step_time
-
-    @property
-    def max_torso_tilt(self) -> float:
-        return self.limits.max_torso_tilt
-
-    @property
-    def min_hip_height(self) -> float:
-        return self.limits.hip_height_floor(self.model.params)
 
     @classmethod
     def initial_aux(cls, stance_leg: int = 0, t_switch: float = 0.0, foot_x: float = 0.0) -> np.ndarray:

@@ -8,6 +8,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from .files import read_json
+
 LINKS = ("torso", "femur", "tibia")
 _LINK_FIELDS = ("mass", "length", "inertia", "com")
 PARAMS_FORMAT = "rabbit-drake-params"
@@ -140,14 +142,7 @@ class RabbitParams:
             return cls.from_urdf(path)
         if suffix != ".json":
             raise ParamsFileError(f"{path}: unknown parameter file type {path.suffix!r}; use .json or .urdf")
-        try:
-            text = path.read_text()
-        except OSError as err:
-            raise ParamsFileError(f"{path}: cannot read parameter file ({err.strerror})") from None
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as err:
-            raise ParamsFileError(f"{path}: not valid JSON ({err.msg} at line {err.lineno})") from None
+        data = read_json(path, "parameter", ParamsFileError)
         return cls.from_json(data, str(path), default_name=path.stem)
 
     @classmethod

@@ -17,7 +17,16 @@ from pydrake.systems.framework import (
 from .impact import rigid_impact
 from .model import NQ, NU, R, RabbitModel
 from .params import RabbitParams
-from .walking import StepRecord, WalkerPorts, WalkLimits, WalkStatus, positive, terminate, vector
+from .walking import (
+    LimitsAsAttributes,
+    StepRecord,
+    WalkerPorts,
+    WalkLimits,
+    WalkStatus,
+    positive,
+    terminate,
+    vector,
+)
 
 __all__ = ["RabbitPlant", "SupportSolve", "StepRecord", "WalkStatus", "WalkerPorts", "WalkLimits"]
 
@@ -61,7 +70,7 @@ class _Kinematics:
         self.model = model
 
 
-class RabbitPlant(WalkerPorts, LeafSystem):
+class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
     """Pinned single-support dynamics of RABBIT with heel strike as a witness and impact reset.
 
     Input ports:
@@ -134,7 +143,6 @@ class RabbitPlant(WalkerPorts, LeafSystem):
         self.friction_coefficient = positive("friction_coefficient", friction_coefficient)
         p = self.model.params
         self.weight = p.total_mass * p.gravity
-        self.min_hip_height = self.limits.hip_height_floor(p)
 
         self._x = self.DeclareContinuousState(NQ, NQ, 0)
         self._record = self.DeclareDiscreteState(StepRecord.SIZE)
@@ -225,19 +233,6 @@ class RabbitPlant(WalkerPorts, LeafSystem):
             # crossing, so no witness sees it: check once per integrator step, doing nothing else.
             self.DeclarePerStepDiscreteUpdateEvent(self._check_start)
         self._stance_checks, self._fall_detection = stance_checks, fall_detection
-
-    # Limits as attributes (the fields of WalkLimits).
-    @property
-    def min_step_length(self) -> float:
-        return self.limits.min_step_length
-
-    @property
-    def max_step_time(self) -> float:
-        return self.limits.max_step_time
-
-    @property
-    def max_torso_tilt(self) -> float:
-        return self.limits.max_torso_tilt
 
     def get_dynamics_output_port(self):
         return self.GetOutputPort("dynamics")

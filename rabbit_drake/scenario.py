@@ -18,6 +18,7 @@ from pathlib import Path
 
 from .closed_loop import HipForce, HipPush, PiSettings, WalkResult, build_closed_loop, walk
 from .controller import PD, FiniteTime, SampledData
+from .files import read_json
 from .simulation import INTEGRATORS
 from .supervisor import PiGains, SetpointSchedule
 from .virtual_constraints import Gait
@@ -195,14 +196,7 @@ class Scenario:
 
     @classmethod
     def load(cls, path) -> Scenario:
-        path = Path(path)
-        try:
-            data = json.loads(path.read_text())
-        except OSError as err:
-            raise ValueError(f"{path}: cannot read scenario file ({err.strerror})") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as err:
-            raise ValueError(f"{path}: not valid JSON ({err})") from None
-        return cls.from_json(data, str(path))
+        return cls.from_json(read_json(path, "scenario"), str(path))
 
     def key(self) -> str:
         """A stable identifier of the run (the hash of its fields), to skip runs already done."""

@@ -19,7 +19,6 @@ from __future__ import annotations
 import concurrent.futures
 import dataclasses
 import itertools
-import json
 import math
 import multiprocessing
 import os
@@ -29,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .files import read_json
 from .progress import ProgressBar
 from .scenario import Scenario, field_names, run_scenario
 
@@ -174,14 +174,7 @@ class SweepSpec:
 
     @classmethod
     def load(cls, path) -> SweepSpec:
-        path = Path(path)
-        try:
-            data = json.loads(path.read_text())
-        except OSError as err:
-            raise ValueError(f"{path}: cannot read sweep file ({err.strerror})") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as err:
-            raise ValueError(f"{path}: not valid JSON ({err})") from None
-        return cls.from_json(data, str(path))
+        return cls.from_json(read_json(path, "sweep"), str(path))
 
 
 def run_one(scenario: dict) -> tuple[dict, list[dict]]:

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from .autodiff import is_autodiff, matmul, value
+from .files import read_json
 from .impact import impact_velocity_map
 from .model import H0, NQ, NU, H_inv, R, RabbitModel, c
 from .params import RabbitParams
@@ -338,15 +339,4 @@ class Gait:
 
     @classmethod
     def load(cls, path) -> Gait:
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as err:
-            raise GaitFileError(f"{path}: cannot read gait file ({err.strerror})") from None
-        except UnicodeDecodeError:
-            raise GaitFileError(f"{path}: not a gait file (not UTF-8 text)") from None
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as err:
-            raise GaitFileError(f"{path}: not valid JSON ({err.msg} at line {err.lineno})") from None
-        return cls.from_json(data, str(path))
+        return cls.from_json(read_json(path, "gait", GaitFileError), str(path))

@@ -174,6 +174,27 @@ def time_to_zero(value: float, rate: float, acceleration: float) -> float:
     return min(roots) if roots else math.inf
 
 
+class LimitsAsAttributes:
+    """`min_step_length`, `max_step_time`, `max_torso_tilt` and `min_hip_height` of a walker's
+    `limits` (a WalkLimits) and `model` (a RabbitModel), read as attributes."""
+
+    @property
+    def min_step_length(self) -> float:
+        return self.limits.min_step_length
+
+    @property
+    def max_step_time(self) -> float:
+        return self.limits.max_step_time
+
+    @property
+    def max_torso_tilt(self) -> float:
+        return self.limits.max_torso_tilt
+
+    @property
+    def min_hip_height(self) -> float:
+        return self.limits.hip_height_floor(self.model.params)
+
+
 def positive(name: str, value) -> float:
     """`value` as a float, or a ValueError naming `name` unless it is a positive finite number."""
     if (
