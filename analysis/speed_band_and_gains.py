@@ -18,9 +18,8 @@ name = sys.argv[1] if len(sys.argv) > 1 else "wgk2003-0.50"
 kp, ki = (float(x) for x in (sys.argv[2].split(",") if len(sys.argv) > 2 else (5, 2)))
 gait = load_gait(name)
 band = speed_band(gait)
-print(
-    f"{name}: orbits for w in [{band.w_low:.4f}, {band.w_high:.4f}] rad walk at {band.rate_low:.4f}-{band.rate_high:.4f} m/s"
-)
+span = f"[{band.w_low:.4f}, {band.w_high:.4f}] rad"
+print(f"{name}: orbits for w in {span} walk at {band.rate_low:.4f}-{band.rate_high:.4f} m/s")
 print(f"  low edge: {band.limit_low}; high edge: {band.limit_high}")
 print(f"{'w':>8}{'rate m/s':>10}{'b1':>10}{'a21':>10}{'b2':>9}{'radius':>9}  (Kp = {kp:g}, KI = {ki:g})")
 for w in np.linspace(band.w_low, band.w_high, 12):
