@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -11,6 +12,8 @@ import sys
 import tempfile
 import warnings
 from pathlib import Path
+
+import numpy as np
 
 from .params import RabbitParams
 from .simulation import DEFAULT_ACCURACY
@@ -410,20 +413,6 @@ def resolve_params(text: str) -> RabbitParams:
     return params
 
 
-def writable_directory(option: str, text: str) -> Path:
-    """An output directory, created if missing, that a file can be written in (checked before any work)."""
-    out = Path(text)
-    if out.exists() and not out.is_dir():
-        raise CliError(f"{option} {out} exists and is not a directory")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=out):
-            pass
-    except OSError as err:
-        raise CliError(f"{option} {out}: cannot write there ({err.strerror or err})") from None
-    return out
-
-
 def cmd_urdf(args) -> int:
     from .urdf import to_urdf
 
@@ -449,7 +438,7 @@ def cmd_plot(args) -> int:
     nodes = gait_figures.PLOT_NODES if args.nodes is None else args.nodes
     if not 16 <= nodes <= 512:
         raise CliError(f"--nodes must be in [16, 512], got {nodes}")
-    out = writable_directory("--out", args.out)
+    out = check_output_dir("--out", args.out)
     paths = gait_figures.plot_gait(gait, out, nodes=nodes, **settings)
     for name, path in paths.items():
         print(f"wrote {path}: {gait_figures.FILES[name]}")
@@ -499,12 +488,45 @@ def cmd_gaits(args) -> int:
     return 0
 
 
-def cmd_design(args) -> int:
-    from .gait_design import DesignSpec, design_gait, print_progress
+def _design_spec(args, speed: float):
+    from .gait_design import DesignSpec
 
+    return DesignSpec(speed=speed, params=resolve_params(args.params), order=args.order, cost=args.cost)
+
+
+def _design_seeds(args):
+    """None (the shipped gaits), [] for --cold, or the shipped gaits plus every --seed."""
+    from .gaits import load_gait, seed_gaits
+
+    if args.cold:
+        if args.seed:
+            raise CliError("--cold starts from the posture guess only; it cannot take --seed")
+        return []
+    if not args.seed:
+        return None
+    return seed_gaits() + [load_gait(g) for g in args.seed]
+
+
+def cmd_design(args) -> int:
+    from .gait_design import design_gait, design_speed, print_progress
+
+    if (args.speed is None) == (args.speeds is None):
+        raise CliError(
+            "give either --speed V (one gait, with --out) or --speeds A:B:STEP (a family, with --out-dir)"
+        )
+    if args.speeds is not None:
+        return _design_family(args)
+    if args.out is None or args.out_dir is not None:
+        raise CliError("--speed designs one gait: give --out FILE (--out-dir is for --speeds)")
     out = check_output_file("--out", args.out)
-    spec = DesignSpec(speed=args.speed, params=resolve_params(args.params), order=args.order)
-    result = design_gait(spec, name=args.name or out.stem, progress=None if args.quiet else print_progress)
+    spec = _design_spec(args, args.speed)
+    seeds = _design_seeds(args)
+    progress = None if args.quiet else print_progress
+    name = args.name or out.stem
+    if seeds == []:
+        result = design_gait(spec, name=name, progress=progress)
+    else:
+        result = design_speed(spec, seeds, name=name, progress=progress)
     result.gait.save(out)
     r = result.report
     if args.json:
@@ -514,10 +536,106 @@ def cmd_design(args) -> int:
             f"wrote {out}: rate {r['rate']:.4f} m/s, "
             f"step {r['step_length']:.4f} m in {r['step_time']:.4f} s, "
             f"delta_zero^2 {r['delta_zero_sq']:.4f}, peak torque {r['peak_torque']:.1f} N m, "
-            f"min F_N {r['min_normal_force']:.1f} N, max F_T/F_N {r['max_friction_ratio']:.3f} "
-            f"({result.wall_time:.1f} s, {result.evaluations} evaluations)"
+            f"min F_N {r['min_normal_force']:.1f} N, max F_T/F_N {r['max_friction_ratio']:.3f}, "
+            f"{spec.cost} cost {r['design']['cost_value']:.4g} "
+            f"({result.wall_time:.1f} s, {r['design'].get('route', 'cold start from the posture guess')})"
         )
     return 0
+
+
+FAMILY_COLUMNS = (  # key, header, width, format
+    ("speed", "speed m/s", 10, "{:.3f}"),
+    ("delta_zero_sq", "delta^2", 9, "{:.4f}"),
+    ("step_length", "step m", 8, "{:.4f}"),
+    ("step_time", "time s", 8, "{:.4f}"),
+    ("peak_torque", "peak Nm", 9, "{:.2f}"),
+    ("stable", "stable", 7, "{}"),
+    ("wall_time_s", "wall s", 8, "{:.1f}"),
+)
+
+
+def family_table(rows: list[dict]) -> str:
+    """The summary table of a family as text: one line per speed, the reason where there is no gait."""
+    lines = ["".join(f"{h:>{w}}" for _, h, w, _ in FAMILY_COLUMNS) + "  gait file / reason"]
+    for r in rows:
+        cells = "".join(
+            f"{fmt.format(r[k]):>{w}}" if r["designed"] or k in ("speed", "wall_time_s") else " " * w
+            for k, _, w, fmt in FAMILY_COLUMNS
+        )
+        lines.append(f"{cells}  {r['file'] if r['designed'] else 'no gait: ' + r['reason']}")
+    return "\n".join(lines)
+
+
+def _family_names(params: str, speeds: list[float]) -> list[str]:
+    for decimals in (2, 3, 4, 6):
+        names = [f"{params}-{v:.{decimals}f}" for v in speeds]
+        if len(set(names)) == len(names):
+            return names
+    return [f"{params}-{v!r}" for v in speeds]
+
+
+def _design_family(args) -> int:
+    import csv
+
+    from .design_figures import family_figure
+    from .gait_design import design_family, parse_speeds, print_progress
+
+    if args.out_dir is None or args.out is not None:
+        raise CliError("--speeds designs a family: give --out-dir DIR (--out is for --speed)")
+    if args.name is not None:
+        raise CliError("--name names one gait; a family's gaits are named PARAMS-SPEED")
+    speeds = parse_speeds(args.speeds)
+    spec = _design_spec(args, speeds[0])
+    seeds = _design_seeds(args)
+    out = check_output_dir("--out-dir", args.out_dir)
+    from .sweep import Workers
+
+    progress = None if args.quiet else print_progress
+    with Workers(args.scheduler, args.workers) as workers:
+        rows = design_family(speeds, spec, seeds, progress=progress, map_rows=workers.map)
+    table = []
+    for row, name in zip(rows, _family_names(spec.params.name, speeds)):
+        entry = row.to_dict()
+        entry["file"] = None
+        if row.designed:
+            path = out / f"{name}.json"
+            dataclasses.replace(row.gait, name=name).save(path)
+            entry["name"], entry["file"] = name, str(path)
+        table.append(entry)
+    text = family_table(table)
+    (out / "summary.txt").write_text(text + "\n")
+    keys = ["speed", "designed", "name", "rate", "delta_zero_sq", "step_length", "step_time", "peak_torque"]
+    keys += ["stable", "cost", "cost_value", "route", "wall_time_s", "file", "reason"]
+    with open(out / "summary.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=keys)
+        writer.writeheader()
+        writer.writerows({k: r[k] for k in keys} for r in table)
+    summary = {
+        "format": "rabbit-drake-family",
+        "version": 1,
+        "params": spec.params.name,
+        "order": spec.order,
+        "cost": spec.cost,
+        "units": {
+            "speed": "m/s",
+            "rate": "m/s",
+            "step_length": "m",
+            "step_time": "s",
+            "peak_torque": "N m",
+            "wall_time_s": "s",
+        },
+        "rows": [{k: r[k] for k in keys} for r in table],
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    figure = family_figure(
+        table, out / "family.png", f"{spec.params.name}: gaits designed for {spec.cost} cost, against speed"
+    )
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(text)
+        print(f"wrote {out / 'summary.txt'}, summary.csv, summary.json and {figure.name} in {out}")
+    return 0 if all(r["designed"] for r in table) else 1
 
 
 STEP_COLUMNS = (
@@ -623,6 +741,18 @@ def cmd_analyze(args) -> int:
     from .supervisor import PiGains
 
     gains = _parsed("--gains", PiGains.parse, args.gains)
+    if args.delta_alpha_figure is not None:
+        check_figure_path("--delta-alpha-figure", args.delta_alpha_figure)
+    if args.save_gait is not None:
+        check_output_file("--save-gait", args.save_gait)
+    if not args.optimise_delta_alpha:
+        for option, given in (
+            ("--save-gait", args.save_gait),
+            ("--delta-alpha-figure", args.delta_alpha_figure),
+            ("--no-experiment", args.no_experiment or None),
+        ):
+            if given is not None:
+                raise CliError(f"{option} needs --optimise-delta-alpha")
     if gains.K3:
         raise CliError(
             "--gains takes KP,KI here; Remark 5's K3 is reported by analysis/remark5_unstable_gait.py"
@@ -631,6 +761,21 @@ def cmd_analyze(args) -> int:
         check_figure_path("--figure", args.figure)
     gait = load_gait(args.gait)
     result = analyze(gait, gains, full_order=not args.no_full_order, verify=args.verify)
+    if args.optimise_delta_alpha:
+        from .delta_alpha import compare
+
+        comparison = compare(gait, experiment=not args.no_experiment)
+        result["delta_alpha_comparison"] = comparison
+        if args.save_gait:
+            optimised = np.array(comparison["optimised"]["delta_alpha"])
+            name = f"{gait.name}-optimised-delta-alpha"
+            gait.with_delta_alpha(optimised, name=name).save(args.save_gait)
+            comparison["saved_gait"] = str(args.save_gait)
+        if args.delta_alpha_figure:
+            from .design_figures import delta_alpha_figure
+
+            delta_alpha_figure(comparison, args.delta_alpha_figure)
+            comparison["figure"] = str(args.delta_alpha_figure)
     if args.figure:
         from .figures import gain_region_figure
 
@@ -657,6 +802,14 @@ def cmd_analyze(args) -> int:
         print(json.dumps(result, indent=2))
         return 0
     print(f"gait {gait.name}: zeta* = {result['zeta_star']:.4f}, rate = {result['rate_star']:.4f} m/s")
+    print(
+        "  delta_alpha: "
+        + (
+            "the paper's delta_alpha_3^2 = 1 (swing hip, mid-step)"
+            if gait.has_default_delta_alpha
+            else "the gait's own: " + _matrix_text(gait.delta_alpha)
+        )
+    )
     print(
         f"  delta_zero^2 = a11 = {result['a11']:.6f}   b1 = {result['b1']:.6g}   a21 = {result['a21']:.6g}"
         f"   b2 = {result['b2']:.6g}"
@@ -694,7 +847,64 @@ def cmd_analyze(args) -> int:
         )
     if args.figure:
         print(f"  figure: {args.figure}")
+    if "delta_alpha_comparison" in result:
+        print_delta_alpha_comparison(result["delta_alpha_comparison"])
     return 0
+
+
+def _matrix_text(m) -> str:
+    """A delta_alpha as rows (outputs q31 q32 q41 q42) of its columns k = 0..M."""
+    return " / ".join(" ".join(f"{v:+.3f}" for v in row) for row in np.asarray(m))
+
+
+def print_delta_alpha_comparison(c: dict) -> None:
+    """The paper's delta_alpha beside the optimised one, as `analyze --optimise-delta-alpha` prints it."""
+    p, o = c["paper"], c["optimised"]
+
+    def band(e):
+        b = e["speed_band"]
+        return f"{b['rate_low']:.3f}-{b['rate_high']:.3f}"
+
+    def gains(e):
+        g = e["recommended_gains"]
+        return f"{g['Kp']:.3g}, {g['KI']:.3g} ({g['spectral_radius']:.3f})"
+
+    rows = [
+        ("b1 = d rho/d w", f"{p['b1']:.5g}", f"{o['b1']:.5g}"),
+        ("b2 = d vbar/d w, m/s", f"{p['b2']:.5g}", f"{o['b2']:.5g}"),
+        ("DC gain a21 b1 + b2 (1 - a11)", f"{p['dc_gain']:.5g}", f"{o['dc_gain']:.5g}"),
+        (
+            "peak torque change per w, N m",
+            f"{p['peak_torque_change_per_w']:.4g}",
+            f"{o['peak_torque_change_per_w']:.4g}",
+        ),
+        ("Remark 3: b1 > 0 and b2 > 0", str(p["satisfies_remark3"]), str(o["satisfies_remark3"])),
+        ("predicted speed band, m/s", band(p), band(o)),
+        ("recommended Kp, KI (radius)", gains(p), gains(o)),
+    ]
+    for label, key in (
+        ("experiment A, Kp = 5, KI = 2", "paper_gains"),
+        ("experiment A, recommended", "recommended_gains"),
+    ):
+        if "experiment_A" in p:
+            a, b = p["experiment_A"][key], o["experiment_A"][key]
+            rows.append((label, f"{a['status']}, {a['steps']} steps", f"{b['status']}, {b['steps']} steps"))
+            rows.append(("  min rate, m/s", f"{a['min_rate']:.4f}", f"{b['min_rate']:.4f}"))
+            rows.append(("  steady rate (last 5), m/s", f"{a['steady_rate']:.5f}", f"{b['steady_rate']:.5f}"))
+            rows.append(("  peak torque, N m", f"{a['peak_torque']:.1f}", f"{b['peak_torque']:.1f}"))
+    print("  delta_alpha by optimisation (most DC gain per unit of peak-torque change, |delta_alpha| <= 1):")
+    print(f"    {'':<44}{'paper (alpha_3^2)':>22}{'optimised':>22}")
+    for label, a, b in rows:
+        print(f"    {label:<44}{a:>22}{b:>22}")
+    for key, e in (("paper", p), ("optimised", o)):
+        b = e["speed_band"]
+        ends = f"{b['limit_low']} (w = {b['w_low']:.3f}); {b['limit_high']} (w = {b['w_high']:.3f})"
+        print(f"    {key} band ends: {ends}")
+    print(f"    optimised delta_alpha (rows q31 q32 q41 q42, columns 0..M): {_matrix_text(o['delta_alpha'])}")
+    if "saved_gait" in c:
+        print(f"    wrote the gait with the optimised delta_alpha to {c['saved_gait']}")
+    if "figure" in c:
+        print(f"    figure: {c['figure']}")
 
 
 def cmd_animate(args) -> int:
@@ -736,10 +946,18 @@ def cmd_diagram(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
+    from .envelopes import Runner
     from .reproduce import reproduce
 
     out = check_output_dir("--out", args.out)
-    report = reproduce(out, progress=lambda m: print(m, flush=True))
+    with Runner(args.scheduler, args.workers, progress=False) as runner:
+        report = reproduce(
+            out,
+            progress=lambda m: print(m, flush=True),
+            realistic=not args.ideal_only,
+            beyond=args.beyond,
+            runner=runner,
+        )
     print(f"report: {out / 'report.md'}")
     return 0 if report["experiments"] else 1
 
@@ -788,8 +1006,8 @@ def cmd_envelope(args) -> int:
         if args.samples < 1:
             raise CliError(f"--samples must be >= 1, got {args.samples}")
         options["samples"] = args.samples
-    runner = Runner(args.scheduler, args.workers, progress=not args.quiet)
-    result = envelope(args.kind, args.gait, runner=runner, **options)
+    with Runner(args.scheduler, args.workers, progress=not args.quiet) as runner:
+        result = envelope(args.kind, args.gait, runner=runner, **options)
     if args.figure:
         draw = {
             "speed-range": lambda: figures.speed_range_figure(args.figure, result),
@@ -816,12 +1034,9 @@ def envelope_summary(result: dict) -> str:
         fmt = lambda band: "none" if band is None else f"{band[0]:.3f} to {band[1]:.3f} m/s"  # noqa: E731
         return f"{result['gait']}: set-points reached {fmt(sim)}; predicted by the zero dynamics {fmt(pred)}"
     if kind == "hip-force":
-        w, p = result["without_pi"], result["with_pi"]
-        return (
-            f"{result['gait']}: largest hip force survived without PI {w['backward']:.1f} N backward, "
-            f"{w['forward']:.1f} N forward; held with PI {p['backward']:.1f} N backward, "
-            f"{p['forward']:.1f} N forward"
-        )
+        from .reproduce import envelope_line
+
+        return f"{result['gait']}: {envelope_line(result)}"
     if kind == "mismatch":
         spread = result["spread"]
         lines = [
@@ -860,6 +1075,8 @@ def check_figure_path(option: str, path) -> Path:
 
 
 def make_parser() -> argparse.ArgumentParser:
+    from .gait_design import COSTS
+
     parser = argparse.ArgumentParser(
         prog="rabbit-drake",
         description="Hybrid zero dynamics and event-based PI control of the biped RABBIT, on Drake.",
@@ -870,14 +1087,53 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_gaits)
 
-    p = sub.add_parser("design", help="design a gait by optimisation (SNOPT)")
-    p.add_argument("--speed", type=float, required=True, help="average walking rate, m/s")
+    p = sub.add_parser(
+        "design",
+        help="design a gait (or a family of gaits) by optimisation (SNOPT)",
+        description=(
+            "Design a gait by optimisation. By default the optimiser starts from the shipped gaits of "
+            "the same robot (interpolated between the two that bracket the speed, or the nearest one "
+            "moved along its delta_alpha) and continues in speed from the nearest one when that fails; "
+            "a speed without a feasible gait ends with the constraint that binds."
+        ),
+    )
+    p.add_argument("--speed", type=float, help="average walking rate of one gait, m/s (with --out)")
+    p.add_argument(
+        "--speeds",
+        metavar="A:B:STEP",
+        help="a family: one gait per speed, A to B m/s in steps of STEP, or V1,V2,... (with --out-dir)",
+    )
     p.add_argument("--params", default="wgk2003", help=PARAMS_HELP)
+    p.add_argument(
+        "--scheduler",
+        default="serial",
+        help="where a family's speeds are designed: serial (default), processes, dask-local or tcp://HOST:PORT",
+    )
+    p.add_argument("--workers", type=int, help="worker processes for a family (default: all cores)")
     p.add_argument("--order", type=int, default=6, help="Bezier order M (default 6)")
-    p.add_argument("--out", required=True, help="gait JSON file to write")
+    p.add_argument(
+        "--cost",
+        choices=list(COSTS),
+        default="torque",
+        help="; ".join(f"{k}: {v}" for k, v in COSTS.items()) + " (default torque)",
+    )
+    p.add_argument(
+        "--seed",
+        action="append",
+        metavar="GAIT",
+        help="also start from this gait (a shipped name or a gait file, e.g. designed before); repeatable",
+    )
+    p.add_argument(
+        "--cold", action="store_true", help="start from the documented posture guess only (no warm start)"
+    )
+    p.add_argument("--out", help="gait JSON file to write (with --speed)")
+    p.add_argument(
+        "--out-dir",
+        help="directory for a family: one gait file per speed, summary.txt/.csv/.json and family.png",
+    )
     p.add_argument("--name", help="gait name (default: the file name)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
-    p.add_argument("--json", action="store_true", help=JSON_HELP)
+    p.add_argument("--json", action="store_true", help="print the report (or the family's summary) as JSON")
     p.set_defaults(func=cmd_design)
 
     p = sub.add_parser("urdf", help="write the robot as a planar URDF on standard output")
@@ -946,6 +1202,22 @@ def make_parser() -> argparse.ArgumentParser:
         "reproduce", help="run the paper's experiments with and without PI; figures and report"
     )
     p.add_argument("--out", default="results", help="output directory (default: results)")
+    p.add_argument(
+        "--ideal-only",
+        action="store_true",
+        help="skip the digital-controller (realistic) run of each experiment",
+    )
+    p.add_argument(
+        "--beyond",
+        action="store_true",
+        help="add the four robustness envelopes of wgk2003-0.50 (speed range, hip force, mismatch, push)",
+    )
+    p.add_argument(
+        "--scheduler", default="processes", help="where the envelopes' runs go (see `sweep --help`)"
+    )
+    p.add_argument(
+        "--workers", type=int, help="number of worker processes for the envelopes (default: all cores)"
+    )
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("analyze", help="linearise the step map (AutoDiffXd), sensitivities, PI gains")
@@ -960,6 +1232,22 @@ def make_parser() -> argparse.ArgumentParser:
         help="also cross-check every derivative against finite differences of full simulations",
     )
     p.add_argument("--no-full-order", action="store_true", help="skip the full-order Poincare-map Jacobian")
+    p.add_argument(
+        "--optimise-delta-alpha",
+        action="store_true",
+        help="find the delta_alpha with the most DC gain per unit of peak-torque change (Remark 3's "
+        "eq. 22 held) and compare it with the paper's: DC gain, speed band, gains, experiment A "
+        "(which walks 4 x 40 steps: about half a minute)",
+    )
+    p.add_argument(
+        "--no-experiment", action="store_true", help="with --optimise-delta-alpha: skip experiment A"
+    )
+    p.add_argument("--save-gait", metavar="FILE", help="with --optimise-delta-alpha: write the gait with it")
+    p.add_argument(
+        "--delta-alpha-figure",
+        metavar="PNG",
+        help="with --optimise-delta-alpha: speed bands and experiment A",
+    )
     p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_analyze)
     return parser

@@ -212,6 +212,7 @@ def build_closed_loop(
     chooses rigid impacts or compliant ground (experiment C); `plant`
     replaces the simulated robot altogether. `torque_limit` (N m) saturates
     every joint; `sampled` makes the controller digital (`SampledData`).
+    `delta_alpha` defaults to the gait's.
     The step record, the state, its accelerations (rigid ground), the torques,
     the stance force and the supervisor's state are logged at the end of every
     integrator step (the per-step figures come from them); `trajectory=True`
@@ -226,7 +227,11 @@ def build_closed_loop(
     controller = builder.AddNamedSystem(
         "hzd_controller",
         HzdController(
-            gait, stabiliser=stabiliser, delta_alpha=delta_alpha, torque_limit=torque_limit, sampled=sampled
+            gait,
+            stabiliser=stabiliser,
+            delta_alpha=gait.delta_alpha if delta_alpha is None else delta_alpha,
+            torque_limit=torque_limit,
+            sampled=sampled,
         ),
     )
     builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
@@ -337,12 +342,7 @@ class WalkResult:
 
 def fixed_point_state(gait: Gait) -> tuple[np.ndarray, np.ndarray]:
     """The state just after an impact on the gait's periodic orbit (on Delta(S cap Z))."""
-    zd = ZeroDynamics.of(gait)
-    if not zd.has_fixed_point:
-        raise ValueError(
-            f"gait {gait.name!r} has no periodic orbit (delta_zero^2 = {float(zd.delta_zero_sq):.4f}, "
-            f"zeta* = {float(zd.zeta_star):.4g}); give an initial state"
-        )
+    zd = ZeroDynamics.of(gait).require_fixed_point(gait.name, "give an initial state")
     return zd.post_impact_state(zd.zeta_star)
 
 
@@ -390,7 +390,7 @@ def walk(
         if progress is not None and count > seen[0]:
             seen[0] = count
             progress(count)
-        return f"{WalkStatus.WALKING.value}: {steps} steps" if count >= steps else None
+        return f"{WalkStatus.WALKING.value}: {_count(steps, 'step')}" if count >= steps else None
 
     time_to_event = None
     if loop.plant.HasOutputPort("time_to_impact"):
@@ -405,7 +405,7 @@ def walk(
         reason = (
             ended.reason
             if ended.terminated
-            else f"{WalkStatus.TIMEOUT.value}: {ended.reason} before {steps} steps"
+            else f"{WalkStatus.TIMEOUT.value}: {ended.reason} before {_count(steps, 'step')}"
         )
     except Exception as err:  # noqa: BLE001 - any failure inside Drake or a system is a numerical failure
         text = " ".join(str(err).split())
@@ -470,6 +470,10 @@ def _scratch_models(loop: ClosedLoop):
     plant_model = loop.plant.model.fork()
     same = plant_model.params == loop.controller.model.params
     return plant_model, plant_model if same else loop.controller.model.fork()
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 
 def _per_step(logs: dict, loop: ClosedLoop, x_start: np.ndarray, push_start: float) -> list[StepResult]:

@@ -17,16 +17,15 @@ stayed within RABBIT's 150 N m.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import functools
 
 import numpy as np
 
 from .gaits import load_gait
 from .model import RabbitModel
 from .scenario import Scenario
-from .step_map import REACH_W_MAX, admissible_orbit, reachable_rates
-from .sweep import run_sweep
-from .virtual_constraints import default_delta_alpha
+from .step_map import admissible_orbit
+from .sweep import Workers, run_sweep
 from .zero_dynamics import ZeroDynamics
 
 KINDS = ("speed-range", "hip-force", "mismatch", "push")
@@ -38,20 +37,40 @@ RECOVERY_STEPS = 15
 PAPER_GAINS = (5.0, 2.0)
 
 
-@dataclass(frozen=True)
 class Runner:
-    """Where an envelope's runs go (see `rabbit_drake.sweep.run_sweep`)."""
+    """Where an envelope's runs go (`rabbit_drake.sweep.Workers`, started on first use and kept for
+    every round of the envelope's searches); `close()` when done, or use as a context manager."""
 
-    scheduler: str = "processes"
-    workers: int | None = None
-    progress: bool = True
+    def __init__(self, scheduler: str = "processes", workers: int | None = None, progress: bool = True):
+        self.pool = Workers(scheduler, workers)
+        self.progress = progress
 
     def __call__(self, scenarios: list[Scenario]) -> list[dict]:
         if not scenarios:
             return []
-        return run_sweep(
-            scenarios, scheduler=self.scheduler, workers=self.workers, progress=self.progress
-        ).rows
+        return run_sweep(scenarios, progress=self.progress, pool=self.pool).rows
+
+    def close(self) -> None:
+        self.pool.close()
+
+    def __enter__(self) -> Runner:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _with_runner(envelope_function):
+    """Give the envelope a Runner of its own (closed afterwards) when the caller passes none."""
+
+    @functools.wraps(envelope_function)
+    def wrapper(*args, runner: Runner | None = None, **kwargs):
+        if runner is not None:
+            return envelope_function(*args, runner=runner, **kwargs)
+        with Runner() as own:
+            return envelope_function(*args, runner=own, **kwargs)
+
+    return wrapper
 
 
 def passed(row: dict) -> bool:
@@ -103,29 +122,67 @@ def bisect(runner: Runner, brackets: dict, make, passes, tolerance: float) -> di
 
 
 # ------------------------------------------------------------------ speed range
-def predicted_speed_band(
-    gait_name: str, delta_alpha=None, tolerance: float = 1e-4
+def predicted_speed_band(gait_name: str, delta_alpha=None) -> tuple[float, float] | None:
+    """The fixed-point rates eta*(w) of the admissible orbits connected to w = 0
+    (`delta_alpha.speed_band`, edges refined by bisection on w), along the gait's delta_alpha."""
+    from .delta_alpha import speed_band
+
+    try:
+        band = speed_band(load_gait(gait_name), delta_alpha)
+    except ValueError:
+        return None  # the gait itself is not admissible
+    return (band.rate_low, band.rate_high)
+
+
+def gain_stable_band(
+    gait_name: str, gains, delta_alpha=None, points: int = 31, tolerance: float = 1e-3
 ) -> tuple[float, float] | None:
-    """The fixed-point rates eta*(w) over the admissible w (`step_map.admissible_orbit`): a scan,
-    then each edge refined by bisection on w to `tolerance` rad (near the existence boundary
-    the rate falls quickly, so a coarse scan would miss the lower edge)."""
+    """The fixed-point rates eta*(w) at which the PI gains stabilise the linearised step map of
+    alpha + w delta_alpha (closed-loop spectral radius of eqs. 15 and 19 below 1), within the
+    admissible band of `predicted_speed_band`: the PI cannot hold a speed outside it."""
+    from .delta_alpha import speed_band
+    from .step_map import linearise, spectral_radius
+    from .virtual_constraints import Gait
+
     gait = load_gait(gait_name)
     model = RabbitModel(gait.params)
-    delta_alpha = default_delta_alpha(gait.order) if delta_alpha is None else np.asarray(delta_alpha)
-    scan = reachable_rates(gait, delta_alpha, model)
-    if scan is None:
+    delta_alpha = gait.delta_alpha if delta_alpha is None else np.asarray(delta_alpha)
+    try:
+        band = speed_band(gait, delta_alpha, model)
+    except ValueError:
         return None
-    spacing = 2 * REACH_W_MAX / 60  # the scan's
 
-    def refine(w_in: float, w_out: float) -> float:
-        rate, _ = admissible_orbit(gait, w_in, delta_alpha, model)
+    def rate_if_stable(w: float) -> float | None:
+        rate, _ = admissible_orbit(gait, w, delta_alpha, model)
+        if rate is None:
+            return None
+        shifted = Gait(
+            gait.alpha + w * delta_alpha,
+            gait.theta_plus,
+            gait.theta_minus,
+            gait.params,
+            gait.name,
+            delta_alpha=delta_alpha,
+        )
+        lin = linearise(shifted, delta_alpha, model)
+        return rate if spectral_radius(lin, gains[0], gains[1]) < 1 else None
+
+    if rate_if_stable(0.0) is None:
+        return None
+    ends = []
+    for w_end in (band.w_low, band.w_high):
+        w_in, w_out = 0.0, w_end * 1.001
+        # Walk out from w = 0 on a grid to the first w that fails, then bisect that interval.
+        grid = np.linspace(0.0, w_out, points)
+        for w in grid[1:]:
+            if rate_if_stable(float(w)) is None:
+                w_out = float(w)
+                break
+            w_in = float(w)
         while abs(w_out - w_in) > tolerance:
             mid = 0.5 * (w_in + w_out)
-            r, _ = admissible_orbit(gait, mid, delta_alpha, model)
-            w_in, w_out, rate = (mid, w_out, r) if r is not None else (w_in, mid, rate)
-        return rate
-
-    ends = [refine(w, w + direction * spacing) for w, direction in ((scan.w_low, -1.0), (scan.w_high, 1.0))]
+            w_in, w_out = (mid, w_out) if rate_if_stable(mid) is not None else (w_in, mid)
+        ends.append(rate_if_stable(w_in))
     return (min(ends), max(ends))
 
 
@@ -137,6 +194,7 @@ def ramp(start: float, end: float, steps: int) -> str:
     return ",".join(f"{k}:{v:.6f}" for k, v in enumerate(values, start=1))
 
 
+@_with_runner
 def speed_range(
     gait: str = "wgk2003-0.50",
     *,
@@ -155,8 +213,8 @@ def speed_range(
     of STEPS are within REACH_TOLERANCE of it and the run passed (`passed`). A grid of `points`
     set-points around the predicted band, then bisection at both edges to `tolerance` m/s.
     """
-    runner = runner or Runner()
     predicted = predicted_speed_band(gait)
+    stable = gain_stable_band(gait, gains)
     own = gait_rate(gait)
     low, high = predicted if predicted is not None else (own, own)
     base = Scenario(gait=gait, steps=STEPS, kp=gains[0], ki=gains[1], stabiliser=stabiliser)
@@ -201,6 +259,7 @@ def speed_range(
         "ramp_steps": ramp_steps,
         "simulated": simulated,
         "predicted": None if predicted is None else [float(predicted[0]), float(predicted[1])],
+        "predicted_gain_stable": None if stable is None else [float(stable[0]), float(stable[1])],
         "points": [
             {
                 "setpoint": v,
@@ -214,6 +273,7 @@ def speed_range(
 
 
 # ------------------------------------------------------------------ hip force
+@_with_runner
 def hip_force(
     gait: str = "wgk2003-0.50",
     *,
@@ -225,36 +285,38 @@ def hip_force(
     limit: float = 200.0,
     runner: Runner | None = None,
 ) -> dict:
-    """The largest constant horizontal hip force (from step `from_step`) the walker survives for
-    STEPS steps without PI, and holds its rate against (within HOLD_TOLERANCE) with PI, backward
-    and forward, to `tolerance` N: doubling from `start` N to the first failure, then bisection."""
-    runner = runner or Runner()
+    """The largest constant horizontal hip force (from step `from_step`), backward and forward, to
+    `tolerance` N, that the walker survives for STEPS steps without PI (``without_pi``), holds its
+    rate against within HOLD_TOLERANCE with PI (``with_pi``), and survives with PI whatever its
+    rate (``with_pi_survived``): a doubling grid from `start` N to `limit` (the first failure
+    brackets the edge; a force that passes beyond a failure is not looked for), then bisection."""
     own = gait_rate(gait)
-    cases = {(pi, d): None for pi in (False, True) for d in ("backward", "forward")}
+    criteria = (("without_pi", False), ("with_pi", True), ("with_pi_survived", True))
+    cases = {(label, d): None for label, _ in criteria for d in ("backward", "forward")}
     base = Scenario(gait=gait, steps=STEPS, stabiliser=stabiliser, force_from_step=from_step)
 
     def make(case, magnitude):
-        pi, direction = case
+        label, direction = case
         s = base.replace(force_x=(-1.0 if direction == "backward" else 1.0) * magnitude)
-        return s.replace(kp=gains[0], ki=gains[1]) if pi else s
+        return s.replace(kp=gains[0], ki=gains[1]) if label != "without_pi" else s
 
     def passes(case, row):
-        return holds(row, own, HOLD_TOLERANCE) if case[0] else passed(row)
+        return holds(row, own, HOLD_TOLERANCE) if case[0] == "with_pi" else passed(row)
 
-    # Doubling: all cases advance together.
+    # A doubling grid start, 2 start, ... up to `limit` for every case in one sweep (so the runs
+    # fill the workers), then bisection between the last force passed and the first that failed.
+    grid = [start * 2**k for k in range(int(np.floor(np.log2(limit / start))) + 1)]
+    keys = [(case, f) for case in cases for f in grid]
+    outcome = dict(
+        zip(keys, (passes(case, row) for (case, _), row in zip(keys, runner([make(c, f) for c, f in keys]))))
+    )
     brackets = {}
-    magnitude = {case: start for case in cases}
-    last_ok = {case: 0.0 for case in cases}
-    while len(brackets) < len(cases):
-        open_cases = [c for c in cases if c not in brackets]
-        for case, row in zip(open_cases, runner([make(c, magnitude[c]) for c in open_cases])):
-            if passes(case, row):
-                last_ok[case] = magnitude[case]
-                magnitude[case] *= 2
-                if magnitude[case] > limit:
-                    brackets[case] = (limit, limit)  # survives everything tried
-            else:
-                brackets[case] = (last_ok[case], magnitude[case])
+    for case in cases:
+        failed = [f for f in grid if not outcome[(case, f)]]
+        first_fail = failed[0] if failed else None
+        ok = [f for f in grid if outcome[(case, f)] and (first_fail is None or f < first_fail)]
+        last_ok = ok[-1] if ok else 0.0
+        brackets[case] = (last_ok, first_fail) if first_fail is not None else (grid[-1], grid[-1])
     edges = bisect(runner, brackets, make, passes, tolerance)
     result = {
         "kind": "hip-force",
@@ -263,15 +325,14 @@ def hip_force(
         "stabiliser": stabiliser,
         "from_step": from_step,
     }
-    for pi in (False, True):
-        result["with_pi" if pi else "without_pi"] = {
-            d: float(edges[(pi, d)][0]) for d in ("backward", "forward")
-        }
+    for label, _ in criteria:
+        result[label] = {d: float(edges[(label, d)][0]) for d in ("backward", "forward")}
     result["limit_tried"] = limit
     return result
 
 
 # ------------------------------------------------------------------ mismatch
+@_with_runner
 def mismatch(
     gait: str = "wgk2003-0.50",
     *,
@@ -286,7 +347,6 @@ def mismatch(
     uniform in [1 - spread, 1 + spread] (draw i from ``default_rng((seed, i))``): the fraction of
     runs that pass STEPS steps, and the 95th percentile of |steady rate - gait rate| over them,
     with and without PI."""
-    runner = runner or Runner()
     own = gait_rate(gait)
     draws = []
     for i in range(samples):
@@ -320,6 +380,7 @@ def mismatch(
 
 
 # ------------------------------------------------------------------ push
+@_with_runner
 def push(
     gait: str = "wgk2003-0.50",
     *,
@@ -334,7 +395,6 @@ def push(
     """Horizontal pushes on the hips (each impulse both ways, N s, as a `duration` s pulse) at
     phases of step `push_step`: recovered when the run passed and its last steps are within
     HOLD_TOLERANCE of the gait's rate RECOVERY_STEPS steps after the push, with and without PI."""
-    runner = runner or Runner()
     own = gait_rate(gait)
     base = Scenario(
         gait=gait,

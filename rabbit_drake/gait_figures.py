@@ -22,7 +22,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .figures import TORQUE_LABELS  # noqa: E402
-from .impact import impact_velocity_map  # noqa: E402
 from .model import NQ, H_inv, RabbitModel, c  # noqa: E402
 from .params import RabbitParams  # noqa: E402
 from .virtual_constraints import Bezier, Gait  # noqa: E402
@@ -120,17 +119,12 @@ def gait_curves(
     torque_limit = _positive("torque_limit", torque_limit)
     friction_coefficient = _positive("friction_coefficient", friction_coefficient)
     model = RabbitModel(gait.params)
-    zd = ZeroDynamics.of(gait, model, nodes=nodes)
-    if not zd.has_fixed_point:
-        raise ValueError(
-            f"gait {gait.name!r} has no periodic orbit (delta_zero^2 = {float(zd.delta_zero_sq):.4f}); "
-            "nothing to plot"
-        )
+    zd = ZeroDynamics.of(gait, model, nodes=nodes).require_fixed_point(gait.name, "nothing to plot")
     zeta_minus = float(zd.zeta_star)
     zeta_plus = float(zd.delta_zero_sq) * zeta_minus
     prof = zd.along_step(zeta_plus)
     _, qdot_plus = zd.post_impact_state(zeta_minus)
-    I_T, I_N = (impact_velocity_map(model, zd.q_minus) @ zd.omega_minus)[NQ + 2 :]
+    I_T, I_N = zd.impact_unit[NQ + 2 :]
     return GaitCurves(
         name=gait.name,
         params=gait.params,

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from .closed_loop import HipForce, HipPush, PiSettings, WalkResult, build_closed_loop, walk
 from .controller import PD, FiniteTime, SampledData
+from .files import read_json
 from .simulation import INTEGRATORS
 from .supervisor import PiGains, SetpointSchedule
 from .virtual_constraints import Gait
@@ -195,14 +196,7 @@ class Scenario:
 
     @classmethod
     def load(cls, path) -> Scenario:
-        path = Path(path)
-        try:
-            data = json.loads(path.read_text())
-        except OSError as err:
-            raise ValueError(f"{path}: cannot read scenario file ({err.strerror})") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as err:
-            raise ValueError(f"{path}: not valid JSON ({err})") from None
-        return cls.from_json(data, str(path))
+        return cls.from_json(read_json(path, "scenario"), str(path))
 
     def key(self) -> str:
         """A stable identifier of the run (the hash of its fields), to skip runs already done."""
@@ -281,9 +275,7 @@ def build(scenario: Scenario, trajectory: bool = False, meshcat=None):
     from .zero_dynamics import ZeroDynamics
 
     gait = _gait(scenario.gait)
-    zd = ZeroDynamics.of(gait)
-    if not zd.has_fixed_point:
-        raise ValueError(f"gait {gait.name!r} has no periodic orbit; nothing to start from")
+    zd = ZeroDynamics.of(gait).require_fixed_point(gait.name, "nothing to start from")
     zeta_minus = scenario.start_zeta * float(zd.zeta_star)
     low, _ = zd.domain_of_attraction()
     if math.isfinite(low) and zeta_minus <= low:

@@ -19,7 +19,7 @@ from .controller import PD, FiniteTime
 from .impact import rigid_impact
 from .model import NQ, NU, RabbitModel
 from .supervisor import PiGains
-from .virtual_constraints import Gait, default_delta_alpha, pre_impact_configuration, validate_delta_alpha
+from .virtual_constraints import Gait, pre_impact_configuration, validate_delta_alpha
 from .zero_dynamics import ZeroDynamics
 
 
@@ -45,22 +45,13 @@ class StepMapLinearisation:
 
 
 def _zero_dynamics_with_fixed_point(gait: Gait, model: RabbitModel) -> ZeroDynamics:
-    zd = ZeroDynamics.of(gait, model)
-    if not zd.has_fixed_point:
-        raise ValueError(
-            f"gait {gait.name!r} has no fixed point of the restricted Poincare map "
-            f"(delta_zero^2 = {float(zd.delta_zero_sq):.4f}, zeta* = {float(zd.zeta_star):.4g}): "
-            "nothing to linearise"
-        )
-    return zd
+    return ZeroDynamics.of(gait, model).require_fixed_point(gait.name, "nothing to linearise")
 
 
 def linearise(gait: Gait, delta_alpha=None, model: RabbitModel | None = None) -> StepMapLinearisation:
-    """a11, b1, a21, b2 of eq. (16) by AutoDiffXd with respect to (zeta-, w)."""
+    """a11, b1, a21, b2 of eq. (16) by AutoDiffXd with respect to (zeta-, w); delta_alpha: the gait's."""
     model = model if model is not None else RabbitModel(gait.params)
-    delta_alpha = validate_delta_alpha(
-        default_delta_alpha(gait.order) if delta_alpha is None else delta_alpha, gait.order
-    )
+    delta_alpha = validate_delta_alpha(gait.delta_alpha if delta_alpha is None else delta_alpha, gait.order)
     zd0 = _zero_dynamics_with_fixed_point(gait, model)
     zeta_star = float(zd0.zeta_star)
     z, w = InitializeAutoDiff(np.array([zeta_star, 0.0])).flatten()
@@ -203,19 +194,23 @@ class ReachableRates:
 def admissible_orbit(gait: Gait, w: float, delta_alpha, model: RabbitModel) -> tuple[float | None, str]:
     """(eta*, "") if alpha + w delta_alpha has a periodic orbit that the robot can walk, else (None, why).
 
-    The orbit must exist (a fixed point of the restricted Poincare map, eq. 14) and its motion on Z
-    must need torques within REACH_TORQUE_LIMIT, a positive normal force inside the friction cone
-    REACH_FRICTION, keep the swing foot above ground, and end in a valid impact (the impact on
-    S cap Z does not move with w, eq. 13, but is checked all the same).
+    The orbit must exist (a fixed point of the restricted Poincare map, eq. 14), theta must increase
+    along the step (the zero dynamics stay regular) and the knees must not hyperextend (q41, q42 <= 0,
+    which a delta_alpha moving knee coefficients can break); its motion on Z must need torques within
+    REACH_TORQUE_LIMIT, a positive normal force inside the friction cone REACH_FRICTION, keep the
+    swing foot above ground, and end in a valid impact (the impact on S cap Z does not move with w,
+    eq. 13, but is checked all the same).
     """
-    from .impact import impact_velocity_map
-
     zd = ZeroDynamics.of(gait, model, w=w, delta_alpha=delta_alpha)
     if not zd.has_fixed_point:
         return None, "no periodic orbit"
+    if not np.all(zd.gamma0_dPhi < 0):
+        return None, "theta stops increasing (the zero dynamics become singular)"
+    if np.max(zd.Phi[2:NU]) > 1e-6:
+        return None, "a knee hyperextends"
     prof = zd.along_step(zd.delta_zero_sq * zd.zeta_star)
     F_T, F_N = prof.stance_force
-    impact = impact_velocity_map(model, zd.q_minus) @ zd.omega_minus
+    impact = zd.impact_unit
     I_T, I_N = impact[NQ + 2 :]
     for bad, why in (
         (np.abs(prof.u).max() > REACH_TORQUE_LIMIT, f"torque above {REACH_TORQUE_LIMIT:g} N m"),
@@ -239,14 +234,12 @@ def reachable_rates(
     """Rates of the periodic orbits the PI supervisor can move the gait to (paper section III).
 
     Scans w in [-w_max, w_max] on the zero dynamics of alpha + w delta_alpha
-    (eq. 12; default delta_alpha: the paper's) and keeps the w whose orbit is
+    (eq. 12; default delta_alpha: the gait's) and keeps the w whose orbit is
     admissible (`admissible_orbit`). The rate at a kept w is eta* = rate(zeta*)
     (eq. 11). None if no w is kept.
     """
     model = model if model is not None else RabbitModel(gait.params)
-    delta_alpha = validate_delta_alpha(
-        default_delta_alpha(gait.order) if delta_alpha is None else delta_alpha, gait.order
-    )
+    delta_alpha = validate_delta_alpha(gait.delta_alpha if delta_alpha is None else delta_alpha, gait.order)
     kept = []
     for w in np.linspace(-w_max, w_max, samples):
         rate, _ = admissible_orbit(gait, float(w), delta_alpha, model)

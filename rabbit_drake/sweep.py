@@ -19,7 +19,6 @@ from __future__ import annotations
 import concurrent.futures
 import dataclasses
 import itertools
-import json
 import math
 import multiprocessing
 import os
@@ -29,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .files import read_json
 from .progress import ProgressBar
 from .scenario import Scenario, field_names, run_scenario
 
@@ -174,14 +174,7 @@ class SweepSpec:
 
     @classmethod
     def load(cls, path) -> SweepSpec:
-        path = Path(path)
-        try:
-            data = json.loads(path.read_text())
-        except OSError as err:
-            raise ValueError(f"{path}: cannot read sweep file ({err.strerror})") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as err:
-            raise ValueError(f"{path}: not valid JSON ({err})") from None
-        return cls.from_json(data, str(path))
+        return cls.from_json(read_json(path, "sweep"), str(path))
 
 
 def run_one(scenario: dict) -> tuple[dict, list[dict]]:
@@ -224,6 +217,106 @@ def _scheduler_name(scheduler: str) -> str:
     )
 
 
+class Workers:
+    """Where runs go: this process, a local process pool or a Dask cluster, started once and reused
+    (an envelope's bisection rounds share one pool). Use as a context manager, or `close()`."""
+
+    def __init__(self, scheduler: str = "processes", workers: int | None = None):
+        self.scheduler = _scheduler_name(scheduler)
+        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+        self.workers = workers
+        self._pool = None
+        self._client = None
+        self._cluster = None
+
+    def __enter__(self) -> Workers:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+    def map(self, function, items) -> list:
+        """[function(item) for item in items] on these workers, in order (a picklable function)."""
+        items = list(items)
+        if (
+            self.scheduler == "serial"
+            or (self.scheduler == "processes" and self.workers == 1)
+            or len(items) < 2
+        ):
+            return [function(item) for item in items]
+        if self.scheduler == "processes":
+            return list(self._process_pool().map(function, items))
+        client = self._dask()
+        return client.gather(client.map(function, items, pure=False))
+
+    def _process_pool(self):
+        if self._pool is None:
+            _worker_init()
+            self._pool = concurrent.futures.ProcessPoolExecutor(
+                max_workers=self.workers or os.cpu_count() or 1,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=_worker_init,
+            )
+        return self._pool
+
+    def run(self, todo: dict, finished) -> None:
+        """run_one on each (key -> scenario dict); finished(key, result) as they complete."""
+        if not todo:
+            return
+        if self.scheduler == "serial" or (self.scheduler == "processes" and self.workers == 1):
+            for key, data in todo.items():
+                finished(key, run_one(data))
+        elif self.scheduler == "processes":
+            pool = self._process_pool()
+            futures = {pool.submit(run_one, data): key for key, data in todo.items()}
+            for future in concurrent.futures.as_completed(futures):
+                finished(futures[future], future.result())
+        else:
+            from distributed import as_completed
+
+            client = self._dask()
+            futures = {
+                client.submit(run_one, data, key=f"rabbit-drake-{key}", pure=False): key
+                for key, data in todo.items()
+            }
+            for future in as_completed(futures):
+                finished(futures[future], future.result())
+
+    def _dask(self):
+        if self._client is None:
+            try:
+                from distributed import Client, LocalCluster
+            except ImportError:
+                raise ValueError(
+                    f"scheduler {self.scheduler!r} needs dask and distributed: "
+                    "pip install 'rabbit-drake[cluster]'"
+                ) from None
+            if self.scheduler == "dask-local":
+                _worker_init()
+                self._cluster = LocalCluster(
+                    n_workers=self.workers or os.cpu_count() or 1,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                )
+                self._client = Client(self._cluster)
+            else:
+                self._client = Client(self.scheduler)
+        return self._client
+
+
 def run_sweep(
     scenarios: Iterable[Scenario],
     *,
@@ -232,20 +325,22 @@ def run_sweep(
     progress: bool = True,
     done: dict | None = None,
     on_result: Callable[[dict, list[dict]], None] | None = None,
+    pool: Workers | None = None,
 ) -> SweepResult:
-    """Run every Scenario; rows in the order given (identical whichever scheduler ran them).
+    """Run every Scenario; one row per Scenario in the order given (identical whichever scheduler
+    ran them; a Scenario given twice runs once).
 
     `done` maps run ids already computed to (row, steps): those are not run again (a rerun of a
     sweep into an existing output skips what it has). `on_result(row, steps)` is called as each
-    run finishes (in completion order), e.g. to save partial results.
+    run finishes (in completion order), e.g. to save partial results. `pool`: `Workers` to use
+    (and keep) instead of starting `scheduler` with `workers` for this sweep alone.
     """
-    scheduler = _scheduler_name(scheduler)
     scenarios = list(scenarios)
     for s in scenarios:
         if not isinstance(s, Scenario):
             raise ValueError(f"run_sweep takes Scenarios, got {type(s).__name__}")
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    own = pool is None
+    pool = Workers(scheduler, workers) if own else pool
     done = dict(done or {})
     keys = [s.key() for s in scenarios]
     todo = {}
@@ -262,67 +357,21 @@ def run_sweep(
             on_result(*value)
 
     try:
-        if not todo:
-            pass
-        elif scheduler == "serial" or (scheduler == "processes" and (workers == 1 or len(todo) == 1)):
-            for key, data in todo.items():
-                finished(key, run_one(data))
-        elif scheduler == "processes":
-            n = workers or os.cpu_count() or 1
-            _worker_init()
-            context = multiprocessing.get_context("spawn")
-            with concurrent.futures.ProcessPoolExecutor(
-                max_workers=n, mp_context=context, initializer=_worker_init
-            ) as pool:
-                futures = {pool.submit(run_one, data): key for key, data in todo.items()}
-                for future in concurrent.futures.as_completed(futures):
-                    finished(futures[future], future.result())
-        else:
-            _run_on_dask(scheduler, workers, todo, finished)
+        pool.run(todo, finished)
     finally:
         bar.close()
-    rows, steps = [], []
-    seen = set()
+        if own:
+            pool.close()
+    # One row per scenario given (a scenario given twice ran once and has its row twice); the
+    # per-step table has each run once.
+    rows, steps, seen = [], [], set()
     for key in keys:
-        if key in seen:
-            continue
-        seen.add(key)
         row, run_steps = results[key]
         rows.append(row)
-        steps.extend(run_steps)
+        if key not in seen:
+            seen.add(key)
+            steps.extend(run_steps)
     return SweepResult(rows, steps)
-
-
-def _run_on_dask(scheduler: str, workers: int | None, todo: dict, finished) -> None:
-    try:
-        from distributed import Client, LocalCluster, as_completed
-    except ImportError:
-        raise ValueError(
-            f"scheduler {scheduler!r} needs dask and distributed: pip install 'rabbit-drake[cluster]'"
-        ) from None
-    cluster = None
-    if scheduler == "dask-local":
-        _worker_init()
-        cluster = LocalCluster(
-            n_workers=workers or os.cpu_count() or 1,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-        )
-        client = Client(cluster)
-    else:
-        client = Client(scheduler)
-    try:
-        futures = {
-            client.submit(run_one, data, key=f"rabbit-drake-{key}", pure=False): key
-            for key, data in todo.items()
-        }
-        for future in as_completed(futures):
-            finished(futures[future], future.result())
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 # ------------------------------------------------------------------ tables on disk
@@ -411,6 +460,8 @@ def sweep_to_file(
         for row in old_rows:
             done[row["run_id"]] = (row, by_run.get(row["run_id"], []))
     result = run_sweep(scenarios, scheduler=scheduler, workers=workers, progress=progress, done=done)
+    unique = list({row["run_id"]: row for row in result.rows}.values())
+    result = SweepResult(unique, result.steps)
     write_table(out, result.rows, ROW_COLUMNS)
     write_table(steps_path(out), result.steps, STEP_TABLE_COLUMNS)
     return result

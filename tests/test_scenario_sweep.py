@@ -113,6 +113,18 @@ def test_sweep_rows_are_the_same_serially_on_a_pool_and_on_dask():
     assert serial.rows[0]["run_id"] == scenarios[0].key()
 
 
+def test_a_scenario_given_twice_runs_once_and_has_its_row_twice(monkeypatch):
+    import rabbit_drake.sweep as sweep
+
+    calls = []
+    monkeypatch.setattr(sweep, "run_one", _counting(calls))
+    a, b = Scenario(steps=1), Scenario(steps=1, force_x=-1.0)
+    result = run_sweep([a, b, a], scheduler="serial", progress=False)
+    assert len(calls) == 2
+    assert [r["run_id"] for r in result.rows] == [a.key(), b.key(), a.key()]
+    assert len(result.steps) == 2
+
+
 def test_sweep_to_file_writes_tables_and_skips_runs_done(tmp_path, monkeypatch):
     import rabbit_drake.sweep as sweep
 
@@ -158,3 +170,24 @@ def test_sweep_cli(tmp_path, capsys):
     assert main(["sweep", str(path), "--out", str(out)]) == 2
     assert "unknown scenario field 'nope'" in capsys.readouterr().err
     assert main(["sweep", str(path), "--out", str(out), "--scheduler", "moon"]) == 2
+
+
+def test_sweep_on_a_running_dask_scheduler_by_address():
+    from distributed import LocalCluster
+
+    scenarios = [Scenario(steps=1), Scenario(steps=1, force_x=-1.0)]
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://")
+        remote = run_sweep(scenarios, scheduler=cluster.scheduler_address, progress=False)
+    assert remote.rows == run_sweep(scenarios, scheduler="serial", progress=False).rows
+
+
+def test_workers_map_keeps_the_order():
+    import math
+
+    from rabbit_drake.sweep import Workers
+
+    items = [4.0, 9.0, 16.0, 25.0]
+    for scheduler in ("serial", "processes"):
+        with Workers(scheduler, 2) as workers:
+            assert workers.map(math.sqrt, items) == [2.0, 3.0, 4.0, 5.0]
