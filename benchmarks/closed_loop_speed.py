@@ -13,7 +13,11 @@ HZD rate, the steady rate (mean of the last 5 steps). Ratios: each baseline run 
 fastest package run of the same stabiliser at equal or smaller rate error (speed = baseline time /
 package time, from the medians; > 1 means the package is faster).
 
-python benchmarks/closed_loop_speed.py [--json] [--repeats 3] [--rtol 1e-4 1e-5 1e-6 1e-8]
+`--before REF` also measures the package as it is at git ref REF (exported to a temporary
+directory and run in a worker process, its runs interleaved with the others): a before/after
+table in one run, with each package run's speed-up over its `before` twin.
+
+python benchmarks/closed_loop_speed.py [--json] [--repeats 3] [--rtol 1e-4 1e-5 1e-6 1e-8] [--before main]
 python benchmarks/closed_loop_speed.py --profile   # cProfile of the package's default rigid run
 """
 
@@ -27,7 +31,9 @@ import os
 import platform
 import pstats
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -42,6 +48,7 @@ from rabbit_drake.zero_dynamics import ZeroDynamics  # noqa: E402
 GAIT = "wgk2003-0.50"
 COMPLIANT_GAIT = "wgk2003-0.30"
 CHECK_TOLERANCE = 1e-9  # baseline vs package: D, G, C q' + G, swing foot, impact
+REPO = Path(__file__).resolve().parents[1]
 
 
 def package_run(scenario: Scenario):
@@ -66,6 +73,71 @@ def package_run(scenario: Scenario):
     return run
 
 
+class Before:
+    """The package at a git ref, in a worker process: `run(scenario)` measures one run there.
+
+    The ref's `rabbit_drake` is exported with `git archive` and put first on the worker's path;
+    the worker (this script with --serve) warms up as the main process does, then measures each
+    scenario it is sent (one JSON line in, one out).
+    """
+
+    def __init__(self, ref: str):
+        self.ref = ref
+        self.commit = subprocess.run(
+            ["git", "-C", str(REPO), "rev-parse", ref], capture_output=True, text=True, check=True
+        ).stdout.strip()
+        self._dir = tempfile.TemporaryDirectory(prefix="closed_loop_speed_before_")
+        archive = subprocess.run(
+            ["git", "-C", str(REPO), "archive", self.commit, "rabbit_drake"], capture_output=True, check=True
+        ).stdout
+        subprocess.run(["tar", "-x", "-C", self._dir.name], input=archive, check=True)
+        env = {**os.environ, "PYTHONPATH": self._dir.name}
+        self._worker = subprocess.Popen(
+            [sys.executable, str(Path(__file__).resolve()), "--serve"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
+        ready = json.loads(self._worker.stdout.readline())
+        if not Path(ready["package"]).resolve().is_relative_to(Path(self._dir.name).resolve()):
+            raise SystemExit(f"closed_loop_speed: error: the worker imported {ready['package']}, not {ref}")
+
+    def run(self, scenario: Scenario):
+        fields = {"gait": scenario.gait, "steps": scenario.steps, "stabiliser": scenario.stabiliser}
+        fields.update(ground=scenario.ground, accuracy=scenario.accuracy)
+
+        def run():
+            self._worker.stdin.write(json.dumps(fields) + "\n")
+            self._worker.stdin.flush()
+            reply = json.loads(self._worker.stdout.readline())
+            if "error" in reply:
+                raise RuntimeError(f"{self.ref}: {reply['error']}")
+            return reply
+
+        return run
+
+    def close(self) -> None:
+        self._worker.stdin.close()
+        self._worker.wait()
+        self._dir.cleanup()
+
+
+def serve() -> None:
+    """Worker of `Before`: measure the scenarios read from stdin, one JSON line each."""
+    import rabbit_drake
+
+    run_scenario(Scenario(gait=GAIT, steps=1))
+    run_scenario(Scenario(gait=COMPLIANT_GAIT, ground="compliant", steps=1))
+    print(json.dumps({"package": rabbit_drake.__file__}), flush=True)
+    for line in sys.stdin:
+        try:
+            reply = package_run(Scenario(**json.loads(line)))()
+        except Exception as err:  # noqa: BLE001 - reported to the main process
+            reply = {"error": f"{type(err).__name__}: {err}"}
+        print(json.dumps(reply), flush=True)
+
+
 def baseline_run(start, rtol: float, stabiliser: str, steps: int):
     q0, qd0 = start
     law = plain_baseline.pd if stabiliser == "pd" else plain_baseline.finite_time
@@ -77,23 +149,31 @@ def baseline_run(start, rtol: float, stabiliser: str, steps: int):
     return run
 
 
-def rows_to_measure(args, start):
-    """(name, kind, stabiliser, run) in the interleaved order package, baseline, package, ..."""
-    package, baseline = [], []
+def rows_to_measure(args, start, before: Before | None = None):
+    """(name, kind, stabiliser, code, run) in the interleaved order package, [before,] baseline, ...
+
+    `code` is "this" for this checkout's package and the baseline, "before" for `before`'s."""
+    package, previous, baseline = [], [], []
+
+    def add(name, kind, stabiliser, scenario):
+        package.append((name, kind, stabiliser, "this", package_run(scenario)))
+        if before is not None:
+            previous.append((f"{name} [{before.ref}]", kind, stabiliser, "before", before.run(scenario)))
+
     for stabiliser in ("pd", "finite-time"):
         for accuracy in (None, *args.accuracy):
             scenario = Scenario(gait=GAIT, steps=args.steps, stabiliser=stabiliser, accuracy=accuracy)
             label = "defaults" if accuracy is None else f"accuracy {accuracy:g}"
-            package.append((f"package {stabiliser}, {label}", "package", stabiliser, package_run(scenario)))
+            add(f"package {stabiliser}, {label}", "package", stabiliser, scenario)
         for rtol in args.rtol:
             run = baseline_run(start, rtol, stabiliser, args.steps)
-            baseline.append((f"baseline {stabiliser}, DOP853 rtol {rtol:g}", "baseline", stabiliser, run))
+            name = f"baseline {stabiliser}, DOP853 rtol {rtol:g}"
+            baseline.append((name, "baseline", stabiliser, "this", run))
     compliant = Scenario(gait=COMPLIANT_GAIT, ground="compliant", steps=args.steps)
-    name = f"package compliant {COMPLIANT_GAIT}, defaults"
-    package.append((name, "compliant", "pd", package_run(compliant)))
+    add(f"package compliant {COMPLIANT_GAIT}, defaults", "compliant", "pd", compliant)
     order = []
     for i in range(max(len(package), len(baseline))):
-        order += package[i : i + 1] + baseline[i : i + 1]
+        order += package[i : i + 1] + previous[i : i + 1] + baseline[i : i + 1]
     return order
 
 
@@ -114,13 +194,18 @@ def measure(args) -> dict:
     run_scenario(Scenario(gait=COMPLIANT_GAIT, ground="compliant", steps=1))
     plain_baseline.walk(*start, 1, 1e-6)
 
-    rows = rows_to_measure(args, start)
-    samples = {name: [] for name, *_ in rows}
-    for _ in range(args.repeats):
-        for name, _, _, run in rows:
-            samples[name].append(run())
+    before = Before(args.before) if args.before else None
+    try:
+        rows = rows_to_measure(args, start, before)
+        samples = {name: [] for name, *_ in rows}
+        for _ in range(args.repeats):
+            for name, *_, run in rows:
+                samples[name].append(run())
+    finally:
+        if before is not None:
+            before.close()
     table = []
-    for name, kind, stabiliser, _ in rows:
+    for name, kind, stabiliser, code, _ in rows:
         runs = samples[name]
         first = runs[0]
         repeatable = all(
@@ -132,6 +217,7 @@ def measure(args) -> dict:
         row = {
             "run": name,
             "kind": kind,
+            "code": code,
             "stabiliser": stabiliser,
             "integrator": first["integrator"],
             "accuracy": first["accuracy"],
@@ -166,16 +252,20 @@ def measure(args) -> dict:
         "repeats": args.repeats,
         "baseline_derivation_s": derivation,
         "baseline_check_max_abs": check,
+        "before": None if before is None else {"ref": before.ref, "commit": before.commit},
         "rows": table,
         "ratios": ratios(table),
+        "ratios_before": ratios(table, "before") if before is not None else [],
+        "speedups": speedups(table),
     }
 
 
-def ratios(table: list[dict]) -> list[dict]:
+def ratios(table: list[dict], code: str = "this") -> list[dict]:
     """Each baseline run against the fastest package run (same stabiliser) with rate error <= its own.
 
     speed = baseline time / package time (> 1: the package is faster), CPU and wall; evaluations per
-    step and CPU us per evaluation are package / baseline.
+    step and CPU us per evaluation are package / baseline. `code`: this checkout's package runs or
+    the `before` ones.
     """
     out = []
     for b in (r for r in table if r["kind"] == "baseline"):
@@ -183,6 +273,7 @@ def ratios(table: list[dict]) -> list[dict]:
             p
             for p in table
             if p["kind"] == "package"
+            and p["code"] == code
             and p["stabiliser"] == b["stabiliser"]
             and p["max_rate_error"] <= b["max_rate_error"]
         ]
@@ -200,6 +291,23 @@ def ratios(table: list[dict]) -> list[dict]:
     return out
 
 
+def speedups(table: list[dict]) -> list[dict]:
+    """Each package run against its `before` twin: CPU time before / now (> 1: faster now)."""
+    now = {r["run"]: r for r in table if r["code"] == "this" and r["kind"] != "baseline"}
+    out = []
+    for b in (r for r in table if r["code"] == "before"):
+        r = now[b["run"].rsplit(" [", 1)[0]]
+        out.append(
+            {
+                "run": r["run"],
+                "speed_cpu": b["cpu"] / r["cpu"],
+                "evaluations": r["evaluations_per_step"] / b["evaluations_per_step"],
+                "us_per_evaluation_cpu": r["us_per_evaluation_cpu"] / b["us_per_evaluation_cpu"],
+            }
+        )
+    return out
+
+
 def print_report(data: dict) -> None:
     m = data["machine"]
     print(
@@ -212,8 +320,9 @@ def print_report(data: dict) -> None:
         f"max |baseline - package| at random states: {check}"
     )
     print(f"gait {data['gait']}, HZD rate {data['hzd_rate']:.6f} m/s\n")
+    w = max([46] + [len(r["run"]) + 2 for r in data["rows"]])
     head = (
-        f"{'run':<46}{'method':>13}{'sim s/wall s':>13}{'sim s/CPU s':>12}{'evals/step':>11}"
+        f"{'run':<{w}}{'method':>13}{'sim s/wall s':>13}{'sim s/CPU s':>12}{'evals/step':>11}"
         f"{'us/eval':>9}{'CPU us/eval':>12}  max |rate - HZD| m/s"
     )
     print(head)
@@ -226,23 +335,39 @@ def print_report(data: dict) -> None:
             err = f"{r['max_rate_error']:.1e}"
         flag = "" if r["repeatable"] else "  (NOT repeatable)"
         print(
-            f"{r['run']:<46}{method:>13}{r['sim_per_wall']:>13.1f}{r['sim_per_cpu']:>12.1f}"
+            f"{r['run']:<{w}}{method:>13}{r['sim_per_wall']:>13.1f}{r['sim_per_cpu']:>12.1f}"
             f"{r['evaluations_per_step']:>11.0f}{r['us_per_evaluation']:>9.0f}{r['us_per_evaluation_cpu']:>12.0f}"
             f"  {err}{flag}"
         )
-    print("\npackage / baseline: each baseline run vs the fastest package run with rate error <= its own")
-    head = f"{'baseline run':<46}{'package run':<38}{'speed CPU':>10}{'speed wall':>11}"
-    head += f"{'evals':>7}{'CPU us/eval':>12}"
-    print(head)
-    print("-" * len(head))
-    for r in data["ratios"]:
-        if r["package"] is None:
-            print(f"{r['baseline']:<46}{'(no package run is as accurate)':<38}")
-            continue
-        print(
-            f"{r['baseline']:<46}{r['package']:<38}{r['speed_cpu']:>10.2f}{r['speed_wall']:>11.2f}"
-            f"{r['evaluations']:>7.2f}{r['us_per_evaluation_cpu']:>12.2f}"
-        )
+    title = "package / baseline: each baseline run vs the fastest package run with rate error <= its own"
+    titles = [("ratios", title)]
+    if data.get("before"):
+        b = data["before"]
+        titles.append(("ratios_before", f"the same for the package at {b['ref']} ({b['commit'][:10]})"))
+    for key, title in titles:
+        print(f"\n{title}")
+        head = f"{'baseline run':<46}{'package run':<{w}}{'speed CPU':>10}{'speed wall':>11}"
+        head += f"{'evals':>7}{'CPU us/eval':>12}"
+        print(head)
+        print("-" * len(head))
+        for r in data[key]:
+            if r["package"] is None:
+                print(f"{r['baseline']:<46}{'(no package run is as accurate)':<{w}}")
+                continue
+            print(
+                f"{r['baseline']:<46}{r['package']:<{w}}{r['speed_cpu']:>10.2f}{r['speed_wall']:>11.2f}"
+                f"{r['evaluations']:>7.2f}{r['us_per_evaluation_cpu']:>12.2f}"
+            )
+    if data.get("speedups"):
+        b = data["before"]
+        print(f"\nthis checkout / {b['ref']} ({b['commit'][:10]}): CPU time before / now, and now / before")
+        head = f"{'package run':<46}{'speed-up CPU':>13}{'evals':>7}{'CPU us/eval':>12}"
+        print(head)
+        print("-" * len(head))
+        for r in data["speedups"]:
+            print(
+                f"{r['run']:<46}{r['speed_cpu']:>13.2f}{r['evaluations']:>7.2f}{r['us_per_evaluation_cpu']:>12.2f}"
+            )
 
 
 def profile(steps: int, top: int = 15) -> None:
@@ -266,7 +391,12 @@ def main(argv=None) -> None:
     parser.add_argument("--rtol", type=float, nargs="+", default=[1e-4, 1e-5, 1e-6, 1e-8], help="baseline")
     parser.add_argument("--accuracy", type=float, nargs="+", default=[1e-4, 1e-6, 1e-8], help="package")
     parser.add_argument("--profile", action="store_true", help="profile the package's default rigid run")
+    parser.add_argument("--before", metavar="REF", help="also measure the package at this git ref")
+    parser.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)  # worker of --before
     args = parser.parse_args(argv)
+    if args.serve:
+        serve()
+        return
     if args.steps < 6 or args.repeats < 1:
         parser.error("--steps must be >= 6 (the steady rate averages 5 steps) and --repeats >= 1")
     if args.profile:
