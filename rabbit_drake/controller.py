@@ -120,8 +120,9 @@ class LawCurves:
     def __init__(self, bezier: Bezier, rate: float):
         self.bezier = bezier
         n = bezier.alpha.shape[0]
-        self.power = bezier._power * np.repeat([1.0, rate, rate * rate], n)[:, None]
-        self.exponents = bezier._exponents.astype(float)  # s ** float: no cast at every call
+        power, exponents = bezier.power_basis
+        self.power = power * np.repeat([1.0, rate, rate * rate], n)[:, None]
+        self.exponents = exponents.astype(float)  # s ** float: no cast at every call
         self.key = self.u = None
         self.shared = False  # the dynamics input has a value (once it has, it always has)
 

@@ -390,6 +390,10 @@ class RabbitModel:
             s = self._hot = self.scratch("pinned")
         key = x.tobytes()
         if key != s.key:
+            if not np.isfinite(x).all():
+                # An integrator's wild trial state: MultibodyPlant would abort the process on it
+                # (a failed DRAKE_DEMAND), so the callers answer NaN and the step is rejected.
+                return None
             pv = self._T2.dot(x)
             s.plant.SetPositionsAndVelocities(s.context, pv)
             s.key, s.pv = key, pv
@@ -402,6 +406,8 @@ class RabbitModel:
         is the inverse dynamics at zero acceleration with gravity applied (one call).
         """
         s = self._at(x)
+        if s is None:
+            return np.full((NQ, NU + 1 + (2 if hip_force else 0)), np.nan)
         plant, ctx = s.plant, s.context
         rhs = s.rhs(self._T_inv_T_B, 2 if hip_force else 0)
         plant.CalcForceElementsContribution(ctx, s.forces)
@@ -417,6 +423,8 @@ class RabbitModel:
     def walking_kinematics(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Swing foot (p2h, p2v) and its velocity, hip position and velocity at x = (q, q')."""
         s = self._at(x)
+        if s is None:
+            return (np.full(2, np.nan),) * 4
         plant, ctx, world = s.plant, s.context, s.world
         J2 = plant.CalcJacobianTranslationalVelocity(
             ctx, JacobianWrtVariable.kV, s.swing_tibia, s.foot, world, world
@@ -432,6 +440,8 @@ class RabbitModel:
     def swing_foot_acceleration(self, x: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """The swing foot's acceleration J2 q'' + J2' q' at x = (q, q')."""
         s = self._at(x)
+        if s is None:
+            return np.full(2, np.nan)
         plant, ctx = s.plant, s.context
         J2 = plant.CalcJacobianTranslationalVelocity(
             ctx, JacobianWrtVariable.kV, s.swing_tibia, s.foot, s.world, s.world
@@ -444,6 +454,8 @@ class RabbitModel:
     def ground_reaction(self, x: np.ndarray, qdd: np.ndarray, hip_force=None) -> np.ndarray:
         """(F_T, F_N) on the stance foot at x = (q, q') with accelerations q'' (as `stance_force`)."""
         s = self._at(x)
+        if s is None:
+            return np.full(2, np.nan)
         plant, ctx = s.plant, s.context
         J = plant.CalcJacobianCenterOfMassTranslationalVelocity(ctx, JacobianWrtVariable.kV, s.world, s.world)
         bias = plant.CalcBiasCenterOfMassTranslationalAcceleration(

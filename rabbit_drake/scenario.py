@@ -225,6 +225,14 @@ def _gait(name: str) -> Gait:
     return load_gait(name)
 
 
+@functools.lru_cache(maxsize=64)
+def _zero_dynamics(name: str):
+    """The gait's zero dynamics, once per process (a sweep builds one diagram per run)."""
+    from .zero_dynamics import ZeroDynamics
+
+    return ZeroDynamics.of(_gait(name))
+
+
 @dataclass(frozen=True)
 class RunResult:
     """What a Scenario gave: the walk, and the figures a sweep keeps of it."""
@@ -272,10 +280,9 @@ class RunResult:
 
 def build(scenario: Scenario, trajectory: bool = False, meshcat=None):
     """(ClosedLoop, initial state, set-point schedule) of a scenario; `meshcat` draws it live."""
-    from .zero_dynamics import ZeroDynamics
 
     gait = _gait(scenario.gait)
-    zd = ZeroDynamics.of(gait).require_fixed_point(gait.name, "nothing to start from")
+    zd = _zero_dynamics(scenario.gait).require_fixed_point(gait.name, "nothing to start from")
     zeta_minus = scenario.start_zeta * float(zd.zeta_star)
     low, _ = zd.domain_of_attraction()
     if math.isfinite(low) and zeta_minus <= low:

@@ -74,6 +74,11 @@ class Bezier:
             self._power = np.vstack([P, P1, P2])
             self._exponents = k
 
+    @property
+    def power_basis(self) -> tuple[np.ndarray, np.ndarray]:
+        """(P, k) with [b; db/ds; d2b/ds2] = P @ s**k, for float alpha."""
+        return self._power, self._exponents
+
     def __call__(self, s):
         """b(s), db/ds and d2b/ds2."""
         M = self.order

@@ -1,4 +1,5 @@
-"""One diagram, several Contexts: all simulation state and scratch live in the Context."""
+"""One diagram, two threads: all simulation state and scratch live in the Context (see also
+test_hot_path.py for contexts interleaved in one thread)."""
 
 import threading
 
@@ -6,8 +7,6 @@ import numpy as np
 
 from rabbit_drake.closed_loop import build_closed_loop, walk
 from rabbit_drake.gaits import load_gait
-from rabbit_drake.simulation import make_simulator
-from rabbit_drake.walking import StepRecord
 from rabbit_drake.zero_dynamics import ZeroDynamics
 
 
@@ -28,27 +27,6 @@ def _final(loop, context):
             plant_context.get_discrete_state(0).CopyToVector(),
         ]
     )
-
-
-def test_one_diagram_two_contexts_interleaved_give_what_each_gives_alone():
-    loop = build_closed_loop(load_gait("wgk2003-0.50"))
-    times = np.arange(0.05, 1.6 + 1e-9, 0.05)  # two impacts in each
-    alone = []
-    for factor in (1.0, 1.2):
-        context = _start(loop, factor)
-        simulator = make_simulator(loop.diagram, context)
-        for t in times:  # the same AdvanceTo boundaries as below, so the same integrator steps
-            simulator.AdvanceTo(t)
-        alone.append(_final(loop, context))
-    contexts = [_start(loop, f) for f in (1.0, 1.2)]
-    simulators = [make_simulator(loop.diagram, c) for c in contexts]
-    for t in times:  # interleaved
-        for simulator in simulators:
-            simulator.AdvanceTo(t)
-    for context, expected in zip(contexts, alone):
-        final = _final(loop, context)
-        assert final[10 + StepRecord.STEP_COUNT] == 2
-        assert np.array_equal(final, expected)
 
 
 def test_two_threads_on_one_diagram_give_the_serial_results():

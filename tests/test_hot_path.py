@@ -122,3 +122,18 @@ def test_a_running_context_clones_and_the_clone_runs_on(gait):
         loop.plant.GetMyContextFromRoot(clones[0].get_context())
     )
     assert record[StepRecord.STEP_COUNT] == 1
+
+
+def test_a_non_finite_trial_state_gives_nan_not_an_abort():
+    """MultibodyPlant aborts (SystemExit) on a NaN state; the hot path answers NaN instead, so an
+    error-controlled integrator rejects the step and retries with a smaller one."""
+    from rabbit_drake.model import RabbitModel
+
+    model = RabbitModel()
+    for bad in (np.full(10, np.nan), np.r_[np.zeros(9), np.inf]):
+        assert np.isnan(model.support_solve(bad)).all()
+        assert np.isnan(model.support_solve(bad, hip_force=True)).all()
+        assert all(np.isnan(a).all() for a in model.walking_kinematics(bad))
+        assert np.isnan(model.ground_reaction(bad, np.zeros(5))).all()
+        assert np.isnan(model.swing_foot_acceleration(bad, np.zeros(5))).all()
+    assert np.isfinite(model.support_solve(np.zeros(10))).all()  # and a good state after a bad one
