@@ -1213,11 +1213,11 @@ def make_parser() -> argparse.ArgumentParser:
         help="add the four robustness envelopes of wgk2003-0.50 (speed range, hip force, mismatch, push)",
     )
     p.add_argument(
-        "--scheduler", default="processes", help="where the envelopes' runs go (see `sweep --help`)"
+        "--scheduler",
+        default="processes",
+        help="where the walks and the envelopes' runs go (see `sweep --help`)",
     )
-    p.add_argument(
-        "--workers", type=int, help="number of worker processes for the envelopes (default: all cores)"
-    )
+    p.add_argument("--workers", type=int, help="number of worker processes (default: all cores)")
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("analyze", help="linearise the step map (AutoDiffXd), sensitivities, PI gains")

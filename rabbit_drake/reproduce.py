@@ -227,42 +227,23 @@ def reproduce(
     experiments = experiments if experiments is not None else EXPERIMENTS
     started = time.perf_counter()
     report = {"schema_version": REPORT_SCHEMA_VERSION, "citation": CITATION, "experiments": {}}
+    plans = {key: _plan(key, exp, realistic, progress) for key, exp in experiments.items()}
+    tasks = [(key, label, gains) for key, (_, runs) in plans.items() for label, gains in runs]
+    progress(f"running {len(tasks)} walks" + (f" on {runner.pool.describe()}" if runner is not None else ""))
+    done = _walk_all(tasks, experiments, runner)
     panels = []
     for key, exp in experiments.items():
-        progress(f"[{key}] {exp.title}")
-        progress(f"[{key}] {exp.describe()}")
-        check = gains_check(exp)
-        progress(f"[{key}] the paper's gains {_verdict(check)}")
-        runs = [("with_pi", exp.gains)]
-        if check["paper_gains_too_slow"] or not check["paper_gains_stabilise"]:
-            rec = check["recommended_gains"]
-            runs.append(("with_pi_analysis", PiGains(rec["Kp"], rec["KI"])))
-        runs.append(("without_pi", None))
-        main_gains = runs[1][1] if runs[1][0] == "with_pi_analysis" else exp.gains
-        if realistic:
-            runs.append(("realistic", main_gains))
-        entry = {
-            "title": exp.title,
-            "setup": exp.describe(),
-            "paper": paper_figures(exp.paper),
-            "gains_check": check,
-            "runs": {},
-        }
+        entry, runs = plans[key]
         results = {}
         for label, gains in runs:
-            t0 = time.perf_counter()
-            if gains is not None and label != "with_pi":
-                progress(f"[{key}] {label}: Kp = {gains.Kp:.4g}, KI = {gains.KI:.4g}")
-            result = run_experiment(
-                exp, with_pi=gains is not None, gains=gains, realistic=label == "realistic"
-            )
+            result, seconds = done[key, label]
             results[label] = result
             csv_path = write_csv(out / f"steps-{key}-{label}.csv", result)
             entry["runs"][label] = run_entry(exp, label, result, gains, csv_path.name)
             progress(
                 f"[{key}] {label}: {outcome(result.status, result.reason, len(result.steps))}, steady rate "
                 f"{steady_rate(result):.4f} m/s, peak torque {peak_torque(result):.1f} N m "
-                f"({time.perf_counter() - t0:.1f} s)"
+                f"({seconds:.1f} s)"
             )
         title = f"({key.lower()}) {exp.short}"
         shown = [(LABELS[label], result) for label, result in results.items() if label != "realistic"]
@@ -282,6 +263,56 @@ def reproduce(
     (out / "report.md").write_text(report_markdown(report))
     progress(f"wrote {out}/report.md, report.json, fig2.png and per-run CSVs in {report['wall_time_s']} s")
     return report
+
+
+def _plan(key: str, exp: Experiment, realistic: bool, progress) -> tuple[dict, list]:
+    """The experiment's report entry (without its runs) and its runs: [(label, gains | None)]."""
+    progress(f"[{key}] {exp.title}")
+    progress(f"[{key}] {exp.describe()}")
+    check = gains_check(exp)
+    progress(f"[{key}] the paper's gains {_verdict(check)}")
+    runs = [("with_pi", exp.gains)]
+    if check["paper_gains_too_slow"] or not check["paper_gains_stabilise"]:
+        rec = check["recommended_gains"]
+        runs.append(("with_pi_analysis", PiGains(rec["Kp"], rec["KI"])))
+        progress(f"[{key}] with_pi_analysis: Kp = {rec['Kp']:.4g}, KI = {rec['KI']:.4g}")
+    runs.append(("without_pi", None))
+    if realistic:
+        runs.append(("realistic", runs[1][1] if runs[1][0] == "with_pi_analysis" else exp.gains))
+    entry = {
+        "title": exp.title,
+        "setup": exp.describe(),
+        "paper": paper_figures(exp.paper),
+        "gains_check": check,
+        "runs": {},
+    }
+    return entry, runs
+
+
+def _walk(task: tuple) -> tuple[WalkResult, float]:
+    """One run of reproduce (picklable, for the worker processes) and its wall time, s."""
+    exp, label, gains = task
+    t0 = time.perf_counter()
+    result = run_experiment(exp, with_pi=gains is not None, gains=gains, realistic=label == "realistic")
+    return result, time.perf_counter() - t0
+
+
+def _walk_all(tasks: list, experiments: dict, runner) -> dict:
+    """{(key, label): (result, seconds)}: every run, on the runner's workers when there is one.
+
+    The runs are independent and deterministic, so where they run changes no number. The
+    costliest go first (compliant ground, then the digital controller's 1 kHz updates) so that
+    no worker is left with a long run at the end.
+    """
+
+    def cost(task):
+        key, label, _ = task
+        return (experiments[key].scenario.ground == "compliant", label == "realistic")
+
+    ordered = sorted(tasks, key=cost, reverse=True)
+    items = [(experiments[key], label, gains) for key, label, gains in ordered]
+    results = runner.pool.map(_walk, items) if runner is not None else [_walk(item) for item in items]
+    return {(key, label): result for (key, label, _), result in zip(ordered, results)}
 
 
 BEYOND_GAIT = "wgk2003-0.50"

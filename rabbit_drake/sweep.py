@@ -247,6 +247,14 @@ class Workers:
             self._cluster.close()
             self._cluster = None
 
+    def describe(self) -> str:
+        """'2 worker processes', 'this process' or the Dask scheduler, for progress lines."""
+        if self.scheduler == "serial" or (self.scheduler == "processes" and self.workers == 1):
+            return "this process"
+        if self.scheduler == "processes":
+            return f"{self.workers or os.cpu_count() or 1} worker processes"
+        return f"Dask ({self.scheduler})"
+
     def map(self, function, items) -> list:
         """[function(item) for item in items] on these workers, in order (a picklable function)."""
         items = list(items)

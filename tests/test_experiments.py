@@ -135,3 +135,23 @@ def test_realistic_runs_sit_beside_the_ideal_ones(tmp_path):
     rates = np.array([[s["rate"] for s in run["steps"]] for run in (real, ideal)])
     assert np.abs(rates[0] - rates[1]).max() < 1e-2
     assert "digital" in (tmp_path / "report.md").read_text()
+
+
+def test_reproduce_gives_the_same_report_serially_and_on_a_process_pool(tmp_path):
+    import dataclasses
+
+    from rabbit_drake.envelopes import Runner
+    from rabbit_drake.experiments import EXPERIMENTS
+    from rabbit_drake.reproduce import reproduce
+
+    short = {
+        key: dataclasses.replace(EXPERIMENTS[key], scenario=EXPERIMENTS[key].scenario.replace(steps=3))
+        for key in ("A", "B")
+    }
+    serial = reproduce(tmp_path / "serial", progress=lambda m: None, experiments=short, realistic=False)
+    with Runner("processes", 2, progress=False) as runner:
+        pooled = reproduce(
+            tmp_path / "pool", progress=lambda m: None, experiments=short, realistic=False, runner=runner
+        )
+    assert serial["experiments"] == pooled["experiments"]
+    assert len(pooled["experiments"]["B"]["runs"]["with_pi"]["steps"]) == 3
