@@ -115,9 +115,10 @@ class LawCurves:
     integrator step is the last stage of the previous one), so the state is the key.
     """
 
-    __slots__ = ("bezier", "power", "exponents", "key", "u", "shared")
+    __slots__ = ("w", "bezier", "power", "exponents", "key", "u", "shared")
 
-    def __init__(self, bezier: Bezier, rate: float):
+    def __init__(self, bezier: Bezier, rate: float, w: float = float("nan")):
+        self.w = w  # the w they are at (NaN: curves given directly)
         self.bezier = bezier
         n = bezier.alpha.shape[0]
         power, exponents = bezier.power_basis
@@ -349,7 +350,11 @@ class HzdController(LeafSystem):
         return float(self._w.Eval(context)[0]) if self._w.HasValue(context) else 0.0
 
     def _calc_curves(self, context, value):
-        value.set_value(self.curves_at(self._w_value(context)))
+        # Drake invalidates w with every discrete update of the diagram (each sample of a digital
+        # controller), though w itself changes only at impacts: rebuild only for a new w.
+        w = self._w_value(context)
+        if value.get_value().w != w:
+            value.set_value(self.curves_at(w))
 
     def _calc_own_support(self, context, value):
         value.get_mutable_value().fill(self._state.Eval(context).copy())
@@ -375,7 +380,7 @@ class HzdController(LeafSystem):
 
     def curves_at(self, w: float) -> LawCurves:
         """The virtual constraints at alpha + w delta_alpha, ready for `law`."""
-        return LawCurves(Bezier(self.gait.alpha + w * self.delta_alpha), self._rate)
+        return LawCurves(Bezier(self.gait.alpha + w * self.delta_alpha), self._rate, w)
 
     def law(self, x: np.ndarray, X: np.ndarray, curves: Bezier | LawCurves) -> np.ndarray:
         """u = (J_y D^-1 B)^-1 (v + J_y D^-1 (C q' + G) + d2hd/dtheta2 (c q')^2), unclipped.

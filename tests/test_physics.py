@@ -167,3 +167,16 @@ def test_integrator_failure_is_a_numerical_failure_not_a_fall(gait, monkeypatch)
     result = walk(build_closed_loop(gait), 1)
     assert result.status == "numerical_failure"
     assert "FloatingPointError" in result.reason and "\n" not in result.reason
+
+
+def test_digital_controller_follows_w_from_the_supervisor(gait):
+    # The curves at alpha + w delta_alpha are rebuilt only when w changes (at impacts), not at every
+    # sample: with the PI moving w every step, the digital loop tracks a new set-point as the
+    # continuous one does (within the hold's lag, 5e-3 m/s).
+    base = Scenario(steps=8, kp=5.0, ki=2.0, setpoint="0.55")
+    continuous = run_scenario(base)
+    digital = run_scenario(base.replace(control_period=1e-3))
+    w = [s.w for s in continuous.walk.steps]
+    assert max(w) - min(w) > 0.05  # w does move
+    assert np.abs(digital.walk.rates() - continuous.walk.rates()).max() < 5e-3
+    assert digital.walk.rates()[-1] > 0.54
