@@ -427,8 +427,8 @@ def report_markdown(report: dict) -> str:
     ]
     for key, e in report["experiments"].items():
         paper = e["paper"]
-        for label, r in e["runs"].items():
-            if label.startswith("with_pi"):
+        for r in e["runs"].values():
+            if r["gains"] is not None:  # the PI runs, the digital one included
                 ref = f"{paper['with_pi']}, peak {_torque(paper['peak_torque'])} N m"
             else:
                 ref = paper["without_pi"]

@@ -265,8 +265,8 @@ def _zeta(model: RabbitModel, x: np.ndarray) -> float:
     return 0.5 * float(model.mass_matrix(x[:NQ])[NQ - 1] @ x[NQ:]) ** 2
 
 
-def _one_step(gait, initial_state, settings, delta_alpha=None, w=0.0):
-    loop = build_closed_loop(gait, delta_alpha=delta_alpha, stabiliser=settings.stabiliser)
+def _one_step(loop, initial_state, settings, w=0.0):
+    """The pre-impact state and the rate of one simulated step of `loop` (a fresh context each call)."""
     result = walk(
         loop, 1, initial_state=initial_state, accuracy=settings.accuracy, integrator=settings.integrator, w=w
     )
@@ -289,8 +289,15 @@ def verify_linearisation(
     zeta_star = float(zd.zeta_star)
     dz = h_zeta * zeta_star
 
+    nominal = build_closed_loop(gait, stabiliser=settings.stabiliser)
+
     def step(zeta_minus, delta_alpha=None, w=0.0):
-        x, rate = _one_step(gait, zd.post_impact_state(zeta_minus), settings, delta_alpha, w)
+        loop = (
+            nominal
+            if delta_alpha is None
+            else build_closed_loop(gait, delta_alpha=delta_alpha, stabiliser=settings.stabiliser)
+        )
+        x, rate = _one_step(loop, zd.post_impact_state(zeta_minus), settings, w)
         return _zeta(model, x), rate
 
     (zp, rp), (zm, rm) = step(zeta_star + dz), step(zeta_star - dz)
@@ -308,23 +315,28 @@ def verify_linearisation(
     return out
 
 
-def full_order_jacobian(gait: Gait, settings: FullModelSettings | None = None, h: float = 1e-4) -> np.ndarray:
+def full_order_jacobian(gait: Gait, settings: FullModelSettings | None = None, h: float = 1e-3) -> np.ndarray:
     """Jacobian of the full-order Poincare map on S at the fixed point, by central differences.
 
     Coordinates on S: (q31, q32, q41, q42, q') of the pre-impact state; q1
     follows from the guard. Each evaluation applies the impact map and
-    simulates one step, so the impact-time sensitivity is included.
+    simulates one step (of one closed-loop diagram, a fresh context each), so
+    the impact-time sensitivity is included. h = 1e-3 (rad, rad/s): against
+    a reference at accuracy 1e-10, max |J - J_ref| over the shipped gaits is
+    2e-4 with h = 1e-3 and up to 6e-3 with h = 1e-4, where the integration
+    error divided by h dominates.
     """
     settings = settings or FullModelSettings()
     model = RabbitModel(gait.params)
     zd = _zero_dynamics_with_fixed_point(gait, model)
     q_star, v_star = zd.pre_impact_state(zd.zeta_star)
     x_star = np.concatenate([q_star[:NU], v_star])
+    loop = build_closed_loop(gait, stabiliser=settings.stabiliser)
 
     def poincare(coords):
         q = pre_impact_configuration(model, coords[:NU])
         impact = rigid_impact(model, q, coords[NU:])
-        x, _ = _one_step(gait, (impact.q_plus, impact.v_plus), settings)
+        x, _ = _one_step(loop, (impact.q_plus, impact.v_plus), settings)
         return np.concatenate([x[:NU], x[NQ:]])
 
     J = np.zeros((2 * NQ - 1, 2 * NQ - 1))

@@ -134,7 +134,10 @@ def test_realistic_runs_sit_beside_the_ideal_ones(tmp_path):
     # Digital control costs accuracy, not the gait: the rates stay within 1e-2 m/s of the ideal run.
     rates = np.array([[s["rate"] for s in run["steps"]] for run in (real, ideal)])
     assert np.abs(rates[0] - rates[1]).max() < 1e-2
-    assert "digital" in (tmp_path / "report.md").read_text()
+    # In report.md the digital run is a PI run: it stands beside the paper's figures with PI.
+    rows = [row for row in (tmp_path / "report.md").read_text().splitlines() if row.startswith("| A |")]
+    digital = [row for row in rows if "digital" in row]
+    assert len(digital) == 1 and digital[0].endswith("| 0.50 m/s, peak 70.1 N m |")
 
 
 def test_reproduce_gives_the_same_report_serially_and_on_a_process_pool(tmp_path):

@@ -71,9 +71,11 @@ def test_sensitivity_table(gait, lin):
 
 
 def test_full_order_poincare_map_theorem_2(gait, lin):
+    # Theorem 2: one eigenvalue is delta_zero^2 (measured 2.5e-6 from it with the PD stabiliser's
+    # finite gains), the transversal ones are near zero (measured 1.2e-5 and below).
     eig = np.abs(sorted_eigenvalues(full_order_jacobian(gait)))
-    assert eig[0] == pytest.approx(lin.delta_zero_sq, rel=1e-2)
-    assert np.all(eig[1:] < 0.02)
+    assert eig[0] == pytest.approx(lin.delta_zero_sq, rel=1e-4)
+    assert np.all(eig[1:] < 1e-3)
 
 
 def estimated_spectral_radius(errors: np.ndarray) -> float:
