@@ -375,9 +375,7 @@ def walk(
         loop.controller.get_w_input_port().FixValue(loop.controller.GetMyMutableContextFromRoot(context), [w])
     accuracy = accuracy if accuracy is not None else getattr(loop.plant, "default_accuracy", DEFAULT_ACCURACY)
     if integrator is None and loop.controller.sampled is not None:
-        # Torques are held between samples, so the integrator steps at most one period at a time:
-        # a third-order method is then accurate to far below the default accuracy, at half the cost.
-        integrator = "rk3"
+        integrator = getattr(loop.plant, "sampled_integrator", None)
     integrator = integrator or getattr(loop.plant, "default_integrator", DEFAULT_INTEGRATOR)
     check_integration(accuracy, integrator)
 

@@ -805,6 +805,13 @@ class CompliantRabbit(WalkerPorts, Diagram):
     # is the next step's first, which the plant's caches keep), rk3 the slowest.
     default_integrator = "rk5"
     default_accuracy = 1e-4
+    # With a digital controller (torques held between samples, so at least one integrator step
+    # per period). Measured on experiment C's digital run (1 kHz, encoders): bs3 takes 40k
+    # integrator steps and 167k evaluations where rk3 takes 2.5 steps per sample, and runs about
+    # 1.8x faster than rk3. Integrators and accuracies from 1e-4 to 1e-7 spread the per-segment
+    # rates by 1.4e-3 m/s without a trend: where a touchdown falls on the sample grid changes
+    # what the controller sees next, so that spread is the loop's own.
+    sampled_integrator = "bs3"
 
     def __init__(
         self,

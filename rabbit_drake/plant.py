@@ -153,6 +153,9 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
     # benchmarks/closed_loop_speed.py): the rate error stays below 1e-6 m/s on every step.
     default_integrator = "rk5"
     default_accuracy = 1e-5
+    # With a digital controller the integrator steps at most one period at a time: a third-order
+    # method is then accurate to far below the default accuracy, at half the cost.
+    sampled_integrator = "rk3"
 
     def __init__(
         self,

@@ -180,3 +180,16 @@ def test_digital_controller_follows_w_from_the_supervisor(gait):
     assert max(w) - min(w) > 0.05  # w does move
     assert np.abs(digital.walk.rates() - continuous.walk.rates()).max() < 5e-3
     assert digital.walk.rates()[-1] > 0.54
+
+
+def test_digital_controller_integrates_with_each_plants_measured_method():
+    # The torques are held between samples; each plant names the method measured for that case.
+    rigid = run_scenario(Scenario(steps=1, control_period=1e-3)).walk
+    compliant = run_scenario(
+        Scenario(gait="wgk2003-0.30", ground="compliant", steps=1, control_period=1e-3)
+    ).walk
+    assert rigid.status == compliant.status == "walking"
+    assert (rigid.stats["integrator"], compliant.stats["integrator"]) == ("rk3", "bs3")
+    # At least one integrator step per sample.
+    assert rigid.stats["steps_taken"] >= rigid.duration / 1e-3
+    assert compliant.stats["steps_taken"] >= compliant.duration / 1e-3
