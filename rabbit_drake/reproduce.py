@@ -220,7 +220,9 @@ def reproduce(
 
     `realistic`: also run each experiment's PI run with a digital controller as on RABBIT (run
     ``realistic``: experiments.REALISTIC). `beyond`: add the four robustness envelopes of
-    `rabbit_drake.envelopes` for the experiments' gait (key ``envelopes``), on `runner`.
+    `rabbit_drake.envelopes` for the experiments' gait (key ``envelopes``). `runner` (an
+    `envelopes.Runner`) is where the walks and the envelopes' runs go; None runs the walks in
+    this process. Where they run changes no number.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
