@@ -79,17 +79,8 @@ SHIPPED = {
         "seeds": ("as_built-0.50",),
     },
 }
-STABLE = (
-    "wgk2003-0.50",
-    "wgk2003-0.30",
-    "as_built-0.50",
-    "wgk2003-0.20",
-    "wgk2003-0.10",
-    "wgk2003-0.80",
-    "as_built-0.20",
-    "as_built-0.10",
-    "as_built-0.80",
-)
+# The gaits designed with a stable periodic orbit (delta_zero^2 < 1), in SHIPPED's order.
+STABLE = tuple(name for name, entry in SHIPPED.items() if entry["delta_zero_sq_bounds"][1] < 1)
 
 
 def design_spec(name: str):
