@@ -21,7 +21,7 @@ from .controller import PD, FiniteTime, HzdController, SampledData
 from .impact import rigid_impact
 from .model import NQ, c
 from .params import RabbitParams
-from .plant import RabbitPlant
+from .plant import RabbitPlant, SupportSolve
 from .simulation import DEFAULT_ACCURACY, DEFAULT_INTEGRATOR, advance, check_integration, make_simulator
 from .step_figures import StepSamples, step_figures
 from .supervisor import EventPiSupervisor, PiGains, SetpointSchedule
@@ -101,7 +101,12 @@ class HipForceSchedule(LeafSystem):
         self._record = self.DeclareVectorInputPort("step_record", StepRecord.SIZE)
         self._state = self.DeclareVectorInputPort("state", 2 * NQ)
         self._started = self.DeclareDiscreteState(np.array([np.nan]))
-        self.DeclareVectorOutputPort("force", 2, self._calc)
+        # The force reads the step count and the push's start, and the time only for a push: a
+        # constant force is then not recomputed at every derivative evaluation.
+        depends = {self._record.ticket(), self.xd_ticket()}
+        if push is not None:
+            depends.add(self.time_ticket())
+        self.DeclareVectorOutputPort("force", 2, self._calc, prerequisites_of_calc=depends)
         self._witnesses = []
         if push is not None:
             self._theta_push = gait.theta_plus + push.phase * (gait.theta_minus - gait.theta_plus)
@@ -229,7 +234,7 @@ def build_closed_loop(
         HzdController(
             gait,
             stabiliser=stabiliser,
-            delta_alpha=gait.delta_alpha if delta_alpha is None else delta_alpha,
+            delta_alpha=delta_alpha,
             torque_limit=torque_limit,
             sampled=sampled,
         ),
@@ -440,21 +445,20 @@ def _evaluator(loop: ClosedLoop, curves, hip_force_at, models):
     controller = loop.controller
     plant_model, controller_model = models
     same = plant_model is controller_model
+    support = SupportSolve(plant_model)
 
     def evaluate(x, t, u_held=None, force=True):
         F = hip_force_at(t)
         if not force and u_held is not None:
             return u_held, None, None
-        X = plant_model.support_solve(x, hip_force=F is not None)
+        X = support.fill(x, F is not None).solve
         if u_held is None:
             u = controller.clip(controller.law(x, X if same else controller_model.support_solve(x), curves))
         else:
             u = u_held
         if not force:
             return u, None, None
-        qdd = X[:, :4].dot(u) - X[:, 4]
-        if F is not None:
-            qdd = qdd + X[:, 5:].dot(F)
+        qdd = support.accelerations(u, F)
         return u, plant_model.ground_reaction(x, qdd, F), qdd
 
     return evaluate

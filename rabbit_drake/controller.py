@@ -14,7 +14,7 @@ from .impact import rigid_impact
 from .model import H0, NQ, NU, B, H_inv, R, RabbitModel, c
 from .params import RabbitParams
 from .plant import SupportSolve
-from .virtual_constraints import Bezier, Gait, default_delta_alpha, validate_delta_alpha
+from .virtual_constraints import Bezier, Gait, validate_delta_alpha
 from .walking import StepRecord
 
 
@@ -191,9 +191,7 @@ class HzdController(LeafSystem):
         if not isinstance(self.stabiliser, (FiniteTime, PD)):
             raise ValueError("stabiliser must be FiniteTime(...) or PD(...)")
         M = gait.order
-        self.delta_alpha = validate_delta_alpha(
-            default_delta_alpha(M) if delta_alpha is None else delta_alpha, M
-        )
+        self.delta_alpha = validate_delta_alpha(gait.delta_alpha if delta_alpha is None else delta_alpha, M)
         if torque_limit is not None and (
             isinstance(torque_limit, bool) or not (np.isfinite(torque_limit) and torque_limit > 0)
         ):
@@ -358,11 +356,6 @@ class HzdController(LeafSystem):
 
     def _calc_own_support(self, context, value):
         value.get_mutable_value().fill(self._state.Eval(context).copy())
-
-    def _support(self, context) -> SupportSolve:
-        if self._dynamics.HasValue(context):
-            return self._dynamics.Eval(context)
-        return self._own_support.Eval(context)
 
     # ---------------------------------------------------------------- the law
     def terms(self, q, qdot, w: float = 0.0, curves: Bezier | None = None):

@@ -452,7 +452,8 @@ class RabbitModel:
         return (J2.dot(self.T.dot(qdd)) + bias)[0:3:2]
 
     def ground_reaction(self, x: np.ndarray, qdd: np.ndarray, hip_force=None) -> np.ndarray:
-        """(F_T, F_N) on the stance foot at x = (q, q') with accelerations q'' (as `stance_force`)."""
+        """(F_T, F_N) on the stance foot at x = (q, q') with accelerations q'': Newton's law for the
+        whole robot, F_ground = m a_com - m g - F_hip."""
         s = self._at(x)
         if s is None:
             return np.full(2, np.nan)
@@ -537,18 +538,6 @@ class RabbitModel:
             s.context, JacobianWrtVariable.kV, s.world, s.world
         )
         return a[[0, 2]]
-
-    def stance_force(self, q, v, qdd, hip_force=None) -> np.ndarray:
-        """Ground reaction (F_T, F_N) on the stance foot for accelerations q''.
-
-        Newton's law for the whole robot: F_ground = m a_com - m g - F_hip.
-        """
-        m = self.params.total_mass
-        a = self.com_jacobian(q) @ qdd + self.com_bias_acceleration(q, v)
-        F = m * a - m * np.array([0.0, -self.params.gravity])
-        if hip_force is not None:
-            F = F - np.asarray(hip_force)
-        return F
 
     def angular_momentum_about(self, q, v, point) -> float:
         """Angular momentum (counter-clockwise positive) about a world point; stance foot at the origin."""

@@ -25,6 +25,7 @@ from .walking import (
     WalkStatus,
     positive,
     terminate,
+    time_to_zero,
     vector,
 )
 
@@ -323,11 +324,10 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
 
     def accelerations(self, q, v, u, hip_force=None) -> np.ndarray:
         """q'' from D q'' + C q' + G = B u + J_hip' F (for analysis; the simulation uses the cache)."""
-        X = self.model.support_solve(np.concatenate([q, v]), hip_force=hip_force is not None)
-        qdd = X[:, :NU] @ np.asarray(u, dtype=float) - X[:, NU]
-        if hip_force is not None:
-            qdd += X[:, NU + 1 :] @ np.asarray(hip_force, dtype=float)
-        return qdd
+        support = SupportSolve(self.model).fill(np.concatenate([q, v]), hip_force is not None)
+        return support.accelerations(
+            np.asarray(u, dtype=float), None if hip_force is None else np.asarray(hip_force, dtype=float)
+        )
 
     # --------------------------------------------------------------- outputs
     def _calc_state(self, context, output: BasicVector):
@@ -346,7 +346,8 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
         output.SetFromVector(model.floating_positions(q, foot))
 
     def _time_to_impact(self, context) -> float:
-        """First positive root of p2v + p2v' t + p2v'' t^2 / 2 once heel strike is armed, else inf.
+        """First positive root of p2v + p2v' t + p2v'' t^2 / 2 once heel strike is armed, else inf
+        (`walking.time_to_zero`).
 
         Far from the ground (more than 0.1 s at the current speed) the linear estimate is enough.
         """
@@ -360,11 +361,7 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
             return float(linear)
         support = self._support.Eval(context)
         accel = support.model.swing_foot_acceleration(support.x, self._qdd_port.Eval(context))[1]
-        # Roots of a t^2 / 2 + rate t + p2v = 0, written to stay accurate for small a.
-        disc = rate * rate - 2.0 * accel * p2v
-        if disc < 0:
-            return float("inf")  # the parabola turns back before reaching the ground
-        return float(2.0 * p2v / (-rate + np.sqrt(disc)))
+        return time_to_zero(float(p2v), float(rate), float(accel))
 
     # --------------------------------------------------------------- witnesses
     def DoGetWitnessFunctions(self, context):
