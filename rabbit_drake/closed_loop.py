@@ -528,7 +528,17 @@ def _per_step(logs: dict, loop: ClosedLoop, x_start: np.ndarray, push_start: flo
         if evaluate is not None:
             samples = StepSamples(samples.t, samples.x, qdd_log[:, inside], samples.u, samples.force)
             # The state the step starts from is not logged (the impact is applied after the log).
-            u_before = u_log[:, max(np.searchsorted(t_x, last, side="right") - 1, 0)] if held else None
+            # A logger records at the end of an integrator step, before that instant's sample: a
+            # held torque is logged at the end of the integrator step it acted on, so the torque
+            # held from the impact on (relabelled to the new stance leg) is the first one logged
+            # inside the step.
+            u_before = None
+            if held:
+                u_before = (
+                    samples.u[:, 0]
+                    if samples.u.shape[1]
+                    else u_log[:, max(np.searchsorted(t_x, last, side="right") - 1, 0)]
+                )
             u0, f0, qdd0 = evaluate(x_start, last, u_before)
             samples = StepSamples(
                 np.concatenate([[last], samples.t]),

@@ -82,7 +82,8 @@ def step_figures(samples: StepSamples, evaluate: Evaluate | None = None, held: b
     """The extrema over one step; refined on the interpolated state when `evaluate` is given.
 
     `held`: the torques are held between samples (a sampled-data controller); the interval's
-    torque is then its left sample's, and the peak torque is the largest sample.
+    torque is then the one logged at its right end (a logger records the torque of the
+    integrator step that ends there), and the peak torque is the largest sample.
     """
     q = _quantities(samples.u, samples.force)
     n = samples.t.size
@@ -116,7 +117,7 @@ def step_figures(samples: StepSamples, evaluate: Evaluate | None = None, held: b
             )
             times = samples.t[a] + tau[1:-1] * (samples.t[a + 1] - samples.t[a])
             inner = [
-                evaluate(xs[:, m], times[m], samples.u[:, a] if held else None, force=force)
+                evaluate(xs[:, m], times[m], samples.u[:, a + 1] if held else None, force=force)
                 for m in range(xs.shape[1])
             ]
             u_in = np.column_stack([r[0] for r in inner])

@@ -193,3 +193,25 @@ def test_digital_controller_integrates_with_each_plants_measured_method():
     # At least one integrator step per sample.
     assert rigid.stats["steps_taken"] >= rigid.duration / 1e-3
     assert compliant.stats["steps_taken"] >= compliant.duration / 1e-3
+
+
+def test_digital_controller_step_figures_match_dense_samples(monkeypatch):
+    """The per-step extrema of a digital run, refined between integrator steps with the torque that
+    was held there, against the plain minimum over a run logged every 0.2 ms (measured: equal to
+    the printed 1e-3 N; 0.35 N off when the refinement used the torque of the previous period)."""
+    from rabbit_drake import closed_loop
+
+    base = Scenario(steps=2, control_period=1e-3, kp=5.0, ki=2.0)
+    coarse = run_scenario(base).walk
+    monkeypatch.setattr(
+        closed_loop, "make_simulator", lambda *a, **k: make_simulator(*a, **{**k, "max_step": 2e-4})
+    )
+    dense = run_scenario(base, trajectory=True).walk
+    t, (F_T, F_N) = dense.logs["stance_force"]
+    last = 0.0
+    for step, reference in zip(coarse.steps, dense.steps):
+        inside = (t > last) & (t <= reference.t_impact)
+        assert step.rate == pytest.approx(reference.rate, abs=1e-8)
+        assert step.min_normal_force == pytest.approx(F_N[inside].min(), abs=0.02)
+        assert step.max_friction_ratio == pytest.approx((np.abs(F_T) / F_N)[inside].max(), abs=1e-4)
+        last = reference.t_impact
