@@ -23,6 +23,7 @@ import numpy as np
 
 from .gaits import load_gait
 from .model import RabbitModel
+from .params import RABBIT_TORQUE_LIMIT
 from .scenario import Scenario
 from .step_map import admissible_orbit
 from .sweep import Workers, run_sweep
@@ -30,7 +31,7 @@ from .zero_dynamics import ZeroDynamics
 
 KINDS = ("speed-range", "hip-force", "mismatch", "push")
 STEPS = 40  # steps of the speed-range, hip-force and mismatch runs
-TORQUE_LIMIT = 150.0  # N m
+TORQUE_LIMIT = RABBIT_TORQUE_LIMIT  # N m
 REACH_TOLERANCE = 1e-3  # m/s: a set-point is reached when the last steps are this close to it
 HOLD_TOLERANCE = 0.01  # m/s: a rate held against a force, or recovered after a push
 RECOVERY_STEPS = 15
@@ -122,36 +123,45 @@ def bisect(runner: Runner, brackets: dict, make, passes, tolerance: float) -> di
 
 
 # ------------------------------------------------------------------ speed range
-def predicted_speed_band(gait_name: str, delta_alpha=None) -> tuple[float, float] | None:
-    """The fixed-point rates eta*(w) of the admissible orbits connected to w = 0
-    (`delta_alpha.speed_band`, edges refined by bisection on w), along the gait's delta_alpha."""
+_COMPUTE = object()  # a band argument not given: compute it
+
+
+def _speed_band(gait_name: str, delta_alpha=None):
+    """`delta_alpha.speed_band` of the gait (None: the gait itself is not admissible)."""
     from .delta_alpha import speed_band
 
     try:
-        band = speed_band(load_gait(gait_name), delta_alpha)
+        return speed_band(load_gait(gait_name), delta_alpha)
     except ValueError:
-        return None  # the gait itself is not admissible
-    return (band.rate_low, band.rate_high)
+        return None
+
+
+def predicted_speed_band(gait_name: str, delta_alpha=None, band=_COMPUTE) -> tuple[float, float] | None:
+    """The fixed-point rates eta*(w) of the admissible orbits connected to w = 0
+    (`delta_alpha.speed_band`, edges refined by bisection on w), along the gait's delta_alpha.
+    `band`: that speed band when already computed."""
+    band = _speed_band(gait_name, delta_alpha) if band is _COMPUTE else band
+    return None if band is None else (band.rate_low, band.rate_high)
 
 
 def gain_stable_band(
-    gait_name: str, gains, delta_alpha=None, points: int = 31, tolerance: float = 1e-3
+    gait_name: str, gains, delta_alpha=None, points: int = 31, tolerance: float = 1e-3, band=_COMPUTE
 ) -> tuple[float, float] | None:
     """The fixed-point rates eta*(w) at which the PI gains stabilise the linearised step map of
     alpha + w delta_alpha (closed-loop spectral radius of eqs. 15 and 19 below 1), within the
-    admissible band of `predicted_speed_band`: the PI cannot hold a speed outside it."""
-    from .delta_alpha import speed_band
+    admissible band of `predicted_speed_band` (`band`, when already computed): the PI cannot
+    hold a speed outside it."""
     from .step_map import linearise, spectral_radius
     from .virtual_constraints import Gait
 
     gait = load_gait(gait_name)
     model = RabbitModel(gait.params)
     delta_alpha = gait.delta_alpha if delta_alpha is None else np.asarray(delta_alpha)
-    try:
-        band = speed_band(gait, delta_alpha, model)
-    except ValueError:
+    band = _speed_band(gait_name, delta_alpha) if band is _COMPUTE else band
+    if band is None:
         return None
 
+    @functools.cache
     def rate_if_stable(w: float) -> float | None:
         rate, _ = admissible_orbit(gait, w, delta_alpha, model)
         if rate is None:
@@ -213,8 +223,9 @@ def speed_range(
     of STEPS are within REACH_TOLERANCE of it and the run passed (`passed`). A grid of `points`
     set-points around the predicted band, then bisection at both edges to `tolerance` m/s.
     """
-    predicted = predicted_speed_band(gait)
-    stable = gain_stable_band(gait, gains)
+    band = _speed_band(gait)
+    predicted = predicted_speed_band(gait, band=band)
+    stable = gain_stable_band(gait, gains, band=band)
     own = gait_rate(gait)
     low, high = predicted if predicted is not None else (own, own)
     base = Scenario(gait=gait, steps=STEPS, kp=gains[0], ki=gains[1], stabiliser=stabiliser)
@@ -327,7 +338,7 @@ def hip_force(
     }
     for label, _ in criteria:
         result[label] = {d: float(edges[(label, d)][0]) for d in ("backward", "forward")}
-    result["limit_tried"] = limit
+    result["limit_tried"] = grid[-1]  # the largest force of the doubling grid, N
     return result
 
 

@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, field
 
 from .closed_loop import WalkResult
+from .params import RABBIT_TORQUE_LIMIT
 from .scenario import Scenario, run_scenario
 from .supervisor import PiGains, SetpointSchedule
 
@@ -15,10 +16,9 @@ from .supervisor import PiGains, SetpointSchedule
 REALISTIC = {
     "control_period": 1e-3,
     "control_delay": 1,
-    "torque_limit": 150.0,
+    "torque_limit": RABBIT_TORQUE_LIMIT,
     "encoder_resolution": 2 * math.pi / (4096 * 50),
 }
-RABBIT_TORQUE_LIMIT = 150.0  # N m, the paper's actuator limit
 
 
 @dataclass(frozen=True)
@@ -165,7 +165,7 @@ def run_experiment(
     scenario = experiment.run_scenario(with_pi, gains, realistic)
     if accuracy is not None:
         scenario = scenario.replace(accuracy=accuracy)
-    return run_scenario(scenario, trajectory=True).walk  # the torque plots of reproduce need the logs
+    return run_scenario(scenario).walk
 
 
 def steady_rate(result: WalkResult, last: int = 5) -> float:

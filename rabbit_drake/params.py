@@ -15,6 +15,7 @@ _LINK_FIELDS = ("mass", "length", "inertia", "com")
 PARAMS_FORMAT = "rabbit-drake-params"
 PARAMS_VERSION = 1
 PARAMS_SUFFIXES = (".json", ".urdf")
+RABBIT_TORQUE_LIMIT = 150.0  # N m, RABBIT's actuator limit (the paper's)
 
 
 class ParamsFileError(ValueError):

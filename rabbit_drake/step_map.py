@@ -18,6 +18,7 @@ from .closed_loop import build_closed_loop, pre_impact_states, walk
 from .controller import PD, FiniteTime
 from .impact import rigid_impact
 from .model import NQ, NU, RabbitModel
+from .params import RABBIT_TORQUE_LIMIT
 from .supervisor import PiGains
 from .virtual_constraints import Gait, pre_impact_configuration, validate_delta_alpha
 from .zero_dynamics import ZeroDynamics
@@ -177,7 +178,7 @@ def check_gains(lin: StepMapLinearisation, gains: PiGains) -> float:
 
 # ------------------------------------------------------------ reachable rates
 REACH_W_MAX = 1.5  # rad: the scan of w along delta_alpha
-REACH_TORQUE_LIMIT = 150.0  # N m, the paper's actuator limit
+REACH_TORQUE_LIMIT = RABBIT_TORQUE_LIMIT  # N m
 REACH_FRICTION = 0.6  # stance-foot friction coefficient of the gait designs
 
 

@@ -271,11 +271,10 @@ class Workers:
 
     def _process_pool(self):
         if self._pool is None:
-            _worker_init()
+            _worker_init()  # spawned workers inherit this process's environment (before numpy loads)
             self._pool = concurrent.futures.ProcessPoolExecutor(
                 max_workers=self.workers or os.cpu_count() or 1,
                 mp_context=multiprocessing.get_context("spawn"),
-                initializer=_worker_init,
             )
         return self._pool
 
