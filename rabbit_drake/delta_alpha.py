@@ -29,13 +29,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff
 from pydrake.solvers import MathematicalProgram, Solve
 
 from .autodiff import split
 from .gait_design import coefficient_bounds
 from .model import NU, RabbitModel
-from .step_map import admissible_orbit, linearise, recommend_gains
+from .step_map import admissible_orbit, linearise, recommend_gains, seeded_zero_dynamics
 from .virtual_constraints import Gait, default_delta_alpha, validate_delta_alpha
 from .zero_dynamics import ZeroDynamics
 
@@ -76,17 +75,10 @@ class StepMapGradients:
 def step_map_gradients(gait: Gait, model: RabbitModel | None = None) -> StepMapGradients:
     """One AutoDiffXd pass over the interior Bezier coefficients and zeta-."""
     model = model if model is not None else RabbitModel(gait.params)
-    zd0 = ZeroDynamics.of(gait, model, nodes=NODES)
-    if not zd0.has_fixed_point:
-        raise ValueError(f"gait {gait.name!r} has no periodic orbit: no step map to linearise")
+    zd0 = ZeroDynamics.of(gait, model, nodes=NODES).require_fixed_point(gait.name, "no step map to linearise")
     zeta_star = float(zd0.zeta_star)
     entries = tuple(interior_entries(gait))
-    seeds = InitializeAutoDiff(np.array([gait.alpha[i, k] for i, k in entries] + [zeta_star])).flatten()
-    alpha = np.array([[AutoDiffXd(float(a)) for a in row] for row in gait.alpha])
-    for (i, k), seed in zip(entries, seeds):
-        alpha[i, k] = seed
-    z = seeds[-1]
-    zd = ZeroDynamics(model, alpha, gait.theta_plus, gait.theta_minus, nodes=NODES)
+    zd, (z,) = seeded_zero_dynamics(gait, model, entries, extra=[zeta_star], nodes=NODES)
     # u on the periodic orbit of alpha: zeta+ = delta^2 zeta*(alpha); no dependence on the seed z.
     u = zd.along_step(zd.delta_zero_sq * zd.zeta_star).u
     _, grad = split(np.concatenate([[zd.rho(z), zd.rate(z)], u.reshape(-1)]))

@@ -20,7 +20,7 @@ from .impact import rigid_impact
 from .model import NQ, NU, RabbitModel
 from .supervisor import PiGains
 from .virtual_constraints import Gait, pre_impact_configuration, validate_delta_alpha
-from .zero_dynamics import ZeroDynamics
+from .zero_dynamics import DEFAULT_NODES, ZeroDynamics
 
 
 @dataclass(frozen=True)
@@ -86,6 +86,23 @@ class Sensitivity:
         return {**asdict(self), "satisfies_condition": self.satisfies_condition}
 
 
+def seeded_zero_dynamics(
+    gait: Gait, model: RabbitModel, entries, extra=(), nodes: int = DEFAULT_NODES
+) -> tuple[ZeroDynamics, np.ndarray]:
+    """The zero dynamics of the gait with alpha[i, k], (i, k) in `entries`, as AutoDiffXd seeds.
+
+    The derivative vector is d / d (alpha[entries], extra): entry j of the
+    gradient is alpha[entries[j]], the floats `extra` follow. Returns the
+    zero dynamics and the seeds of `extra` (AutoDiffXd, in order).
+    """
+    seeds = InitializeAutoDiff(np.array([gait.alpha[i, k] for i, k in entries] + list(extra))).flatten()
+    alpha = np.array([[AutoDiffXd(float(a)) for a in row] for row in gait.alpha])
+    for (i, k), seed in zip(entries, seeds):
+        alpha[i, k] = seed
+    zd = ZeroDynamics(model, alpha, gait.theta_plus, gait.theta_minus, nodes)
+    return zd, seeds[len(entries) :]
+
+
 def sensitivities(gait: Gait, model: RabbitModel | None = None) -> list[Sensitivity]:
     """The table of eqs. (22)-(23) for i = 1..4, k = 2..M-2, in one AutoDiffXd pass."""
     model = model if model is not None else RabbitModel(gait.params)
@@ -93,11 +110,7 @@ def sensitivities(gait: Gait, model: RabbitModel | None = None) -> list[Sensitiv
     zeta_star = float(zd0.zeta_star)
     M = gait.order
     entries = [(i, k) for i in range(NU) for k in range(2, M - 1)]
-    seeds = InitializeAutoDiff(np.array([gait.alpha[i, k] for i, k in entries])).flatten()
-    alpha = np.array([[AutoDiffXd(float(a)) for a in row] for row in gait.alpha])
-    for (i, k), seed in zip(entries, seeds):
-        alpha[i, k] = seed
-    zd = ZeroDynamics(model, alpha, gait.theta_plus, gait.theta_minus)
+    zd, _ = seeded_zero_dynamics(gait, model, entries)
     _, grad = split(np.array([zd.rho(zeta_star), zd.rate(zeta_star)]))
     return [Sensitivity(i + 1, k, float(grad[0, j]), float(grad[1, j])) for j, (i, k) in enumerate(entries)]
 
