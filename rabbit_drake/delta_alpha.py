@@ -254,18 +254,31 @@ def experiment_a_response(gait: Gait, gains=None) -> dict:
     delta_alpha included) and the set-point at the gait's own rate (0.5 m/s
     on experiment A's gait); gains default to the paper's Kp = 5, KI = 2.
     """
+    return experiment_a_responses(gait, [gains])[0]
+
+
+def experiment_a_responses(gait: Gait, gain_sets) -> list[dict]:
+    """`experiment_a_response` for each of `gain_sets` (None: the paper's gains).
+
+    The gait is saved to one temporary file and its zero dynamics solved once for all of them.
+    """
     import tempfile
     from pathlib import Path
-
-    from .experiments import EXPERIMENTS
-    from .scenario import run_scenario
 
     zd = ZeroDynamics.of(gait)
     eta = float(zd.rate(zd.zeta_star))
     with tempfile.TemporaryDirectory() as tmp:
         path = gait.save(Path(tmp) / "gait.json")  # a Scenario names its gait by file
-        scenario = EXPERIMENTS["A"].run_scenario(True, gains).replace(gait=str(path), setpoint=repr(eta))
-        result = run_scenario(scenario).walk
+        return [_experiment_a(str(path), eta, gains) for gains in gain_sets]
+
+
+def _experiment_a(path: str, eta: float, gains) -> dict:
+    """Experiment A on the gait file `path` with set-point `eta` and `gains` (None: the paper's)."""
+    from .experiments import EXPERIMENTS
+    from .scenario import run_scenario
+
+    scenario = EXPERIMENTS["A"].run_scenario(True, gains).replace(gait=path, setpoint=repr(eta))
+    result = run_scenario(scenario).walk
     rates = result.rates()
     return {
         "Kp": scenario.kp,
@@ -301,11 +314,10 @@ def describe(gait: Gait, delta_alpha: np.ndarray, grads: StepMapGradients, exper
         "recommended_gains": rec,
     }
     if experiment:
-        with_gait = gait.with_delta_alpha(delta_alpha)
-        out["experiment_A"] = {
-            "paper_gains": experiment_a_response(with_gait),
-            "recommended_gains": experiment_a_response(with_gait, PiGains(rec["Kp"], rec["KI"])),
-        }
+        paper, recommended = experiment_a_responses(
+            gait.with_delta_alpha(delta_alpha), [None, PiGains(rec["Kp"], rec["KI"])]
+        )
+        out["experiment_A"] = {"paper_gains": paper, "recommended_gains": recommended}
     return out
 
 
