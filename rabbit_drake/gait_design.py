@@ -431,14 +431,27 @@ class _Evaluator:
         if kind == "torque":
             return prof.torque_integral / step_length / COST_SCALE[kind]
         if kind == "energy":
-            _, Q = chebyshev_rule(self.spec.nodes)
-            theta_dot = matmul(c, prof.qdot)
-            power = prof.u * prof.qdot[:NU]
-            positive = 0.5 * (power + np.sqrt(power * power + POWER_SMOOTHING**2))
-            work = zd.dtheta * (Q[-1] @ (np.sum(positive, axis=0) / theta_dot))
+            work = _positive_work(zd, prof, smoothing=POWER_SMOOTHING)
             return work / step_length / COST_SCALE[kind]
         # robust: delta_zero^2 times the torque cost.
         return zd.delta_zero_sq * prof.torque_integral / step_length / COST_SCALE[kind]
+
+
+def _positive_work(zd: ZeroDynamics, prof, smoothing: float | None = None):
+    """The work of the positive joint power over the step, integral of sum_i max(u_i qdot_i, 0) dt.
+
+    By the Chebyshev rule of `zd`'s nodes (dt = dtheta ds / theta_dot). With
+    `smoothing`, max(p, 0) is the smooth (p + sqrt(p^2 + smoothing^2)) / 2 of
+    the energy cost, whose gradient SNOPT needs.
+    """
+    _, Q = chebyshev_rule(len(zd.s) - 1)
+    theta_dot = matmul(c, prof.qdot)
+    power = prof.u * prof.qdot[:NU]
+    if smoothing is None:
+        positive = np.maximum(power, 0.0)
+    else:
+        positive = 0.5 * (power + np.sqrt(power * power + smoothing**2))
+    return zd.dtheta * (Q[-1] @ (np.sum(positive, axis=0) / theta_dot))
 
 
 # The objectives are divided by these inside the optimiser (order one near typical gaits).
@@ -632,10 +645,7 @@ def gait_report(
     F_T, F_N = prof.stance_force
     I_T, I_N = zd.impact_unit[NQ + 2 :]
     s = zd.s
-    _, Q = chebyshev_rule(nodes)
-    theta_dot = c @ prof.qdot
-    positive_power = np.sum(np.maximum(prof.u * prof.qdot[:NU], 0.0), axis=0)
-    positive_work = float(zd.dtheta * (Q[-1] @ (positive_power / theta_dot)))
+    positive_work = float(_positive_work(zd, prof))
     p = gait.params
     report.update(
         {
