@@ -575,8 +575,6 @@ def _family_names(params: str, speeds: list[float]) -> list[str]:
 
 
 def _design_family(args) -> int:
-    import csv
-
     from .design_figures import family_figure
     from .gait_design import design_family, parse_speeds, print_progress
 
@@ -588,7 +586,7 @@ def _design_family(args) -> int:
     spec = _design_spec(args, speeds[0])
     seeds = _design_seeds(args)
     out = check_output_dir("--out-dir", args.out_dir)
-    from .sweep import Workers
+    from .sweep import Workers, write_table
 
     progress = None if args.quiet else print_progress
     with Workers(args.scheduler, args.workers) as workers:
@@ -606,10 +604,7 @@ def _design_family(args) -> int:
     (out / "summary.txt").write_text(text + "\n")
     keys = ["speed", "designed", "name", "rate", "delta_zero_sq", "step_length", "step_time", "peak_torque"]
     keys += ["stable", "cost", "cost_value", "route", "wall_time_s", "file", "reason"]
-    with open(out / "summary.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=keys)
-        writer.writeheader()
-        writer.writerows({k: r[k] for k in keys} for r in table)
+    write_table(out / "summary.csv", table, keys)
     summary = {
         "format": "rabbit-drake-family",
         "version": 1,
