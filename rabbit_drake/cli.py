@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import math
@@ -155,6 +156,16 @@ def _parsed(option: str, parse, text: str | None):
 
 def warn(message: str) -> None:
     print(f"rabbit-drake: warning: {message}", file=sys.stderr)
+
+
+@contextlib.contextmanager
+def _relay_warnings():
+    """Python warnings raised in the block, each passed to `warn` (stderr) in order when it ends."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        yield
+    for w in caught:
+        warn(str(w.message))
 
 
 JSON_HELP = "print the result as JSON on stdout instead of a table"
@@ -358,11 +369,8 @@ def build_run(args):
     if scenario.has_pi:
         if scenario.setpoint is not None:
             _warn_unreachable_setpoints(gait, SetpointSchedule.parse(scenario.setpoint))
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
+        with _relay_warnings():
             check_gains(linearise(gait), PiGains(scenario.kp, scenario.ki, scenario.k3))
-        for w in caught:
-            warn(str(w.message))
     return scenario
 
 
@@ -405,11 +413,8 @@ def _warn_unreachable_setpoints(gait, schedule) -> None:
 
 def resolve_params(text: str) -> RabbitParams:
     """--params: a parameter-set name or a parameter file (.json or .urdf); file warnings go to stderr."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with _relay_warnings():
         params = RabbitParams.named_or_file(text)
-    for w in caught:
-        print(f"rabbit-drake: warning: {w.message}", file=sys.stderr)
     return params
 
 

@@ -91,8 +91,11 @@ class GaitCurves:
         return H_inv @ np.vstack([Bezier(self.zd.alpha)(s)[0], theta[None, :]])
 
     def theta_dot_at(self, zeta_plus: float) -> np.ndarray:
-        """theta' on Z over the step's nodes for a step started at zeta+ (xi2 = theta' / kappa1)."""
-        return -self.zd.kappa1 * np.sqrt(2 * (zeta_plus - self.V_zero))
+        """theta' on Z over the step's nodes for a step started at zeta+ (xi2 = theta' / kappa1).
+
+        The zero dynamics' own formula: a ValueError if zeta+ is too small to complete the step.
+        """
+        return self.zd._theta_dot(zeta_plus)
 
 
 def _positive(name: str, value) -> float:
