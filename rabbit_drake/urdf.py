@@ -352,9 +352,14 @@ def read_urdf(path, gravity: float = 9.81) -> RabbitParams:
     """RabbitParams of a five-link planar walker URDF; see `RabbitParams.from_urdf`."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise ParamsFileError(f"{path}: cannot read URDF file ({err.strerror})") from None
+    except UnicodeDecodeError as err:
+        raise ParamsFileError(
+            f"{path}: cannot read URDF file (not UTF-8 text: byte 0x{err.object[err.start]:02x} "
+            f"at offset {err.start})"
+        ) from None
     try:
         root = ET.fromstring(text)
     except ET.ParseError as err:

@@ -143,6 +143,16 @@ def test_unreadable_parameter_files(tmp_path, name, text, message):
         RabbitParams.named_or_file("rabbit3")
 
 
+@pytest.mark.parametrize("suffix", [".urdf", ".json"])
+def test_a_parameter_file_that_is_not_utf8_is_named_in_the_error(tmp_path, suffix):
+    # Latin-1 bytes (0xe9, e acute): both readers name the file instead of a bare UnicodeDecodeError.
+    path = tmp_path / f"latin1{suffix}"
+    path.write_bytes('<robot name="caf\u00e9"/>\n'.encode("latin-1"))
+    with pytest.raises(ParamsFileError, match="not UTF-8") as err:
+        RabbitParams.load(path)
+    assert str(path) in str(err.value)
+
+
 @pytest.mark.parametrize(
     "moments, message",
     [
