@@ -575,7 +575,8 @@ def design_gait(
         )
     node_limit = spec.torque_limit
     wall, evaluations = 0.0, 0
-    for _ in range(4):
+    resolves = 3
+    for attempt in range(resolves + 1):
         inner = (
             spec if node_limit == spec.torque_limit else dataclasses.replace(spec, torque_limit=node_limit)
         )
@@ -590,8 +591,8 @@ def design_gait(
         report = gait_report(gait, spec, model)
         excess = report.get("peak_torque", 0.0) / spec.torque_limit
         torque_only = len(report["violations"]) == 1 and report["violations"][0].startswith("peak torque")
-        if not (solve.success and torque_only and excess < 1.2):
-            break
+        if not (solve.success and torque_only and excess < 1.2) or attempt == resolves:
+            break  # after the last allowed re-solve none follows: no lower limit to announce or record
         node_limit, x0 = node_limit / excess * (1 - 1e-4), solve.x
         if progress:
             progress(
