@@ -29,13 +29,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff
 from pydrake.solvers import MathematicalProgram, Solve
 
 from .autodiff import split
 from .gait_design import coefficient_bounds
 from .model import NU, RabbitModel
-from .step_map import admissible_orbit, linearise, recommend_gains
+from .step_map import admissible_orbit, linearise, recommend_gains, seeded_zero_dynamics
 from .virtual_constraints import Gait, default_delta_alpha, validate_delta_alpha
 from .zero_dynamics import ZeroDynamics
 
@@ -76,17 +75,10 @@ class StepMapGradients:
 def step_map_gradients(gait: Gait, model: RabbitModel | None = None) -> StepMapGradients:
     """One AutoDiffXd pass over the interior Bezier coefficients and zeta-."""
     model = model if model is not None else RabbitModel(gait.params)
-    zd0 = ZeroDynamics.of(gait, model, nodes=NODES)
-    if not zd0.has_fixed_point:
-        raise ValueError(f"gait {gait.name!r} has no periodic orbit: no step map to linearise")
+    zd0 = ZeroDynamics.of(gait, model, nodes=NODES).require_fixed_point(gait.name, "no step map to linearise")
     zeta_star = float(zd0.zeta_star)
     entries = tuple(interior_entries(gait))
-    seeds = InitializeAutoDiff(np.array([gait.alpha[i, k] for i, k in entries] + [zeta_star])).flatten()
-    alpha = np.array([[AutoDiffXd(float(a)) for a in row] for row in gait.alpha])
-    for (i, k), seed in zip(entries, seeds):
-        alpha[i, k] = seed
-    z = seeds[-1]
-    zd = ZeroDynamics(model, alpha, gait.theta_plus, gait.theta_minus, nodes=NODES)
+    zd, (z,) = seeded_zero_dynamics(gait, model, entries, extra=[zeta_star], nodes=NODES)
     # u on the periodic orbit of alpha: zeta+ = delta^2 zeta*(alpha); no dependence on the seed z.
     u = zd.along_step(zd.delta_zero_sq * zd.zeta_star).u
     _, grad = split(np.concatenate([[zd.rho(z), zd.rate(z)], u.reshape(-1)]))
@@ -262,18 +254,31 @@ def experiment_a_response(gait: Gait, gains=None) -> dict:
     delta_alpha included) and the set-point at the gait's own rate (0.5 m/s
     on experiment A's gait); gains default to the paper's Kp = 5, KI = 2.
     """
+    return experiment_a_responses(gait, [gains])[0]
+
+
+def experiment_a_responses(gait: Gait, gain_sets) -> list[dict]:
+    """`experiment_a_response` for each of `gain_sets` (None: the paper's gains).
+
+    The gait is saved to one temporary file and its zero dynamics solved once for all of them.
+    """
     import tempfile
     from pathlib import Path
-
-    from .experiments import EXPERIMENTS
-    from .scenario import run_scenario
 
     zd = ZeroDynamics.of(gait)
     eta = float(zd.rate(zd.zeta_star))
     with tempfile.TemporaryDirectory() as tmp:
         path = gait.save(Path(tmp) / "gait.json")  # a Scenario names its gait by file
-        scenario = EXPERIMENTS["A"].run_scenario(True, gains).replace(gait=str(path), setpoint=repr(eta))
-        result = run_scenario(scenario).walk
+        return [_experiment_a(str(path), eta, gains) for gains in gain_sets]
+
+
+def _experiment_a(path: str, eta: float, gains) -> dict:
+    """Experiment A on the gait file `path` with set-point `eta` and `gains` (None: the paper's)."""
+    from .experiments import EXPERIMENTS
+    from .scenario import run_scenario
+
+    scenario = EXPERIMENTS["A"].run_scenario(True, gains).replace(gait=path, setpoint=repr(eta))
+    result = run_scenario(scenario).walk
     rates = result.rates()
     return {
         "Kp": scenario.kp,
@@ -309,11 +314,10 @@ def describe(gait: Gait, delta_alpha: np.ndarray, grads: StepMapGradients, exper
         "recommended_gains": rec,
     }
     if experiment:
-        with_gait = gait.with_delta_alpha(delta_alpha)
-        out["experiment_A"] = {
-            "paper_gains": experiment_a_response(with_gait),
-            "recommended_gains": experiment_a_response(with_gait, PiGains(rec["Kp"], rec["KI"])),
-        }
+        paper, recommended = experiment_a_responses(
+            gait.with_delta_alpha(delta_alpha), [None, PiGains(rec["Kp"], rec["KI"])]
+        )
+        out["experiment_A"] = {"paper_gains": paper, "recommended_gains": recommended}
     return out
 
 
