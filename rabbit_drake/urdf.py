@@ -35,9 +35,9 @@ from pathlib import Path
 import numpy as np
 
 from .model import RabbitModel
-from .params import ParamsFileError, RabbitParams
+from .params import RABBIT_TORQUE_LIMIT, ParamsFileError, RabbitParams
 
-TORQUE_LIMIT = 150.0  # N m, the paper's actuator limit
+TORQUE_LIMIT = RABBIT_TORQUE_LIMIT  # N m
 PLANE_NORMAL = (0.0, -1.0, 0.0)  # revolute axis: counter-clockwise positive in the x-z plane
 SIDES = ("left", "right")
 URDF_JOINTS = ("base_x", "base_z", "torso_pitch", "left_hip", "left_knee", "right_hip", "right_knee")
