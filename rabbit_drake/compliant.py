@@ -43,6 +43,7 @@ from .walking import (
     WalkerPorts,
     WalkLimits,
     WalkStatus,
+    declare_scratch,
     positive,
     terminate,
     time_to_zero,
@@ -75,28 +76,6 @@ class _Scratch:
 
     def __deepcopy__(self, memo):
         return _Scratch(self.plant)
-
-
-class _ModelScratch:
-    """A `RabbitModel` with its own scratch contexts for one Drake Context (cache value)."""
-
-    __slots__ = ("model",)
-
-    def __init__(self, model: RabbitModel):
-        self.model = model.fork()
-
-    def __deepcopy__(self, memo):
-        return _ModelScratch(self.model)
-
-
-def _declare_scratch(system: LeafSystem, name: str, make):
-    """A cache entry whose value `make()` allocates with each Context; it depends on nothing, so it is
-    never recomputed: the per-Context, thread-safe place for a system's scratch."""
-    return system.DeclareCacheEntry(
-        name,
-        ValueProducer(allocate=lambda: AbstractValue.Make(make()), calc=lambda context, value: None),
-        prerequisites_of_calc={system.nothing_ticket()},
-    )
 
 
 class _Accelerations:
@@ -160,7 +139,7 @@ class CompliantDynamics(LeafSystem):
         self._nq, self._nx = nq, nq + nv
         self.DeclareContinuousState(nq, nv, 2)
         self._force = self.DeclareVectorInputPort("applied_generalized_force", nv)
-        self._scratch = _declare_scratch(self, "scratch plant context", lambda: _Scratch(plant))
+        self._scratch = declare_scratch(self, "scratch plant context", lambda: _Scratch(plant))
         state = {self.time_ticket(), self.xc_ticket()}
         self._sample = self.DeclareCacheEntry(
             "contact",
@@ -313,7 +292,7 @@ class JointTorques(LeafSystem):
         self._hip_force = self.DeclareVectorInputPort("hip_force", 2)
         self._stance = self.DeclareVectorInputPort("stance_leg", 1)
         self._state = self.DeclareVectorInputPort("plant_state", n)
-        self._scratch = _declare_scratch(self, "scratch model", lambda: _ModelScratch(model))
+        self._scratch = declare_scratch(self, "scratch model", model.fork)
         self.DeclareVectorOutputPort("generalized_force", plant.num_velocities(), self._calc)
 
     def generalized_force(self, u, stance_leg: int, model: RabbitModel, x=None, hip_force=None) -> np.ndarray:
@@ -341,7 +320,7 @@ class JointTorques(LeafSystem):
             F = self._hip_force.Eval(context)
             if np.any(F):
                 x = self._state.Eval(context)
-        output.SetFromVector(self.generalized_force(u, leg, self._scratch.Eval(context).model, x, F))
+        output.SetFromVector(self.generalized_force(u, leg, self._scratch.Eval(context), x, F))
 
 
 class StanceEstimator(LimitsAsAttributes, LeafSystem):
@@ -487,7 +466,7 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
         self._acceleration = self.DeclareVectorInputPort("plant_acceleration", plant.num_velocities())
         self._record = self.DeclareDiscreteState(StepRecord.SIZE)
         self._aux = self.DeclareDiscreteState(self.initial_aux())
-        self._scratch = _declare_scratch(self, "scratch model", lambda: _ModelScratch(model))
+        self._scratch = declare_scratch(self, "scratch model", model.fork)
         xd = self.xd_ticket()
         self.DeclareVectorOutputPort(
             "state", 2 * NQ, self._calc_state, prerequisites_of_calc={self._state.ticket(), xd}
@@ -580,7 +559,7 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
         return self._S[leg] @ x
 
     def _model(self, context) -> RabbitModel:
-        return self._scratch.Eval(context).model
+        return self._scratch.Eval(context)
 
     @staticmethod
     def feet(feet: np.ndarray, leg: int) -> tuple[np.ndarray, np.ndarray]:

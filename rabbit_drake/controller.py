@@ -15,7 +15,7 @@ from .model import H0, NQ, NU, B, H_inv, R, RabbitModel, c
 from .params import RabbitParams
 from .plant import SupportSolve
 from .virtual_constraints import Bezier, Gait, validate_delta_alpha
-from .walking import StepRecord
+from .walking import StepRecord, declare_scratch
 
 
 @dataclass(frozen=True)
@@ -216,11 +216,7 @@ class HzdController(LeafSystem):
         self._w = self.DeclareVectorInputPort("w", 1)
         self._dynamics = self.DeclareAbstractInputPort("dynamics", AbstractValue.Make(SupportSolve()))
         state = {self.time_ticket(), self._state.ticket()}
-        self._workspace = self.DeclareCacheEntry(
-            "workspace (per-context scratch model)",
-            ValueProducer(allocate=lambda: AbstractValue.Make(self.model.fork()), calc=lambda c, v: None),
-            prerequisites_of_calc={self.nothing_ticket()},
-        )
+        self._workspace = declare_scratch(self, "workspace (per-context scratch model)", self.model.fork)
         # The Bezier curves at alpha + w delta_alpha: w changes once per step.
         self._curves = self.DeclareCacheEntry(
             "virtual constraints at w",

@@ -23,6 +23,7 @@ from .walking import (
     WalkerPorts,
     WalkLimits,
     WalkStatus,
+    declare_scratch,
     positive,
     terminate,
     time_to_zero,
@@ -187,11 +188,7 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
         state = {self.time_ticket(), self.xc_ticket()}
         dynamic = state | {self._u.ticket(), self._hip_force.ticket()}
         # Each cache value owns a scratch copy of the model, so every Context computes on its own.
-        self._workspace = self.DeclareCacheEntry(
-            "workspace (per-context scratch model)",
-            ValueProducer(allocate=lambda: AbstractValue.Make(self.model.fork()), calc=lambda c, v: None),
-            prerequisites_of_calc={self.nothing_ticket()},
-        )
+        self._workspace = declare_scratch(self, "workspace (per-context scratch model)", self.model.fork)
         # The support solve is an output port (cached like any port), so that a controller on the same
         # model reads the very value the plant's dynamics use.
         self._support = self.DeclareAbstractOutputPort(

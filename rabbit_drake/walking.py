@@ -12,7 +12,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import EventStatus
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import EventStatus, ValueProducer
 
 from .model import NQ
 from .params import RabbitParams
@@ -172,6 +173,17 @@ def time_to_zero(value: float, rate: float, acceleration: float) -> float:
     q = -0.5 * (b + math.copysign(math.sqrt(disc), b))
     roots = [r for r in (q / a, c / q) if r > 0.0]
     return min(roots) if roots else math.inf
+
+
+def declare_scratch(system, name: str, make):
+    """A cache entry whose value `make()` allocates with each Context; it depends on nothing, so it is
+    never recomputed: the per-Context, thread-safe place for a system's scratch (a value is
+    deep-copied when Drake clones it, which forks a RabbitModel)."""
+    return system.DeclareCacheEntry(
+        name,
+        ValueProducer(allocate=lambda: AbstractValue.Make(make()), calc=lambda context, value: None),
+        prerequisites_of_calc={system.nothing_ticket()},
+    )
 
 
 class LimitsAsAttributes:
