@@ -12,6 +12,7 @@ the same kind, so the zero dynamics and gait design can be differentiated.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -390,9 +391,11 @@ class RabbitModel:
             s = self._hot = self.scratch("pinned")
         key = x.tobytes()
         if key != s.key:
-            if not np.isfinite(x).all():
+            if not math.isfinite(x.dot(x)):
                 # An integrator's wild trial state: MultibodyPlant would abort the process on it
-                # (a failed DRAKE_DEMAND), so the callers answer NaN and the step is rejected.
+                # (a failed DRAKE_DEMAND), so the callers answer NaN and the step is rejected. (One
+                # dot product is the cheap test: NaN and infinity propagate, and a state too large
+                # to square, beyond 1e154, is as wild.)
                 return None
             pv = self._T2.dot(x)
             s.plant.SetPositionsAndVelocities(s.context, pv)
@@ -451,23 +454,34 @@ class RabbitModel:
         )[:, 0]
         return (J2.dot(self.T.dot(qdd)) + bias)[0:3:2]
 
-    def ground_reaction(self, x: np.ndarray, qdd: np.ndarray, hip_force=None) -> np.ndarray:
-        """(F_T, F_N) on the stance foot at x = (q, q') with accelerations q'': Newton's law for the
-        whole robot, F_ground = m a_com - m g - F_hip."""
+    def com_terms(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(J_com, J_com' q') in (x, z) at x = (q, q'), J_com in the plant's velocities (a_com = J_com T
+        q'' + J_com' q'). They depend on the state alone, so a stance force for new torques at the
+        same state needs no plant call (`reaction`)."""
         s = self._at(x)
         if s is None:
-            return np.full(2, np.nan)
+            return np.full((2, self.T.shape[0]), np.nan), np.full(2, np.nan)
         plant, ctx = s.plant, s.context
         J = plant.CalcJacobianCenterOfMassTranslationalVelocity(ctx, JacobianWrtVariable.kV, s.world, s.world)
         bias = plant.CalcBiasCenterOfMassTranslationalAcceleration(
             ctx, JacobianWrtVariable.kV, s.world, s.world
         )
-        m, g = self.params.total_mass, self.params.gravity
-        F = m * (J[0:3:2].dot(self.T.dot(qdd)) + bias[0:3:2])
-        F[1] += m * g
+        return J[0:3:2], bias[0:3:2]
+
+    def reaction(self, com_terms: tuple[np.ndarray, np.ndarray], qdd: np.ndarray, hip_force=None):
+        """(F_T, F_N) on the stance foot from `com_terms` at a state and the accelerations q'' there:
+        Newton's law for the whole robot, F_ground = m a_com - m g - F_hip."""
+        J, bias = com_terms
+        m = self.params.total_mass
+        F = m * (J.dot(self.T.dot(qdd)) + bias)
+        F[1] += m * self.params.gravity
         if hip_force is not None:
             F -= hip_force
         return F
+
+    def ground_reaction(self, x: np.ndarray, qdd: np.ndarray, hip_force=None) -> np.ndarray:
+        """(F_T, F_N) on the stance foot at x = (q, q') with accelerations q'' (`reaction`)."""
+        return self.reaction(self.com_terms(x), qdd, hip_force)
 
     def support_terms(self, q, v) -> SupportTerms:
         """D, C q', G, the CoM Jacobian and bias acceleration, and the swing-foot position."""

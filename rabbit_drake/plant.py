@@ -84,10 +84,10 @@ class SupportSolve:
 
 
 class _Kinematics:
-    """Swing foot, hip and their velocities at one state (cache value of RabbitPlant), kept with the
-    state they belong to (see `SupportSolve`)."""
+    """Swing foot, hip and their velocities, and the CoM terms of the stance force, at one state (cache
+    value of RabbitPlant), kept with the state they belong to (see `SupportSolve`)."""
 
-    __slots__ = ("swing_foot", "swing_foot_rate", "hip", "hip_velocity", "key")
+    __slots__ = ("swing_foot", "swing_foot_rate", "hip", "hip_velocity", "com", "torso", "key")
 
     def __init__(self):
         self.key = None
@@ -139,10 +139,13 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
     lift-off of the old stance foot ends the run (``invalid_impact``). During single
     support a witness watches the stance foot (with `stance_checks`): F_N > 0 and
     |F_T| <= mu F_N, ending the run with ``foot_lifted`` or ``foot_slipped`` at the time
-    of the violation; the same is checked at the start of every step. A fall ends the
-    simulation through a witness, with a reason starting with a `WalkStatus` value:
-    the hip below the height floor, the torso tilted too far, the hip moving
-    backwards (stopped) or no heel strike within `limits.max_step_time`.
+    of the violation; the same is checked where every integrator step starts, because the
+    force jumps with the torques of a digital controller and with a push (a margin that is
+    already negative is no crossing). A fall ends the simulation through a witness (the
+    stance foot's, on the smallest margin), with a reason starting with a `WalkStatus`
+    value: the hip below the height floor, the torso tilted too far, no heel strike within
+    `limits.max_step_time`; the hip moving backwards (stopped) has its own witness. Falls
+    are also checked at the start of each step.
     `fall_detection=False` keeps only the heel-strike witness (for studying the
     passive dynamics).
 
@@ -246,22 +249,25 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
                 UnrestrictedUpdateEvent(self._on_heel_strike),
             ),
         ]
-        if stance_checks:
+        self._stance_checks, self._fall_detection = stance_checks, fall_detection
+        if stance_checks or fall_detection:
+            # The stance foot, falls and time-outs share one witness on their smallest margin: a
+            # Python witness costs a callback at both ends of every integrator step.
             self._witnesses.append(
                 self.MakeWitnessFunction(
-                    "stance_foot",
+                    "stance_foot_or_fall",
                     WitnessFunctionDirection.kPositiveThenNonPositive,
-                    lambda context: float(min(self._stance_margins(context))),
-                    PublishEvent(lambda context, event: self._stance_violation(context)),
+                    lambda context: float(min(self._check_margins(context))),
+                    PublishEvent(lambda context, event: self._check_failed(context)),
                 )
             )
         if fall_detection:
-            self._witnesses += self._fall_witnesses()
+            self._witnesses.append(self._stop_witness())
         if stance_checks or fall_detection:
-            # A margin that is already negative when a step starts (right after an impact) is no
-            # crossing, so no witness sees it: check once per integrator step, doing nothing else.
+            # A margin that is already negative when an integrator step starts is no crossing, so
+            # no witness sees it: right after an impact, and for the stance foot whenever the
+            # torques or the hip force jumped (a digital controller's sample, a push starting).
             self.DeclarePerStepDiscreteUpdateEvent(self._check_start)
-        self._stance_checks, self._fall_detection = stance_checks, fall_detection
 
     def get_dynamics_output_port(self):
         return self.GetOutputPort("dynamics")
@@ -297,7 +303,9 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
         key = (support.x.tobytes(), u.tobytes(), None if hip is None else hip.tobytes())
         if key != stance.key:
             qdd = support.accelerations(u, hip if support.has_hip_jacobian else None)
-            stance.force = support.model.ground_reaction(support.x, qdd, hip)
+            # The CoM terms depend on the state only: new torques at a state (a digital controller's
+            # sample, a push starting) cost no plant call.
+            stance.force = support.model.reaction(self._kinematics.Eval(context).com, qdd, hip)
             stance.key = key
 
     def _calc_kinematics(self, context, value):
@@ -309,6 +317,8 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
             kin.swing_foot, kin.swing_foot_rate, kin.hip, kin.hip_velocity = support.model.walking_kinematics(
                 support.x
             )
+            kin.com = support.model.com_terms(support.x)
+            kin.torso = float(support.x[NQ - 1])
             kin.key = key
 
     def DoCalcTimeDerivatives(self, context, derivatives):
@@ -395,32 +405,33 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
 
     def _fall_margins(self, context) -> tuple[float, float, float]:
         kin = self._kinematics.Eval(context)
-        torso = context.get_continuous_state_vector().GetAtIndex(NQ - 1)
         t_impact = context.get_discrete_state(0).GetAtIndex(StepRecord.T_IMPACT)
-        return self.limits.margins(self.model.params, kin.hip[1], torso, context.get_time() - t_impact)
+        return self.limits.margins(self.model.params, kin.hip[1], kin.torso, context.get_time() - t_impact)
 
-    def _fall_witnesses(self):
-        # Falls and time-outs share one witness on their smallest margin: a Python witness costs
-        # a callback at both ends of every integrator step. Stopping has its own, because the hip
-        # speed may start at or below zero (a robot released at rest) and would mask the others.
-        def fall(context, event):
-            status, text = self.limits.ending(self._fall_margins(context))
-            return terminate(self, context, status, text)
+    def _check_margins(self, context) -> tuple[float, ...]:
+        """The stance foot's margins (with `stance_checks`) and the fall margins (with `fall_detection`)."""
+        margins = self._stance_margins(context) if self._stance_checks else ()
+        return margins + self._fall_margins(context) if self._fall_detection else margins
 
-        return [
-            self.MakeWitnessFunction(
-                "fall_or_timeout",
-                WitnessFunctionDirection.kPositiveThenNonPositive,
-                lambda context: float(min(self._fall_margins(context))),
-                PublishEvent(fall),
-            ),
-            self.MakeWitnessFunction(
-                "hip_reversed",
-                WitnessFunctionDirection.kPositiveThenNonPositive,
-                lambda context: float(self._kinematics.Eval(context).hip_velocity[0]),
-                PublishEvent(lambda context, event: self._stopped(context)),
-            ),
-        ]
+    def _check_failed(self, context):
+        """The run's end when the shared witness triggers: the stance foot or a fall, whichever
+        margin is the smaller."""
+        stance = min(self._stance_margins(context)) if self._stance_checks else float("inf")
+        falls = self._fall_margins(context) if self._fall_detection else (float("inf"),)
+        if stance <= min(falls):
+            return self._stance_violation(context)
+        status, text = self.limits.ending(falls)
+        return terminate(self, context, status, text)
+
+    def _stop_witness(self):
+        # Stopping has its own witness: the hip speed may start at or below zero (a robot released
+        # at rest), and in the shared witness that would mask the other margins.
+        return self.MakeWitnessFunction(
+            "hip_reversed",
+            WitnessFunctionDirection.kPositiveThenNonPositive,
+            lambda context: float(self._kinematics.Eval(context).hip_velocity[0]),
+            PublishEvent(lambda context, event: self._stopped(context)),
+        )
 
     def _stopped(self, context):
         return terminate(
@@ -428,12 +439,14 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
         )
 
     def _check_start(self, context, discrete_state):
-        """At the first integrator step of each step (and of the run), end it if a check already fails."""
+        """End the run if a check already fails where an integrator step starts: the stance foot at
+        every step (its force jumps with the inputs), the falls at the first step of each step (and
+        of the run)."""
+        if self._stance_checks and min(self._stance_margins(context)) <= 0:
+            return self._stance_violation(context)
         t_impact = context.get_discrete_state(0).GetAtIndex(StepRecord.T_IMPACT)
         if context.get_time() != t_impact:
             return EventStatus.DidNothing()
-        if self._stance_checks and min(self._stance_margins(context)) <= 0:
-            return self._stance_violation(context)
         if self._fall_detection:
             margins = self._fall_margins(context)
             if min(margins) <= 0:

@@ -21,7 +21,9 @@ def total_energy(plant, context):
 
 
 def test_energy_conserved_in_swing():
-    plant = RabbitPlant(min_step_length=10.0, fall_detection=False)  # no impacts, no terminations
+    # No impacts and no terminations: this swing leaves the friction cone at t = 0.339 s, which
+    # is not what this test is about (the pinned model's physics).
+    plant = RabbitPlant(min_step_length=10.0, fall_detection=False, stance_checks=False)
     # A tight integrator: this checks the model's physics, not the integrator (at the default
     # accuracy of 1e-4 the drift is 8e-7).
     context, simulator = passive(
@@ -30,7 +32,7 @@ def test_energy_conserved_in_swing():
     E0 = total_energy(plant, context)
     energies = []
     for t in np.linspace(0.05, 0.5, 10):
-        simulator.AdvanceTo(t)
+        assert simulator.AdvanceTo(t).reason() == SimulatorStatus.ReturnReason.kReachedBoundaryTime
         energies.append(total_energy(plant, context))
     assert context.get_time() == pytest.approx(0.5)
     assert max(abs(E - E0) for E in energies) <= 1e-6 * abs(E0)
@@ -48,6 +50,21 @@ def test_hip_force_does_work():
     free_sim.AdvanceTo(0.2)
     xf = free_context.get_continuous_state_vector().CopyToVector()
     assert plant.model.hip_position(x[:5])[0] < free_plant.model.hip_position(xf[:5])[0] - 1e-3
+
+
+def test_a_stance_force_that_jumps_out_of_the_cone_ends_the_run_where_it_jumps():
+    """A force that jumps (a digital controller's new torque, a push starting) crosses no zero
+    that a witness could see: the check where each integrator step starts ends the run there."""
+    plant = RabbitPlant(min_step_length=10.0)
+    context, simulator = passive(plant, np.array([-0.2, 0.3, -0.1, -0.6, 0.05]), np.zeros(5))
+    assert simulator.AdvanceTo(0.05).reason() == SimulatorStatus.ReturnReason.kReachedBoundaryTime
+    assert min(plant._stance_margins(context)) > 0.1
+    plant.get_hip_force_input_port().FixValue(context, np.array([400.0, 0.0]))
+    assert min(plant._stance_margins(context)) < -0.1  # out of the cone at once: no crossing
+    status = simulator.AdvanceTo(0.2)
+    assert status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition
+    assert WalkStatus.from_reason(status.message()) == WalkStatus.FOOT_SLIPPED
+    assert context.get_time() == 0.05
 
 
 def test_passive_fall_triggers_heel_strike_at_the_guard():
