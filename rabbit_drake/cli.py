@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .params import RabbitParams
+from .params import RABBIT_FRICTION, RabbitParams
 from .simulation import DEFAULT_ACCURACY
 
 
@@ -277,32 +277,33 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
 
 def scenario_from_args(args):
     """The Scenario the run options describe (a --scenario file, overridden by options given)."""
-    from .scenario import Scenario
+    from .scenario import Scenario, ScenarioError
     from .supervisor import PiGains, SetpointSchedule
 
     base = Scenario.load(args.scenario) if args.scenario else None
     if base is None and args.gait is None:
         raise CliError("give --gait NAME (a shipped gait or a gait JSON file) or --scenario FILE")
     changes = {}
-    for option, field in (
-        ("gait", "gait"),
-        ("steps", "steps"),
-        ("stabiliser", "stabiliser"),
-        ("ground", "ground"),
-        ("torque_limit", "torque_limit"),
-        ("control_period", "control_period"),
-        ("control_delay", "control_delay"),
-        ("encoder_resolution", "encoder_resolution"),
-        ("sensor_noise", "sensor_noise"),
-        ("seed", "seed"),
-        ("start_zeta", "start_zeta"),
-        ("accuracy", "accuracy"),
-        ("integrator", "integrator"),
-        ("push_phase", "push_phase"),
-        ("push_step", "push_step"),
-        ("push_duration", "push_duration"),
+    # The options named after their Scenario field (--start-zeta sets start_zeta).
+    for field in (
+        "gait",
+        "steps",
+        "stabiliser",
+        "ground",
+        "torque_limit",
+        "control_period",
+        "control_delay",
+        "encoder_resolution",
+        "sensor_noise",
+        "seed",
+        "start_zeta",
+        "accuracy",
+        "integrator",
+        "push_phase",
+        "push_step",
+        "push_duration",
     ):
-        value = getattr(args, option)
+        value = getattr(args, field)
         if value is not None:
             changes[field] = value
     if args.push is not None:
@@ -330,29 +331,28 @@ def scenario_from_args(args):
     if args.mismatch is not None:
         factors = _parse_mismatch(args.mismatch)
         changes.update({f"mismatch_{link}": factor for link, factor in factors.items()})
-    option_of = {
-        "steps": "--steps",
-        "start_zeta": "--start-zeta",
-        "torque_limit": "--torque-limit",
-        "control_period": "--control-period",
-        "control_delay": "--control-delay",
-        "encoder_resolution": "--encoder-resolution",
-        "sensor_noise": "--sensor-noise",
-        "seed": "--seed",
-        "accuracy": "--accuracy",
-        "push_phase": "--push-phase",
-        "push_step": "--push-step",
-        "push_duration": "--push-duration",
-        "push_impulse": "--push",
-    }
     try:
         return (base or Scenario(gait=args.gait)).replace(**changes)
-    except ValueError as err:
-        # "scenario steps: must be >= 1" -> "--steps: must be >= 1"
-        text = str(err)
-        for field, option in option_of.items():
-            text = text.replace(f"scenario {field}: ", f"{option} ")
-        raise CliError(text) from None
+    except ScenarioError as err:
+        # "scenario steps: must be >= 1" -> "--steps must be >= 1"
+        options = "/".join(
+            dict.fromkeys(_SCENARIO_OPTIONS.get(f, "--" + f.replace("_", "-")) for f in err.fields)
+        )
+        raise CliError(f"{options} {err.why}") from None
+
+
+# The run options that set Scenario fields of another name.
+_SCENARIO_OPTIONS = {
+    "push_impulse": "--push",
+    "kp": "--pi",
+    "ki": "--pi",
+    "k3": "--pi",
+    "force_x": "--force",
+    "force_z": "--force",
+    "mismatch_torso": "--mismatch",
+    "mismatch_femur": "--mismatch",
+    "mismatch_tibia": "--mismatch",
+}
 
 
 def build_run(args):
@@ -987,7 +987,7 @@ def cmd_sweep(args) -> int:
 
 def cmd_envelope(args) -> int:
     from . import figures
-    from .envelopes import Runner, envelope, gait_rate
+    from .envelopes import Runner, envelope, orbit_rate
     from .gaits import load_gait
     from .supervisor import PiGains
 
@@ -1012,7 +1012,7 @@ def cmd_envelope(args) -> int:
         draw = {
             "speed-range": lambda: figures.speed_range_figure(args.figure, result),
             "hip-force": lambda: figures.hip_force_figure(args.figure, result),
-            "mismatch": lambda: figures.mismatch_figure(args.figure, result, gait_rate(args.gait)),
+            "mismatch": lambda: figures.mismatch_figure(args.figure, result, orbit_rate(args.gait)),
             "push": lambda: figures.push_figure(args.figure, result),
         }
         draw[args.kind]()
@@ -1143,7 +1143,9 @@ def make_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plot", help="picture a gait's periodic orbit on Z (PNG files in a directory)")
     p.add_argument("gait", help="a shipped gait name (see `rabbit-drake gaits`) or a gait JSON file")
     p.add_argument("--out", required=True, help="output directory (created if missing)")
-    p.add_argument("--mu", type=float, help="friction coefficient of the cone shown (default 0.6)")
+    p.add_argument(
+        "--mu", type=float, help=f"friction coefficient of the cone shown (default {RABBIT_FRICTION:g})"
+    )
     p.add_argument("--torque-limit", type=float, help="actuator limit shown, N m (default 150)")
     p.add_argument("--nodes", type=int, help="Chebyshev nodes along the step (default 96)")
     p.set_defaults(func=cmd_plot)

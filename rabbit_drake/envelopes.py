@@ -99,10 +99,9 @@ def why(row: dict) -> str:
     return f"walking at {row['last_rate_min']:.4f}-{row['last_rate_max']:.4f} m/s over the last steps"
 
 
-def gait_rate(gait: str) -> float:
-    """The rate of the gait's own periodic orbit (w = 0), m/s."""
-    zd = ZeroDynamics.of(load_gait(gait))
-    return float(zd.rate(zd.zeta_star))
+def orbit_rate(gait: str) -> float:
+    """The rate of the shipped or saved gait's own periodic orbit (w = 0), m/s."""
+    return ZeroDynamics.of(load_gait(gait)).orbit_rate(gait)
 
 
 def bisect(runner: Runner, brackets: dict, make, passes, tolerance: float) -> dict:
@@ -226,7 +225,7 @@ def speed_range(
     band = _speed_band(gait)
     predicted = predicted_speed_band(gait, band=band)
     stable = gain_stable_band(gait, gains, band=band)
-    own = gait_rate(gait)
+    own = orbit_rate(gait)
     low, high = predicted if predicted is not None else (own, own)
     base = Scenario(gait=gait, steps=STEPS, kp=gains[0], ki=gains[1], stabiliser=stabiliser)
     tried = {}
@@ -301,7 +300,7 @@ def hip_force(
     rate against within HOLD_TOLERANCE with PI (``with_pi``), and survives with PI whatever its
     rate (``with_pi_survived``): a doubling grid from `start` N to `limit` (the first failure
     brackets the edge; a force that passes beyond a failure is not looked for), then bisection."""
-    own = gait_rate(gait)
+    own = orbit_rate(gait)
     criteria = (("without_pi", False), ("with_pi", True), ("with_pi_survived", True))
     cases = {(label, d): None for label, _ in criteria for d in ("backward", "forward")}
     base = Scenario(gait=gait, steps=STEPS, stabiliser=stabiliser, force_from_step=from_step)
@@ -358,7 +357,7 @@ def mismatch(
     uniform in [1 - spread, 1 + spread] (draw i from ``default_rng((seed, i))``): the fraction of
     runs that pass STEPS steps, and the 95th percentile of |steady rate - gait rate| over them,
     with and without PI."""
-    own = gait_rate(gait)
+    own = orbit_rate(gait)
     draws = []
     for i in range(samples):
         f = np.random.default_rng((seed, i)).uniform(1 - spread, 1 + spread, 3)
@@ -406,7 +405,7 @@ def push(
     """Horizontal pushes on the hips (each impulse both ways, N s, as a `duration` s pulse) at
     phases of step `push_step`: recovered when the run passed and its last steps are within
     HOLD_TOLERANCE of the gait's rate RECOVERY_STEPS steps after the push, with and without PI."""
-    own = gait_rate(gait)
+    own = orbit_rate(gait)
     base = Scenario(
         gait=gait,
         steps=push_step + RECOVERY_STEPS,

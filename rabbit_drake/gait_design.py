@@ -29,7 +29,7 @@ from pydrake.solvers import MathematicalProgram, SnoptSolver, SolverOptions
 
 from .autodiff import matmul, value
 from .model import H0, NQ, NU, R, RabbitModel, c
-from .params import RabbitParams
+from .params import RABBIT_FRICTION, RabbitParams
 from .virtual_constraints import DEFAULT_ORDER, Gait, complete_alpha
 from .zero_dynamics import ZeroDynamics, chebyshev_rule
 
@@ -90,7 +90,7 @@ class DesignSpec:
     params: RabbitParams = field(default_factory=RabbitParams.wgk2003)
     order: int = DEFAULT_ORDER
     torque_limit: float = 150.0  # N m, the paper's actuator limit
-    friction_coefficient: float = 0.6  # stance foot and impact impulse, as in the full model
+    friction_coefficient: float = RABBIT_FRICTION  # stance foot and impact impulse, as in the full model
     # The cones are designed for mu - friction_margin: a gait on the very edge of the full model's cone
     # (the impact of fast gaits) would fail its impact check there at the first deviation of 1e-7.
     friction_margin: float = 0.005
@@ -283,10 +283,7 @@ def gait_rate(gait: Gait) -> float:
     rate = gait.report.get("rate")
     if isinstance(rate, (int, float)) and math.isfinite(rate):
         return float(rate)
-    zd = ZeroDynamics.of(gait)
-    if not zd.has_fixed_point:
-        raise ValueError(f"gait {gait.name!r} has no periodic orbit, hence no rate")
-    return float(zd.rate(zd.zeta_star))
+    return ZeroDynamics.of(gait).orbit_rate(gait.name)
 
 
 class _Evaluator:

@@ -23,12 +23,12 @@ import numpy as np  # noqa: E402
 
 from .figures import TORQUE_LABELS  # noqa: E402
 from .model import NQ, H_inv, RabbitModel, c  # noqa: E402
-from .params import RABBIT_TORQUE_LIMIT, RabbitParams  # noqa: E402
+from .params import RABBIT_FRICTION, RABBIT_TORQUE_LIMIT, RabbitParams  # noqa: E402
 from .virtual_constraints import Bezier, Gait  # noqa: E402
 from .zero_dynamics import ZeroDynamics  # noqa: E402
 
 TORQUE_LIMIT = RABBIT_TORQUE_LIMIT  # N m
-FRICTION_COEFFICIENT = 0.6  # the design's stance-foot friction cone
+FRICTION_COEFFICIENT = RABBIT_FRICTION  # the design's stance-foot friction cone
 PLOT_NODES = 96  # Chebyshev nodes along the step: smooth curves, spectrally accurate quadrature
 STICK_POSES = 7
 # What `plot_gait` writes, and what each file shows.

@@ -9,6 +9,7 @@ from pydrake.math import inv
 
 from .autodiff import is_autodiff, value
 from .model import NQ, R, RabbitModel
+from .params import RABBIT_FRICTION
 
 
 class ImpactResult(NamedTuple):
@@ -64,7 +65,7 @@ def impact_velocity_map(model: RabbitModel, q_minus):
     return np.linalg.solve(A, rhs)
 
 
-def rigid_impact(model: RabbitModel, q, v, friction_coefficient: float = 0.6) -> ImpactResult:
+def rigid_impact(model: RabbitModel, q, v, friction_coefficient: float = RABBIT_FRICTION) -> ImpactResult:
     """Delta(q-, q'-): relabelled post-impact state, impulse and validity."""
     q = np.asarray(q)
     v = np.asarray(v)

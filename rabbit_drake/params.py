@@ -16,6 +16,7 @@ PARAMS_FORMAT = "rabbit-drake-params"
 PARAMS_VERSION = 1
 PARAMS_SUFFIXES = (".json", ".urdf")
 RABBIT_TORQUE_LIMIT = 150.0  # N m, RABBIT's actuator limit (the paper's)
+RABBIT_FRICTION = 0.6  # the stance foot's friction coefficient: simulation, impacts, gait design
 
 
 class ParamsFileError(ValueError):

@@ -16,7 +16,7 @@ from pydrake.systems.framework import (
 
 from .impact import rigid_impact
 from .model import NQ, NU, R, RabbitModel
-from .params import RabbitParams
+from .params import RABBIT_FRICTION, RabbitParams
 from .walking import (
     LimitsAsAttributes,
     StepRecord,
@@ -167,7 +167,7 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
         params: RabbitParams | None = None,
         *,
         limits: WalkLimits | None = None,
-        friction_coefficient: float = 0.6,
+        friction_coefficient: float = RABBIT_FRICTION,
         fall_detection: bool = True,
         stance_checks: bool = True,
         **limit_options,

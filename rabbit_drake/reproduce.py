@@ -322,7 +322,7 @@ BEYOND_GAIT = "wgk2003-0.50"
 
 def beyond_the_paper(out: Path, progress, runner=None) -> dict:
     """The four robustness envelopes of the paper's gait and gains, with their figures."""
-    from .envelopes import KINDS, envelope, gait_rate
+    from .envelopes import KINDS, envelope, orbit_rate
 
     entries = {}
     for kind in KINDS:
@@ -336,7 +336,7 @@ def beyond_the_paper(out: Path, progress, runner=None) -> dict:
             "push": figures.push_figure,
         }
         if kind == "mismatch":
-            figures.mismatch_figure(out / name, result, gait_rate(BEYOND_GAIT))
+            figures.mismatch_figure(out / name, result, orbit_rate(BEYOND_GAIT))
         else:
             draw[kind](out / name, result)
         result["figure"] = name

@@ -31,6 +31,16 @@ STEADY_WINDOW = 5  # steps averaged for the steady rate
 MAX_STEPS = 100_000
 
 
+class ScenarioError(ValueError):
+    """A bad Scenario field: ``fields`` names it (or the fields that conflict), ``why`` says what is
+    wrong and what is valid. The message is "scenario FIELD: WHY"."""
+
+    def __init__(self, fields: str, why: str):
+        super().__init__(f"scenario {fields}: {why}")
+        self.fields = tuple(fields.split("/"))
+        self.why = why
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One closed-loop run of RABBIT (units: m/s, N, N s, N m, s, rad).
@@ -83,7 +93,7 @@ class Scenario:
 
     def __post_init__(self):
         def fail(name, why):
-            raise ValueError(f"scenario {name}: {why}")
+            raise ScenarioError(name, why)
 
         def number(name, *, optional=False, positive=False, low=None, high=None, integer=False):
             v = getattr(self, name)
@@ -355,4 +365,4 @@ def run_scenario(scenario: Scenario, *, trajectory: bool = False, progress=None,
     return RunResult(scenario, result, schedule, loop)
 
 
-__all__ = ["RunResult", "Scenario", "build", "field_names", "run_scenario"]
+__all__ = ["RunResult", "Scenario", "ScenarioError", "build", "field_names", "run_scenario"]

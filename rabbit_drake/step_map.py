@@ -18,7 +18,7 @@ from .closed_loop import build_closed_loop, pre_impact_states, walk
 from .controller import PD, FiniteTime
 from .impact import rigid_impact
 from .model import NQ, NU, RabbitModel
-from .params import RABBIT_TORQUE_LIMIT
+from .params import RABBIT_FRICTION, RABBIT_TORQUE_LIMIT
 from .supervisor import PiGains
 from .virtual_constraints import Gait, pre_impact_configuration, validate_delta_alpha
 from .zero_dynamics import DEFAULT_NODES, ZeroDynamics
@@ -192,7 +192,7 @@ def check_gains(lin: StepMapLinearisation, gains: PiGains) -> float:
 # ------------------------------------------------------------ reachable rates
 REACH_W_MAX = 1.5  # rad: the scan of w along delta_alpha
 REACH_TORQUE_LIMIT = RABBIT_TORQUE_LIMIT  # N m
-REACH_FRICTION = 0.6  # stance-foot friction coefficient of the gait designs
+REACH_FRICTION = RABBIT_FRICTION  # stance-foot friction coefficient of the gait designs
 
 
 @dataclass(frozen=True)

@@ -206,6 +206,11 @@ class ZeroDynamics:
         """Average walking rate of the step after a pre-impact zeta- (paper eq. 11)."""
         return self.step_length / self.step_time(self.delta_zero_sq * zeta_minus)
 
+    def orbit_rate(self, name: str) -> float:
+        """The walking rate on the periodic orbit, m/s (a ValueError naming gait `name` without one)."""
+        self.require_fixed_point(name, "hence no rate")
+        return float(value(self.rate(self.zeta_star)))
+
     # ------------------------------------------------------------------ states
     def pre_impact_state(self, zeta_minus) -> tuple[np.ndarray, np.ndarray]:
         """(q-, q'-) on S cap Z with the given zeta-."""

@@ -41,7 +41,7 @@ class Fake:
 
 
 def test_hip_force_edges_are_found_to_the_tolerance():
-    own = envelopes.gait_rate("wgk2003-0.50")
+    own = envelopes.orbit_rate("wgk2003-0.50")
     survive = {(False, -1): 2.3, (False, 1): 7.9, (True, -1): 31.4, (True, 1): 55.55}
     hold = {-1: 20.2, 1: 12.0}  # with PI the rate is held up to here, then only survived
 
@@ -88,7 +88,7 @@ def test_speed_range_edges_and_prediction():
 
 
 def test_mismatch_statistics():
-    own = envelopes.gait_rate("wgk2003-0.50")
+    own = envelopes.orbit_rate("wgk2003-0.50")
 
     def rule(s):
         heavy = s.mismatch_torso > 1.1
