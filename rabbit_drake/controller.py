@@ -101,7 +101,7 @@ class SampledData:
         if self.sensor_noise is not None:
             q = q + np.random.default_rng((self.seed, k)).normal(0.0, self.sensor_noise, q.shape)
         if self.encoder_resolution is not None:
-            q = np.round(q / self.encoder_resolution) * self.encoder_resolution
+            q = np.rint(q / self.encoder_resolution) * self.encoder_resolution  # np.round, as a ufunc
         return q
 
 
@@ -403,10 +403,12 @@ class HzdController(LeafSystem):
         """u saturated to +-torque_limit (unchanged without a limit)."""
         if self.torque_limit is None:
             return u
-        return np.clip(u, -self.torque_limit, self.torque_limit)
+        # Two ufuncs: np.clip's Python layer costs more than the clipping (a digital controller
+        # clips at every sample).
+        return np.minimum(np.maximum(u, -self.torque_limit), self.torque_limit)
 
     def _saturated(self, u: np.ndarray) -> bool:
-        return self.torque_limit is not None and bool(np.any(np.abs(u) > self.torque_limit))
+        return self.torque_limit is not None and bool(np.abs(u).max() > self.torque_limit)
 
     # ------------------------------------------------------- continuous mode
     def _demand_now(self, context) -> np.ndarray:

@@ -69,7 +69,10 @@ def test_simulate_table(capsys):
     [
         (["simulate", "--gait", "nope", "--steps", "1"], "unknown gait 'nope'"),
         (["simulate", "--gait", "wgk2003-0.50", "--steps", "0"], "--steps must be >= 1"),
-        (["simulate", "--gait", "wgk2003-0.50", "--push", "3", "--push-phase", "1.5"], "--push-phase must be"),
+        (
+            ["simulate", "--gait", "wgk2003-0.50", "--push", "3", "--push-phase", "1.5"],
+            "--push-phase must be",
+        ),
         (
             ["simulate", "--gait", "wgk2003-0.50", "--control-delay", "2"],
             "--control-delay/--encoder-resolution/--sensor-noise need a control_period",
