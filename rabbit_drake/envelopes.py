@@ -26,7 +26,7 @@ from .model import RabbitModel
 from .params import RABBIT_TORQUE_LIMIT
 from .scenario import Scenario
 from .step_map import admissible_orbit
-from .sweep import Workers, run_sweep
+from .sweep import SweepSpec, Workers, run_sweep
 from .zero_dynamics import ZeroDynamics
 
 KINDS = ("speed-range", "hip-force", "mismatch", "push")
@@ -354,19 +354,16 @@ def mismatch(
     runner: Runner | None = None,
 ) -> dict:
     """Monte Carlo of independent factors on the torso's, femurs' and tibias' masses and inertias,
-    uniform in [1 - spread, 1 + spread] (draw i from ``default_rng((seed, i))``): the fraction of
+    uniform in [1 - spread, 1 + spread] (a `SweepSpec`'s seeded draws): the fraction of
     runs that pass STEPS steps, and the 95th percentile of |steady rate - gait rate| over them,
     with and without PI."""
     own = orbit_rate(gait)
-    draws = []
-    for i in range(samples):
-        f = np.random.default_rng((seed, i)).uniform(1 - spread, 1 + spread, 3)
-        draws.append(
-            {"mismatch_torso": float(f[0]), "mismatch_femur": float(f[1]), "mismatch_tibia": float(f[2])}
-        )
+    links = ("mismatch_torso", "mismatch_femur", "mismatch_tibia")
     base = Scenario(gait=gait, steps=STEPS, stabiliser=stabiliser)
-    with_pi = base.replace(kp=gains[0], ki=gains[1])
-    rows = runner([base.replace(**d) for d in draws] + [with_pi.replace(**d) for d in draws])
+    spec = SweepSpec(base, random={k: (1 - spread, 1 + spread) for k in links}, samples=samples, seed=seed)
+    without = spec.scenarios()
+    draws = [{k: getattr(s, k) for k in links} for s in without]
+    rows = runner(without + [s.replace(kp=gains[0], ki=gains[1]) for s in without])
     result = {
         "kind": "mismatch",
         "gait": gait,
