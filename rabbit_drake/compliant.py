@@ -62,10 +62,10 @@ __all__ = [
 
 class _Scratch:
     """A context of the floating MultibodyPlant for one Drake Context (cache value), its applied
-    generalized force input fixed (and settable). Copying a Context (Clone) gives the copy fresh
-    scratch: it holds no state, only room to compute in."""
+    generalized force input fixed (and settable), with the plant state it holds. Copying a Context
+    (Clone) gives the copy fresh scratch: it holds no state, only room to compute in."""
 
-    __slots__ = ("plant", "context", "force")
+    __slots__ = ("plant", "context", "force", "key")
 
     def __init__(self, plant: MultibodyPlant):
         self.plant = plant
@@ -73,18 +73,29 @@ class _Scratch:
         self.force = plant.get_applied_generalized_force_input_port().FixValue(
             self.context, np.zeros(plant.num_velocities())
         )
+        self.key = None  # the plant state (bytes) the context holds, or None
 
     def __deepcopy__(self, memo):
         return _Scratch(self.plant)
 
+    def hold(self, x: np.ndarray) -> None:
+        """Puts the finite plant state x in the context, unless it already holds it: the contact's
+        kinematics and the forward dynamics of one state share one plant update (and the plant's
+        position kinematics)."""
+        key = x.tobytes()
+        if key != self.key:
+            self.plant.SetPositionsAndVelocities(self.context, x)
+            self.key = key
+
 
 class _Accelerations:
-    """v' at one state and input (cache value), with the state and input it was computed at."""
+    """The time derivatives (q', v', s') at one state and input (cache value), with the state and
+    input they were computed at; v' is ``derivatives[nq : nq + nv]``."""
 
-    __slots__ = ("value", "key")
+    __slots__ = ("derivatives", "key")
 
-    def __init__(self, nv: int):
-        self.value = np.zeros(nv)
+    def __init__(self, nq: int, nv: int):
+        self.derivatives = np.zeros(nq + nv + 2)
         self.key = None
 
 
@@ -140,6 +151,7 @@ class CompliantDynamics(LeafSystem):
         self.DeclareContinuousState(nq, nv, 2)
         self._force = self.DeclareVectorInputPort("applied_generalized_force", nv)
         self._scratch = declare_scratch(self, "scratch plant context", lambda: _Scratch(plant))
+        self._plant_acceleration = plant.get_generalized_acceleration_output_port()
         state = {self.time_ticket(), self.xc_ticket()}
         self._sample = self.DeclareCacheEntry(
             "contact",
@@ -149,7 +161,7 @@ class CompliantDynamics(LeafSystem):
         self._acceleration = self.DeclareCacheEntry(
             "generalized acceleration",
             ValueProducer(
-                allocate=lambda: AbstractValue.Make(_Accelerations(nv)), calc=self._calc_acceleration
+                allocate=lambda: AbstractValue.Make(_Accelerations(nq, nv)), calc=self._calc_acceleration
             ),
             prerequisites_of_calc=state | {self._force.ticket()},
         )
@@ -175,7 +187,7 @@ class CompliantDynamics(LeafSystem):
         self.DeclareVectorOutputPort(
             "generalized_acceleration",
             nv,
-            lambda c, o: o.SetFromVector(self._acceleration.Eval(c).value),
+            lambda c, o: o.SetFromVector(self._acceleration.Eval(c).derivatives[self._nq : self._nx]),
             prerequisites_of_calc={self._acceleration.ticket()},
         )
 
@@ -212,7 +224,13 @@ class CompliantDynamics(LeafSystem):
         key = xc.tolist()
         if key == sample.key:
             return  # out of date by Drake's bookkeeping only: the state is the one it was computed at
-        self.contact.evaluate(self._scratch.Eval(context).context, xc[: self._nx], key[self._nx :], sample)
+        x = xc[: self._nx]
+        if math.isfinite(sum(key)):
+            scratch = self._scratch.Eval(context)
+            scratch.hold(x)
+            self.contact.evaluate(scratch.context, x, key[self._nx :], sample)
+        else:
+            self.contact.evaluate(None, x, key[self._nx :], sample)
         sample.key = key
 
     def _calc_acceleration(self, context, value: AbstractValue) -> None:
@@ -223,30 +241,22 @@ class CompliantDynamics(LeafSystem):
         key = xc.tolist() + tau.tolist()
         if key == acceleration.key:
             return
+        derivatives = acceleration.derivatives
+        derivatives[: self._nq] = xc[self._nq : self._nx]
+        derivatives[self._nx :] = sample.bristle_rates
         if not math.isfinite(sum(key)):
             # MultibodyPlant throws on NaN; NaN accelerations make an error-controlled integrator
             # reject the trial step and retry a shorter one.
-            acceleration.value = np.full(len(tau), np.nan)
+            derivatives[self._nq : self._nx] = np.nan
         else:
             scratch = self._scratch.Eval(context)
-            self.plant.SetPositionsAndVelocities(scratch.context, xc[: self._nx])
+            scratch.hold(xc[: self._nx])
             scratch.force.GetMutableData().get_mutable_value().SetFromVector(tau)
-            acceleration.value = (
-                self.plant.get_generalized_acceleration_output_port().Eval(scratch.context).copy()
-            )
+            derivatives[self._nq : self._nx] = self._plant_acceleration.Eval(scratch.context)
         acceleration.key = key
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        xc = context.get_continuous_state_vector().CopyToVector()
-        derivatives.get_mutable_vector().SetFromVector(
-            np.concatenate(
-                (
-                    xc[self._nq : self._nx],
-                    self._acceleration.Eval(context).value,
-                    self._sample.Eval(context).bristle_rates,
-                )
-            )
-        )
+        derivatives.get_mutable_vector().SetFromVector(self._acceleration.Eval(context).derivatives)
 
 
 class JointTorques(LeafSystem):

@@ -211,10 +211,13 @@ class GroundContact:
         self._world = plant.world_frame()
 
     def evaluate(self, scratch, x: np.ndarray, bristles: list, out: ContactSample) -> None:
-        """Fills `out` for plant state x and bristle frictions (s0, s1), using the plant context `scratch`.
+        """Fills `out` for plant state x and bristle frictions (s0, s1), using the plant context
+        `scratch`, which holds x's positions (the caller sets them, and may share the context's
+        kinematics with the forward dynamics of the same state).
 
         A non-finite state (a diverged integrator stage; MultibodyPlant refuses non-finite
-        positions) gives NaN everywhere, so an error-controlled integrator rejects the step.
+        positions, so the caller sets none) gives NaN everywhere, so an error-controlled
+        integrator rejects the step.
         """
         xl = x.tolist()
         if not math.isfinite(sum(xl) + sum(bristles)):
@@ -222,7 +225,6 @@ class GroundContact:
             out.bristle_rates, out.generalized_force = np.full(2, np.nan), np.full(self._nv, np.nan)
             return
         plant, nq = self.plant, self._nq
-        plant.SetPositions(scratch, x[:nq])
         p1 = plant.CalcPointsPositions(scratch, self._swing_tibia, self._p_foot, self._world).ravel().tolist()
         J1 = plant.CalcJacobianTranslationalVelocity(
             scratch, JacobianWrtVariable.kV, self._swing_tibia, self._p_foot, self._world, self._world
