@@ -221,42 +221,41 @@ class CompliantDynamics(LeafSystem):
     def _calc_contact(self, context, value: AbstractValue) -> None:
         sample = value.get_mutable_value()
         xc = context.get_continuous_state_vector().CopyToVector()
-        key = xc.tolist()
+        key = xc.tobytes()
         if key == sample.key:
             return  # out of date by Drake's bookkeeping only: the state is the one it was computed at
+        values = xc.tolist()
+        scratch = self._scratch.Eval(context)
         x = xc[: self._nx]
-        if math.isfinite(sum(key)):
-            scratch = self._scratch.Eval(context)
-            scratch.hold(x)
-            self.contact.evaluate(scratch.context, x, key[self._nx :], sample)
-        else:
-            self.contact.evaluate(None, x, key[self._nx :], sample)
-        sample.key = key
+        # The contact puts a finite x in the scratch context (the forward dynamics then reuse it).
+        held = self.contact.evaluate(scratch.context, x, values[self._nx :], sample)
+        scratch.key = x.tobytes() if held else None
+        sample.state, sample.state_sum, sample.key = xc, sum(values), key
 
     def _calc_acceleration(self, context, value: AbstractValue) -> None:
         acceleration = value.get_mutable_value()
-        xc = context.get_continuous_state_vector().CopyToVector()
         sample = self._sample.Eval(context)
         tau = self._force.Eval(context) + sample.generalized_force
-        key = xc.tolist() + tau.tolist()
+        key = sample.key + tau.tobytes()
         if key == acceleration.key:
             return
-        derivatives = acceleration.derivatives
-        derivatives[: self._nq] = xc[self._nq : self._nx]
-        derivatives[self._nx :] = sample.bristle_rates
-        if not math.isfinite(sum(key)):
+        nq, nx = self._nq, self._nx
+        xc, derivatives = sample.state, acceleration.derivatives
+        derivatives[:nq] = xc[nq:nx]
+        derivatives[nx:] = sample.bristle_rates
+        if not math.isfinite(sum(tau.tolist(), sample.state_sum)):
             # MultibodyPlant throws on NaN; NaN accelerations make an error-controlled integrator
             # reject the trial step and retry a shorter one.
-            derivatives[self._nq : self._nx] = np.nan
+            derivatives[nq:nx] = np.nan
         else:
             scratch = self._scratch.Eval(context)
-            scratch.hold(xc[: self._nx])
+            scratch.hold(xc[:nx])
             scratch.force.GetMutableData().get_mutable_value().SetFromVector(tau)
-            derivatives[self._nq : self._nx] = self._plant_acceleration.Eval(scratch.context)
+            derivatives[nq:nx] = self._plant_acceleration.Eval(scratch.context)
         acceleration.key = key
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        derivatives.get_mutable_vector().SetFromVector(self._acceleration.Eval(context).derivatives)
+        derivatives.SetFromVector(self._acceleration.Eval(context).derivatives)
 
 
 class JointTorques(LeafSystem):

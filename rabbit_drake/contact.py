@@ -167,17 +167,18 @@ class ContactSample:
     - ``forces`` (2 x 2): ground force (F_T, F_N) on each foot, N;
     - ``bristle_rates`` (2): s' of each foot's bristle friction s = sigma0 z_b, 1/s;
     - ``generalized_force`` (nv): the ground forces as generalized forces of the floating plant;
-    - ``key``: the state it was computed at (plant state, then bristles), or None.
+    - ``state``: the continuous state it was computed at (plant state, then bristles), ``key``
+      its bytes (None before the first), ``state_sum`` the sum of its values (in order).
     """
 
-    __slots__ = ("feet", "forces", "bristle_rates", "generalized_force", "key")
+    __slots__ = ("feet", "forces", "bristle_rates", "generalized_force", "state", "state_sum", "key")
 
     def __init__(self, nv: int):
         self.feet = np.zeros((2, 4))
         self.forces = np.zeros((2, 2))
         self.bristle_rates = np.zeros(2)
         self.generalized_force = np.zeros(nv)
-        self.key = None
+        self.state, self.state_sum, self.key = None, 0.0, None
 
 
 class GroundContact:
@@ -210,21 +211,22 @@ class GroundContact:
         self._swing_tibia = plant.GetBodyByName(TIBIAS[1]).body_frame()
         self._world = plant.world_frame()
 
-    def evaluate(self, scratch, x: np.ndarray, bristles: list, out: ContactSample) -> None:
-        """Fills `out` for plant state x and bristle frictions (s0, s1), using the plant context
-        `scratch`, which holds x's positions (the caller sets them, and may share the context's
-        kinematics with the forward dynamics of the same state).
+    def evaluate(self, scratch, x: np.ndarray, bristles: list, out: ContactSample) -> bool:
+        """Fills `out` for plant state x and bristle frictions (s0, s1), computing in the plant
+        context `scratch`, which it leaves holding x (positions and velocities: the forward dynamics
+        of the same state can reuse its kinematics); True.
 
         A non-finite state (a diverged integrator stage; MultibodyPlant refuses non-finite
-        positions, so the caller sets none) gives NaN everywhere, so an error-controlled
-        integrator rejects the step.
+        positions) gives NaN everywhere, so an error-controlled integrator rejects the step; the
+        context is then left alone, and the answer is False.
         """
         xl = x.tolist()
         if not math.isfinite(sum(xl) + sum(bristles)):
             out.feet, out.forces = np.full((2, 4), np.nan), np.full((2, 2), np.nan)
             out.bristle_rates, out.generalized_force = np.full(2, np.nan), np.full(self._nv, np.nan)
-            return
+            return False
         plant, nq = self.plant, self._nq
+        plant.SetPositionsAndVelocities(scratch, x)
         p1 = plant.CalcPointsPositions(scratch, self._swing_tibia, self._p_foot, self._world).ravel().tolist()
         J1 = plant.CalcJacobianTranslationalVelocity(
             scratch, JacobianWrtVariable.kV, self._swing_tibia, self._p_foot, self._world, self._world
@@ -241,6 +243,7 @@ class GroundContact:
         else:  # an overflowing force: inf * 0 and inf - inf are NaN, no warning wanted
             with np.errstate(invalid="ignore", over="ignore"):
                 out.generalized_force = self._generalized_force(J1, out.forces)
+        return True
 
     def _generalized_force(self, J1: np.ndarray, forces: np.ndarray) -> np.ndarray:
         """J0' F0 + J1' F1: leg 0's foot is the floating base (J0 selects its prismatic joints)."""
