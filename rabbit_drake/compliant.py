@@ -99,6 +99,18 @@ class _Accelerations:
         self.key = None
 
 
+class _Margins:
+    """The `WalkLimits` margins at one plant state, time and stance-switch time (cache value of
+    `StanceEstimator`), with the key they were computed at: Drake evaluates the witnesses at
+    the start of each integrator step, where the state is the one the last step ended at."""
+
+    __slots__ = ("value", "key")
+
+    def __init__(self):
+        self.value = (math.inf, math.inf, math.inf)
+        self.key = None
+
+
 class CompliantDynamics(LeafSystem):
     """The floating 7-DOF MultibodyPlant of RABBIT on compliant ground, as one continuous system.
 
@@ -304,8 +316,11 @@ class JointTorques(LeafSystem):
         self._scratch = declare_scratch(self, "scratch model", model.fork)
         self.DeclareVectorOutputPort("generalized_force", plant.num_velocities(), self._calc)
 
-    def generalized_force(self, u, stance_leg: int, model: RabbitModel, x=None, hip_force=None) -> np.ndarray:
-        """tau on the plant's velocities for torques u (and the hip force at plant state x).
+    def generalized_force(
+        self, u, stance_leg: int, model: RabbitModel | None, x=None, hip_force=None
+    ) -> np.ndarray:
+        """tau on the plant's velocities for torques u (and the hip force at plant state x; `model`,
+        for its hip Jacobian, is needed only with a nonzero force).
 
         NaN when an input or the state is not finite (a controller's answer to a wild trial state).
         """
@@ -315,7 +330,7 @@ class JointTorques(LeafSystem):
             values += np.asarray(hip_force).tolist() + np.asarray(x).tolist()
         if not math.isfinite(sum(values)):
             return np.full(self.maps[0].shape[0], np.nan)
-        tau = self.maps[stance_leg] @ u
+        tau = self.maps[stance_leg].dot(u)
         if pushed:
             q_p = (self._T_inv @ x[: self._nq])[:NQ]
             tau = tau + self._T_inv_T @ np.concatenate([model.hip_jacobian(q_p).T @ hip_force, hip_force])
@@ -324,12 +339,12 @@ class JointTorques(LeafSystem):
     def _calc(self, context, output: BasicVector):
         u = self._u.Eval(context)
         leg = int(self._stance.Eval(context)[0])
-        F, x = None, None
+        F = x = model = None
         if self._hip_force.HasValue(context):
             F = self._hip_force.Eval(context)
-            if np.any(F):
-                x = self._state.Eval(context)
-        output.SetFromVector(self.generalized_force(u, leg, self._scratch.Eval(context), x, F))
+            if any(F.tolist()):  # the state and the scratch model only for a force (or NaN)
+                x, model = self._state.Eval(context), self._scratch.Eval(context)
+        output.SetFromVector(self.generalized_force(u, leg, model, x, F))
 
 
 class StanceEstimator(LimitsAsAttributes, LeafSystem):
@@ -477,6 +492,11 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
         self._aux = self.DeclareDiscreteState(self.initial_aux())
         self._scratch = declare_scratch(self, "scratch model", model.fork)
         xd = self.xd_ticket()
+        self._margins = self.DeclareCacheEntry(
+            "fall margins",
+            ValueProducer(allocate=lambda: AbstractValue.Make(_Margins()), calc=self._calc_margins),
+            prerequisites_of_calc={self.time_ticket(), self._state.ticket(), xd},
+        )
         self.DeclareVectorOutputPort(
             "state", 2 * NQ, self._calc_state, prerequisites_of_calc={self._state.ticket(), xd}
         )
@@ -565,7 +585,7 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
 
     def coordinates(self, x: np.ndarray, leg: int) -> np.ndarray:
         """(q, q') in leg `leg`'s coordinates (the reference notes' with that leg in stance)."""
-        return self._S[leg] @ x
+        return self._S[leg].dot(x)
 
     def _model(self, context) -> RabbitModel:
         return self._scratch.Eval(context)
@@ -577,8 +597,9 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
         return rows[leg], rows[1 - leg]
 
     def guard_value(self, feet: np.ndarray, leg: int) -> float:
-        stance, swing = self.feet(feet, leg)
-        return max(swing[1], self.min_step_length - (swing[0] - stance[0]))
+        f = np.asarray(feet).ravel().tolist()
+        stance, swing = 4 * leg, 4 - 4 * leg  # where each foot's (x, z, x', z') starts
+        return max(f[swing + 1], self.min_step_length - (f[swing] - f[stance]))
 
     def hip(self, x: np.ndarray, model: RabbitModel | None = None) -> tuple[np.ndarray, np.ndarray]:
         """World position and velocity of the hip for plant state x."""
@@ -589,7 +610,8 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
 
     def load_margin(self, forces: np.ndarray, leg: int) -> float:
         """(F_N stance - F_N swing) / (m g) + load_hysteresis: the load-transfer witness."""
-        return float((forces[2 * leg + 1] - forces[3 - 2 * leg]) / self.weight + self.load_hysteresis)
+        f = np.asarray(forces).tolist()
+        return (f[2 * leg + 1] - f[3 - 2 * leg]) / self.weight + self.load_hysteresis
 
     def friction_ratio(self, context) -> float:
         """|F_T| / F_N of the current stance foot (0 while it carries no load)."""
@@ -618,8 +640,8 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
 
     def _time_to_impact(self, context) -> float:
         leg = self.stance_leg(context)
-        feet = self._feet.Eval(context).reshape(2, 4)
-        stance, swing = feet[leg], feet[1 - leg]
+        f = self._feet.Eval(context).tolist()
+        stance, swing = f[4 * leg : 4 * leg + 4], f[4 - 4 * leg : 8 - 4 * leg]
         if not (swing[0] - stance[0] >= self.min_step_length and swing[1] > 0.0):
             return math.inf
         a = self._acceleration.Eval(context)
@@ -677,11 +699,20 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
 
     def _fall_margins(self, context) -> tuple[float, float, float]:
         """The `WalkLimits` margins: hip height, torso tilt and the time left for the step."""
+        return self._margins.Eval(context).value
+
+    def _calc_margins(self, context, value: AbstractValue) -> None:
+        margins = value.get_mutable_value()
         x = self._state.Eval(context)
+        t = context.get_time()
+        t_switch = context.get_discrete_state(1).GetAtIndex(self.Aux.T_SWITCH)
+        key = (x.tobytes(), t, t_switch)
+        if key == margins.key:
+            return  # the witnesses at the start of a step: the state the last step ended at
         q_e = self.T_inv @ x[: self.nq]
         hip_height = q_e[NQ + 1] + self._model(context).hip_position(q_e[:NQ])[1]
-        t_switch = context.get_discrete_state(1).GetAtIndex(self.Aux.T_SWITCH)
-        return self.limits.margins(self.model.params, hip_height, q_e[NQ - 1], context.get_time() - t_switch)
+        margins.value = self.limits.margins(self.model.params, hip_height, q_e[NQ - 1], t - t_switch)
+        margins.key = key
 
     def _on_fall(self, context, event):
         status, text = self.limits.ending(self._fall_margins(context))
