@@ -99,15 +99,18 @@ class _Accelerations:
         self.key = None
 
 
-class _Margins:
-    """The `WalkLimits` margins at one plant state, time and stance-switch time (cache value of
-    `StanceEstimator`), with the key they were computed at: Drake evaluates the witnesses at
-    the start of each integrator step, where the state is the one the last step ended at."""
+class _Witnesses:
+    """The estimator's witness values at one plant state, time, stance leg and stance-switch time
+    (cache value of `StanceEstimator`): the touchdown guard, the load-transfer margin and the
+    `WalkLimits` margins, with the key they were computed at. Drake evaluates the witnesses at
+    the start and at the end of each integrator step, the start at the state the last step ended
+    at; the feet and the normal forces are functions of the plant state."""
 
-    __slots__ = ("value", "key")
+    __slots__ = ("guard", "load", "margins", "key")
 
     def __init__(self):
-        self.value = (math.inf, math.inf, math.inf)
+        self.guard = self.load = math.inf
+        self.margins = (math.inf, math.inf, math.inf)
         self.key = None
 
 
@@ -492,10 +495,16 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
         self._aux = self.DeclareDiscreteState(self.initial_aux())
         self._scratch = declare_scratch(self, "scratch model", model.fork)
         xd = self.xd_ticket()
-        self._margins = self.DeclareCacheEntry(
-            "fall margins",
-            ValueProducer(allocate=lambda: AbstractValue.Make(_Margins()), calc=self._calc_margins),
-            prerequisites_of_calc={self.time_ticket(), self._state.ticket(), xd},
+        self._witness_values = self.DeclareCacheEntry(
+            "witness values",
+            ValueProducer(allocate=lambda: AbstractValue.Make(_Witnesses()), calc=self._calc_witnesses),
+            prerequisites_of_calc={
+                self.time_ticket(),
+                self._state.ticket(),
+                self._feet.ticket(),
+                self._forces.ticket(),
+                xd,
+            },
         )
         self.DeclareVectorOutputPort(
             "state", 2 * NQ, self._calc_state, prerequisites_of_calc={self._state.ticket(), xd}
@@ -537,7 +546,7 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
             self.MakeWitnessFunction(
                 "load_transfer",
                 WitnessFunctionDirection.kPositiveThenNonPositive,
-                self._load_margin,
+                lambda context: self._witness_values.Eval(context).load,
                 UnrestrictedUpdateEvent(self._on_switch),
             )
         ]
@@ -546,7 +555,7 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
                 self.MakeWitnessFunction(
                     "touchdown",
                     WitnessFunctionDirection.kPositiveThenNonPositive,
-                    self._guard,
+                    lambda context: self._witness_values.Eval(context).guard,
                     UnrestrictedUpdateEvent(self._on_switch),
                 )
             )
@@ -635,9 +644,6 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
     def _guard(self, context) -> float:
         return self.guard_value(self._feet.Eval(context), self.stance_leg(context))
 
-    def _load_margin(self, context) -> float:
-        return self.load_margin(self._forces.Eval(context), self.stance_leg(context))
-
     def _time_to_impact(self, context) -> float:
         leg = self.stance_leg(context)
         f = self._feet.Eval(context).tolist()
@@ -699,20 +705,23 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
 
     def _fall_margins(self, context) -> tuple[float, float, float]:
         """The `WalkLimits` margins: hip height, torso tilt and the time left for the step."""
-        return self._margins.Eval(context).value
+        return self._witness_values.Eval(context).margins
 
-    def _calc_margins(self, context, value: AbstractValue) -> None:
-        margins = value.get_mutable_value()
+    def _calc_witnesses(self, context, value: AbstractValue) -> None:
+        w = value.get_mutable_value()
         x = self._state.Eval(context)
         t = context.get_time()
-        t_switch = context.get_discrete_state(1).GetAtIndex(self.Aux.T_SWITCH)
-        key = (x.tobytes(), t, t_switch)
-        if key == margins.key:
+        aux = context.get_discrete_state(1).get_value().tolist()
+        leg, t_switch = int(aux[self.Aux.STANCE_LEG]), aux[self.Aux.T_SWITCH]
+        key = (x.tobytes(), t, leg, t_switch)
+        if key == w.key:
             return  # the witnesses at the start of a step: the state the last step ended at
+        w.guard = self.guard_value(self._feet.Eval(context), leg)
+        w.load = self.load_margin(self._forces.Eval(context), leg)
         q_e = self.T_inv @ x[: self.nq]
         hip_height = q_e[NQ + 1] + self._model(context).hip_position(q_e[:NQ])[1]
-        margins.value = self.limits.margins(self.model.params, hip_height, q_e[NQ - 1], t - t_switch)
-        margins.key = key
+        w.margins = self.limits.margins(self.model.params, hip_height, q_e[NQ - 1], t - t_switch)
+        w.key = key
 
     def _on_fall(self, context, event):
         status, text = self.limits.ending(self._fall_margins(context))
