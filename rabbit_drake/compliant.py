@@ -88,6 +88,17 @@ class _Scratch:
             self.key = key
 
 
+class _Contact(ContactSample):
+    """The contact at one state (cache value of `CompliantDynamics`) with the scratch plant context
+    it and the forward dynamics compute in (copied as fresh scratch when a Context is cloned)."""
+
+    __slots__ = ("scratch",)
+
+    def __init__(self, plant: MultibodyPlant):
+        super().__init__(plant.num_velocities())
+        self.scratch = _Scratch(plant)
+
+
 class _Accelerations:
     """The time derivatives (q', v', s') at one state and input (cache value), with the state and
     input they were computed at; v' is ``derivatives[nq : nq + nv]``."""
@@ -145,7 +156,8 @@ class CompliantDynamics(LeafSystem):
 
     The accelerations are MultibodyPlant's own forward dynamics (articulated-body algorithm)
     under the input plus the ground's generalized forces (`GroundContact`), evaluated on a
-    scratch plant context that each Drake Context owns (a cache entry). The MultibodyPlant is
+    scratch plant context that each Drake Context owns (in the contact's cache value; the
+    contact's kinematics and the forward dynamics of a state share it). The MultibodyPlant is
     not itself a subsystem: measured on drake 1.51.1, after a step that runge_kutta5 or
     bogacki_shampine3 rejects, Drake restores the continuous state without notifying
     state-only cache entries, so a plant's kinematics and accelerations still belong to the
@@ -165,12 +177,11 @@ class CompliantDynamics(LeafSystem):
         self._nq, self._nx = nq, nq + nv
         self.DeclareContinuousState(nq, nv, 2)
         self._force = self.DeclareVectorInputPort("applied_generalized_force", nv)
-        self._scratch = declare_scratch(self, "scratch plant context", lambda: _Scratch(plant))
         self._plant_acceleration = plant.get_generalized_acceleration_output_port()
         state = {self.time_ticket(), self.xc_ticket()}
         self._sample = self.DeclareCacheEntry(
             "contact",
-            ValueProducer(allocate=lambda: AbstractValue.Make(ContactSample(nv)), calc=self._calc_contact),
+            ValueProducer(allocate=lambda: AbstractValue.Make(_Contact(plant)), calc=self._calc_contact),
             prerequisites_of_calc=state,
         )
         self._acceleration = self.DeclareCacheEntry(
@@ -240,7 +251,7 @@ class CompliantDynamics(LeafSystem):
         if key == sample.key:
             return  # out of date by Drake's bookkeeping only: the state is the one it was computed at
         values = xc.tolist()
-        scratch = self._scratch.Eval(context)
+        scratch = sample.scratch
         x = xc[: self._nx]
         # The contact puts a finite x in the scratch context (the forward dynamics then reuse it).
         held = self.contact.evaluate(scratch.context, x, values[self._nx :], sample)
@@ -263,7 +274,7 @@ class CompliantDynamics(LeafSystem):
             # reject the trial step and retry a shorter one.
             derivatives[nq:nx] = np.nan
         else:
-            scratch = self._scratch.Eval(context)
+            scratch = sample.scratch
             scratch.hold(xc[:nx])
             scratch.force.GetMutableData().get_mutable_value().SetFromVector(tau)
             derivatives[nq:nx] = self._plant_acceleration.Eval(scratch.context)

@@ -234,23 +234,24 @@ class GroundContact:
         v1 = (J1 @ x[nq:]).tolist()
         (ix, iz), (jx, jz) = self._base_q, self._base_v
         feet = ((xl[ix], xl[iz], xl[nq + jx], xl[nq + jz]), (p1[0], p1[2], v1[0], v1[1]))
-        (F_T0, F_N0, rate0), (F_T1, F_N1, rate1) = (self.foot(foot, b) for foot, b in zip(feet, bristles))
+        F_T0, F_N0, rate0 = self.foot(feet[0], bristles[0])
+        F_T1, F_N1, rate1 = self.foot(feet[1], bristles[1])
         out.feet = np.array(feet)
-        out.forces = np.array(((F_T0, F_N0), (F_T1, F_N1)))
+        out.forces = forces = np.array(((F_T0, F_N0), (F_T1, F_N1)))
         out.bristle_rates = np.array((rate0, rate1))
         if math.isfinite(F_T0 + F_N0 + F_T1 + F_N1):
-            out.generalized_force = self._generalized_force(J1, out.forces)
+            out.generalized_force = self._generalized_force(J1, forces)
         else:  # an overflowing force: inf * 0 and inf - inf are NaN, no warning wanted
             with np.errstate(invalid="ignore", over="ignore"):
-                out.generalized_force = self._generalized_force(J1, out.forces)
+                out.generalized_force = self._generalized_force(J1, forces)
         return True
 
     def _generalized_force(self, J1: np.ndarray, forces: np.ndarray) -> np.ndarray:
         """J0' F0 + J1' F1: leg 0's foot is the floating base (J0 selects its prismatic joints)."""
         tau = J1.T @ forces[1]
-        jx, jz = self._base_v
-        tau[jx] += forces[0, 0]
-        tau[jz] += forces[0, 1]
+        (F_T0, F_N0), (jx, jz) = forces[0].tolist(), self._base_v
+        tau[jx] += F_T0
+        tau[jz] += F_N0
         return tau
 
     def foot(self, foot, s: float) -> tuple[float, float, float]:
