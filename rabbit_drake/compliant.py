@@ -62,10 +62,10 @@ __all__ = [
 
 class _Scratch:
     """A context of the floating MultibodyPlant for one Drake Context (cache value), its applied
-    generalized force input fixed (and settable). Copying a Context (Clone) gives the copy fresh
-    scratch: it holds no state, only room to compute in."""
+    generalized force input fixed (and settable), with the plant state it holds. Copying a Context
+    (Clone) gives the copy fresh scratch: it holds no state, only room to compute in."""
 
-    __slots__ = ("plant", "context", "force")
+    __slots__ = ("plant", "context", "force", "key")
 
     def __init__(self, plant: MultibodyPlant):
         self.plant = plant
@@ -73,18 +73,55 @@ class _Scratch:
         self.force = plant.get_applied_generalized_force_input_port().FixValue(
             self.context, np.zeros(plant.num_velocities())
         )
+        self.key = None  # the plant state (bytes) the context holds, or None
 
     def __deepcopy__(self, memo):
         return _Scratch(self.plant)
 
+    def hold(self, x: np.ndarray) -> None:
+        """Puts the finite plant state x in the context, unless it already holds it: the contact's
+        kinematics and the forward dynamics of one state share one plant update (and the plant's
+        position kinematics)."""
+        key = x.tobytes()
+        if key != self.key:
+            self.plant.SetPositionsAndVelocities(self.context, x)
+            self.key = key
+
+
+class _Contact(ContactSample):
+    """The contact at one state (cache value of `CompliantDynamics`) with the scratch plant context
+    it and the forward dynamics compute in (copied as fresh scratch when a Context is cloned)."""
+
+    __slots__ = ("scratch",)
+
+    def __init__(self, plant: MultibodyPlant):
+        super().__init__(plant.num_velocities())
+        self.scratch = _Scratch(plant)
+
 
 class _Accelerations:
-    """v' at one state and input (cache value), with the state and input it was computed at."""
+    """The time derivatives (q', v', s') at one state and input (cache value), with the state and
+    input they were computed at; v' is ``derivatives[nq : nq + nv]``."""
 
-    __slots__ = ("value", "key")
+    __slots__ = ("derivatives", "key")
 
-    def __init__(self, nv: int):
-        self.value = np.zeros(nv)
+    def __init__(self, nq: int, nv: int):
+        self.derivatives = np.zeros(nq + nv + 2)
+        self.key = None
+
+
+class _Witnesses:
+    """The estimator's witness values at one plant state, time, stance leg and stance-switch time
+    (cache value of `StanceEstimator`): the touchdown guard, the load-transfer margin and the
+    `WalkLimits` margins, with the key they were computed at. Drake evaluates the witnesses at
+    the start and at the end of each integrator step, the start at the state the last step ended
+    at; the feet and the normal forces are functions of the plant state."""
+
+    __slots__ = ("guard", "load", "margins", "key")
+
+    def __init__(self):
+        self.guard = self.load = math.inf
+        self.margins = (math.inf, math.inf, math.inf)
         self.key = None
 
 
@@ -119,7 +156,8 @@ class CompliantDynamics(LeafSystem):
 
     The accelerations are MultibodyPlant's own forward dynamics (articulated-body algorithm)
     under the input plus the ground's generalized forces (`GroundContact`), evaluated on a
-    scratch plant context that each Drake Context owns (a cache entry). The MultibodyPlant is
+    scratch plant context that each Drake Context owns (in the contact's cache value; the
+    contact's kinematics and the forward dynamics of a state share it). The MultibodyPlant is
     not itself a subsystem: measured on drake 1.51.1, after a step that runge_kutta5 or
     bogacki_shampine3 rejects, Drake restores the continuous state without notifying
     state-only cache entries, so a plant's kinematics and accelerations still belong to the
@@ -139,17 +177,17 @@ class CompliantDynamics(LeafSystem):
         self._nq, self._nx = nq, nq + nv
         self.DeclareContinuousState(nq, nv, 2)
         self._force = self.DeclareVectorInputPort("applied_generalized_force", nv)
-        self._scratch = declare_scratch(self, "scratch plant context", lambda: _Scratch(plant))
+        self._plant_acceleration = plant.get_generalized_acceleration_output_port()
         state = {self.time_ticket(), self.xc_ticket()}
         self._sample = self.DeclareCacheEntry(
             "contact",
-            ValueProducer(allocate=lambda: AbstractValue.Make(ContactSample(nv)), calc=self._calc_contact),
+            ValueProducer(allocate=lambda: AbstractValue.Make(_Contact(plant)), calc=self._calc_contact),
             prerequisites_of_calc=state,
         )
         self._acceleration = self.DeclareCacheEntry(
             "generalized acceleration",
             ValueProducer(
-                allocate=lambda: AbstractValue.Make(_Accelerations(nv)), calc=self._calc_acceleration
+                allocate=lambda: AbstractValue.Make(_Accelerations(nq, nv)), calc=self._calc_acceleration
             ),
             prerequisites_of_calc=state | {self._force.ticket()},
         )
@@ -175,7 +213,7 @@ class CompliantDynamics(LeafSystem):
         self.DeclareVectorOutputPort(
             "generalized_acceleration",
             nv,
-            lambda c, o: o.SetFromVector(self._acceleration.Eval(c).value),
+            lambda c, o: o.SetFromVector(self._acceleration.Eval(c).derivatives[self._nq : self._nx]),
             prerequisites_of_calc={self._acceleration.ticket()},
         )
 
@@ -209,44 +247,41 @@ class CompliantDynamics(LeafSystem):
     def _calc_contact(self, context, value: AbstractValue) -> None:
         sample = value.get_mutable_value()
         xc = context.get_continuous_state_vector().CopyToVector()
-        key = xc.tolist()
+        key = xc.tobytes()
         if key == sample.key:
             return  # out of date by Drake's bookkeeping only: the state is the one it was computed at
-        self.contact.evaluate(self._scratch.Eval(context).context, xc[: self._nx], key[self._nx :], sample)
-        sample.key = key
+        values = xc.tolist()
+        scratch = sample.scratch
+        x = xc[: self._nx]
+        # The contact puts a finite x in the scratch context (the forward dynamics then reuse it).
+        held = self.contact.evaluate(scratch.context, x, values[self._nx :], sample)
+        scratch.key = x.tobytes() if held else None
+        sample.state, sample.state_sum, sample.key = xc, sum(values), key
 
     def _calc_acceleration(self, context, value: AbstractValue) -> None:
         acceleration = value.get_mutable_value()
-        xc = context.get_continuous_state_vector().CopyToVector()
         sample = self._sample.Eval(context)
         tau = self._force.Eval(context) + sample.generalized_force
-        key = xc.tolist() + tau.tolist()
+        key = sample.key + tau.tobytes()
         if key == acceleration.key:
             return
-        if not math.isfinite(sum(key)):
+        nq, nx = self._nq, self._nx
+        xc, derivatives = sample.state, acceleration.derivatives
+        derivatives[:nq] = xc[nq:nx]
+        derivatives[nx:] = sample.bristle_rates
+        if not math.isfinite(sum(tau.tolist(), sample.state_sum)):
             # MultibodyPlant throws on NaN; NaN accelerations make an error-controlled integrator
             # reject the trial step and retry a shorter one.
-            acceleration.value = np.full(len(tau), np.nan)
+            derivatives[nq:nx] = np.nan
         else:
-            scratch = self._scratch.Eval(context)
-            self.plant.SetPositionsAndVelocities(scratch.context, xc[: self._nx])
+            scratch = sample.scratch
+            scratch.hold(xc[:nx])
             scratch.force.GetMutableData().get_mutable_value().SetFromVector(tau)
-            acceleration.value = (
-                self.plant.get_generalized_acceleration_output_port().Eval(scratch.context).copy()
-            )
+            derivatives[nq:nx] = self._plant_acceleration.Eval(scratch.context)
         acceleration.key = key
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        xc = context.get_continuous_state_vector().CopyToVector()
-        derivatives.get_mutable_vector().SetFromVector(
-            np.concatenate(
-                (
-                    xc[self._nq : self._nx],
-                    self._acceleration.Eval(context).value,
-                    self._sample.Eval(context).bristle_rates,
-                )
-            )
-        )
+        derivatives.SetFromVector(self._acceleration.Eval(context).derivatives)
 
 
 class JointTorques(LeafSystem):
@@ -295,8 +330,11 @@ class JointTorques(LeafSystem):
         self._scratch = declare_scratch(self, "scratch model", model.fork)
         self.DeclareVectorOutputPort("generalized_force", plant.num_velocities(), self._calc)
 
-    def generalized_force(self, u, stance_leg: int, model: RabbitModel, x=None, hip_force=None) -> np.ndarray:
-        """tau on the plant's velocities for torques u (and the hip force at plant state x).
+    def generalized_force(
+        self, u, stance_leg: int, model: RabbitModel | None, x=None, hip_force=None
+    ) -> np.ndarray:
+        """tau on the plant's velocities for torques u (and the hip force at plant state x; `model`,
+        for its hip Jacobian, is needed only with a nonzero force).
 
         NaN when an input or the state is not finite (a controller's answer to a wild trial state).
         """
@@ -306,7 +344,7 @@ class JointTorques(LeafSystem):
             values += np.asarray(hip_force).tolist() + np.asarray(x).tolist()
         if not math.isfinite(sum(values)):
             return np.full(self.maps[0].shape[0], np.nan)
-        tau = self.maps[stance_leg] @ u
+        tau = self.maps[stance_leg].dot(u)
         if pushed:
             q_p = (self._T_inv @ x[: self._nq])[:NQ]
             tau = tau + self._T_inv_T @ np.concatenate([model.hip_jacobian(q_p).T @ hip_force, hip_force])
@@ -315,12 +353,12 @@ class JointTorques(LeafSystem):
     def _calc(self, context, output: BasicVector):
         u = self._u.Eval(context)
         leg = int(self._stance.Eval(context)[0])
-        F, x = None, None
+        F = x = model = None
         if self._hip_force.HasValue(context):
             F = self._hip_force.Eval(context)
-            if np.any(F):
-                x = self._state.Eval(context)
-        output.SetFromVector(self.generalized_force(u, leg, self._scratch.Eval(context), x, F))
+            if any(F.tolist()):  # the state and the scratch model only for a force (or NaN)
+                x, model = self._state.Eval(context), self._scratch.Eval(context)
+        output.SetFromVector(self.generalized_force(u, leg, model, x, F))
 
 
 class StanceEstimator(LimitsAsAttributes, LeafSystem):
@@ -468,6 +506,17 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
         self._aux = self.DeclareDiscreteState(self.initial_aux())
         self._scratch = declare_scratch(self, "scratch model", model.fork)
         xd = self.xd_ticket()
+        self._witness_values = self.DeclareCacheEntry(
+            "witness values",
+            ValueProducer(allocate=lambda: AbstractValue.Make(_Witnesses()), calc=self._calc_witnesses),
+            prerequisites_of_calc={
+                self.time_ticket(),
+                self._state.ticket(),
+                self._feet.ticket(),
+                self._forces.ticket(),
+                xd,
+            },
+        )
         self.DeclareVectorOutputPort(
             "state", 2 * NQ, self._calc_state, prerequisites_of_calc={self._state.ticket(), xd}
         )
@@ -508,7 +557,7 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
             self.MakeWitnessFunction(
                 "load_transfer",
                 WitnessFunctionDirection.kPositiveThenNonPositive,
-                self._load_margin,
+                lambda context: self._witness_values.Eval(context).load,
                 UnrestrictedUpdateEvent(self._on_switch),
             )
         ]
@@ -517,7 +566,7 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
                 self.MakeWitnessFunction(
                     "touchdown",
                     WitnessFunctionDirection.kPositiveThenNonPositive,
-                    self._guard,
+                    lambda context: self._witness_values.Eval(context).guard,
                     UnrestrictedUpdateEvent(self._on_switch),
                 )
             )
@@ -556,7 +605,7 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
 
     def coordinates(self, x: np.ndarray, leg: int) -> np.ndarray:
         """(q, q') in leg `leg`'s coordinates (the reference notes' with that leg in stance)."""
-        return self._S[leg] @ x
+        return self._S[leg].dot(x)
 
     def _model(self, context) -> RabbitModel:
         return self._scratch.Eval(context)
@@ -568,8 +617,9 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
         return rows[leg], rows[1 - leg]
 
     def guard_value(self, feet: np.ndarray, leg: int) -> float:
-        stance, swing = self.feet(feet, leg)
-        return max(swing[1], self.min_step_length - (swing[0] - stance[0]))
+        f = np.asarray(feet).ravel().tolist()
+        stance, swing = 4 * leg, 4 - 4 * leg  # where each foot's (x, z, x', z') starts
+        return max(f[swing + 1], self.min_step_length - (f[swing] - f[stance]))
 
     def hip(self, x: np.ndarray, model: RabbitModel | None = None) -> tuple[np.ndarray, np.ndarray]:
         """World position and velocity of the hip for plant state x."""
@@ -580,7 +630,8 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
 
     def load_margin(self, forces: np.ndarray, leg: int) -> float:
         """(F_N stance - F_N swing) / (m g) + load_hysteresis: the load-transfer witness."""
-        return float((forces[2 * leg + 1] - forces[3 - 2 * leg]) / self.weight + self.load_hysteresis)
+        f = np.asarray(forces).tolist()
+        return (f[2 * leg + 1] - f[3 - 2 * leg]) / self.weight + self.load_hysteresis
 
     def friction_ratio(self, context) -> float:
         """|F_T| / F_N of the current stance foot (0 while it carries no load)."""
@@ -604,13 +655,10 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
     def _guard(self, context) -> float:
         return self.guard_value(self._feet.Eval(context), self.stance_leg(context))
 
-    def _load_margin(self, context) -> float:
-        return self.load_margin(self._forces.Eval(context), self.stance_leg(context))
-
     def _time_to_impact(self, context) -> float:
         leg = self.stance_leg(context)
-        feet = self._feet.Eval(context).reshape(2, 4)
-        stance, swing = feet[leg], feet[1 - leg]
+        f = self._feet.Eval(context).tolist()
+        stance, swing = f[4 * leg : 4 * leg + 4], f[4 - 4 * leg : 8 - 4 * leg]
         if not (swing[0] - stance[0] >= self.min_step_length and swing[1] > 0.0):
             return math.inf
         a = self._acceleration.Eval(context)
@@ -668,11 +716,23 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
 
     def _fall_margins(self, context) -> tuple[float, float, float]:
         """The `WalkLimits` margins: hip height, torso tilt and the time left for the step."""
+        return self._witness_values.Eval(context).margins
+
+    def _calc_witnesses(self, context, value: AbstractValue) -> None:
+        w = value.get_mutable_value()
         x = self._state.Eval(context)
+        t = context.get_time()
+        aux = context.get_discrete_state(1).get_value().tolist()
+        leg, t_switch = int(aux[self.Aux.STANCE_LEG]), aux[self.Aux.T_SWITCH]
+        key = (x.tobytes(), t, leg, t_switch)
+        if key == w.key:
+            return  # the witnesses at the start of a step: the state the last step ended at
+        w.guard = self.guard_value(self._feet.Eval(context), leg)
+        w.load = self.load_margin(self._forces.Eval(context), leg)
         q_e = self.T_inv @ x[: self.nq]
         hip_height = q_e[NQ + 1] + self._model(context).hip_position(q_e[:NQ])[1]
-        t_switch = context.get_discrete_state(1).GetAtIndex(self.Aux.T_SWITCH)
-        return self.limits.margins(self.model.params, hip_height, q_e[NQ - 1], context.get_time() - t_switch)
+        w.margins = self.limits.margins(self.model.params, hip_height, q_e[NQ - 1], t - t_switch)
+        w.key = key
 
     def _on_fall(self, context, event):
         status, text = self.limits.ending(self._fall_margins(context))
