@@ -34,8 +34,9 @@ class FiniteTime:
     def __call__(self, y, ydot):
         a, eps = self.a, self.epsilon
         x1, x2 = y, eps * ydot
-        phi = x1 + np.sign(x2) * np.abs(x2) ** (2 - a) / (2 - a)
-        psi = -np.sign(x2) * np.abs(x2) ** a - np.sign(phi) * np.abs(phi) ** (a / (2 - a))
+        sign_x2, abs_x2 = np.sign(x2), np.abs(x2)
+        phi = x1 + sign_x2 * abs_x2 ** (2 - a) / (2 - a)
+        psi = -sign_x2 * abs_x2**a - np.sign(phi) * np.abs(phi) ** (a / (2 - a))
         return psi / eps**2
 
 
@@ -223,13 +224,11 @@ class HzdController(LeafSystem):
             ValueProducer(allocate=lambda: AbstractValue.Make(self.curves_at(0.0)), calc=self._calc_curves),
             prerequisites_of_calc={self._w.ticket()},
         )
-        self._own_support = self.DeclareCacheEntry(
-            "support solve of the controller's model",
-            ValueProducer(
-                allocate=lambda: AbstractValue.Make(SupportSolve(self.model.fork())),
-                calc=self._calc_own_support,
-            ),
-            prerequisites_of_calc=state,
+        # The support solve on the controller's own model (when it does not share the plant's): a
+        # per-Context SupportSolve, which keeps the solve of the last state it was filled at, so
+        # the torques' own cache entry is all Drake needs to track (one Python call fewer).
+        self._own_support = declare_scratch(
+            self, "support solve of the controller's model", lambda: SupportSolve(self.model.fork())
         )
         if sampled is None:
             deps = state | {self._w.ticket(), self._dynamics.ticket()}
@@ -350,9 +349,6 @@ class HzdController(LeafSystem):
         if value.get_value().w != w:
             value.set_value(self.curves_at(w))
 
-    def _calc_own_support(self, context, value):
-        value.get_mutable_value().fill(self._state.Eval(context).copy())
-
     # ---------------------------------------------------------------- the law
     def terms(self, q, qdot, w: float = 0.0, curves: Bezier | None = None):
         """y, y', dhd/dtheta and d2hd/dtheta2 (c q')^2 at alpha + w delta_alpha (or on `curves`).
@@ -418,7 +414,7 @@ class HzdController(LeafSystem):
             curves.shared = True
             support = self._dynamics.Eval(context)
         else:
-            support = self._own_support.Eval(context)
+            support = self._own_support.Eval(context).fill(self._state.Eval(context))
         key = support.x.tobytes()
         if key != curves.key:
             curves.u = self.law(support.x, support.solve, curves)
