@@ -11,9 +11,13 @@ from rabbit_drake.reproduce import REPORT_SCHEMA_VERSION, report_markdown
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory):
-    out = tmp_path_factory.mktemp("results")
-    assert main(["reproduce", "--out", str(out), "--ideal-only"]) == 0
+def report(run_once):
+    """`rabbit-drake reproduce --ideal-only`: its output directory and report.json (run once per session)."""
+
+    def reproduce_into(out):
+        assert main(["reproduce", "--out", str(out), "--ideal-only"]) == 0
+
+    out = run_once("reproduce-ideal", reproduce_into)
     return out, json.loads((out / "report.json").read_text())
 
 

@@ -21,16 +21,21 @@ def test_the_committed_notebook_has_no_outputs():
 
 
 @pytest.fixture(scope="module")
-def executed(tmp_path_factory):
-    """The notebook executed in a fresh kernel of this environment, in a scratch directory."""
-    notebook = nbformat.read(NOTEBOOK, as_version=4)
-    where = tmp_path_factory.mktemp("tutorial")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("JUPYTER_PREFER_ENV_PATH", "1")  # this environment's kernel, not a user's
-        NotebookClient(
-            notebook, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(where)}}
-        ).execute()
-    return notebook, where
+def executed(run_once):
+    """The notebook executed in a fresh kernel of this environment, in a scratch directory (once per
+    session; the executed notebook is saved there as executed.ipynb and read back)."""
+
+    def execute(where):
+        notebook = nbformat.read(NOTEBOOK, as_version=4)
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setenv("JUPYTER_PREFER_ENV_PATH", "1")  # this environment's kernel, not a user's
+            NotebookClient(
+                notebook, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(where)}}
+            ).execute()
+        nbformat.write(notebook, where / "executed.ipynb")
+
+    where = run_once("tutorial", execute)
+    return nbformat.read(where / "executed.ipynb", as_version=4), where
 
 
 def outputs(notebook, kind):
