@@ -20,6 +20,12 @@ def gait():
     return load_gait("wgk2003-0.50")
 
 
+@pytest.fixture(scope="module")
+def digital_1khz():
+    """Four steps of the shipped gait with a 1 kHz digital controller (the Scenario defaults otherwise)."""
+    return run_scenario(Scenario(steps=4, control_period=1e-3))
+
+
 def test_upward_hip_force_above_the_weight_lifts_the_stance_foot(gait):
     weight = gait.params.total_mass * gait.params.gravity
     run = run_scenario(Scenario(steps=2, force_z=1.5 * weight))
@@ -123,20 +129,20 @@ def test_no_torque_exceeds_the_limit_and_saturation_is_timed(gait):
     assert saturated == pytest.approx(sampled, abs=0.02)
 
 
-def test_digital_controller_converges_to_the_continuous_one_as_the_period_shrinks(gait):
+def test_digital_controller_converges_to_the_continuous_one_as_the_period_shrinks(gait, digital_1khz):
     """A zero-order hold and backward-difference velocities lag the state by about one period, which
     shifts the orbit by an amount proportional to the period: 4.1e-3 m/s at 1 kHz over 20 steps
-    (1.1e-3 of it from the hold alone, measured with true velocities), half that at 2 kHz; 8 steps
-    here (3.6e-3 at 1 kHz)."""
+    (1.1e-3 of it from the hold alone, measured with true velocities), half that at 2 kHz; 4 steps
+    here (2.37e-3 at 1 kHz, 1.19e-3 at 2 kHz; 3.6e-3 and 1.8e-3 over 8 steps)."""
     continuous = run_scenario(Scenario(steps=8)).walk.rates()
     errors = {}
-    for period in (1e-3, 5e-4):
-        run = run_scenario(Scenario(steps=8, control_period=period))
-        assert run.status == "walking"
-        errors[period] = np.abs(run.walk.rates() - continuous).max()
-    assert errors[1e-3] < 5e-3
+    for period, run in ((1e-3, digital_1khz), (5e-4, run_scenario(Scenario(steps=4, control_period=5e-4)))):
+        assert run.status == "walking" and len(run.walk.steps) == 4
+        errors[period] = np.abs(run.walk.rates() - continuous[:4]).max()
+    assert errors[1e-3] < 3e-3
     assert errors[5e-4] == pytest.approx(errors[1e-3] / 2, rel=0.2)
-    # A coarse sampling period no longer holds the gait's rate (or the robot falls).
+    # A coarse sampling period no longer holds the gait's rate (or the robot falls): 6.1e-2 m/s off
+    # within 8 steps (4.0e-2 within 4).
     coarse = run_scenario(Scenario(steps=8, control_period=0.02))
     assert coarse.status != "walking" or np.abs(coarse.walk.rates() - continuous).max() > 5e-2
 
@@ -150,11 +156,14 @@ def test_sensor_noise_same_seed_same_numbers(gait):
     assert not np.array_equal(a, c)
 
 
-def test_delay_and_quantisation_act(gait):
-    ideal = run_scenario(Scenario(steps=3, control_period=1e-3)).walk.rates()
-    delayed = run_scenario(Scenario(steps=3, control_period=1e-3, control_delay=2)).walk.rates()
-    quantised = run_scenario(Scenario(steps=3, control_period=1e-3, encoder_resolution=1e-3)).walk.rates()
-    assert not np.array_equal(ideal, delayed) and not np.array_equal(ideal, quantised)
+def test_delay_and_quantisation_act(gait, digital_1khz):
+    ideal = digital_1khz.walk.rates()
+    delayed = run_scenario(Scenario(steps=2, control_period=1e-3, control_delay=2)).walk.rates()
+    quantised = run_scenario(Scenario(steps=2, control_period=1e-3, encoder_resolution=1e-3)).walk.rates()
+    # Each acts from the first step: measured, its rate moves by 5.9e-4 and -1.7e-2 m/s (with 1e-3 rad
+    # encoders the second impact leaves the friction cone: one step walked, as with 3 steps).
+    assert delayed[0] != ideal[0] and quantised[0] != ideal[0]
+    assert not np.array_equal(ideal[:2], delayed) and not np.array_equal(ideal[:2], quantised)
 
 
 def test_integrator_failure_is_a_numerical_failure_not_a_fall(gait, monkeypatch):
@@ -182,9 +191,9 @@ def test_digital_controller_follows_w_from_the_supervisor(gait):
     assert digital.walk.rates()[-1] > 0.54
 
 
-def test_digital_controller_integrates_with_each_plants_measured_method():
+def test_digital_controller_integrates_with_each_plants_measured_method(digital_1khz):
     # The torques are held between samples; each plant names the method measured for that case.
-    rigid = run_scenario(Scenario(steps=1, control_period=1e-3)).walk
+    rigid = digital_1khz.walk
     compliant = run_scenario(
         Scenario(gait="wgk2003-0.30", ground="compliant", steps=1, control_period=1e-3)
     ).walk
