@@ -159,11 +159,15 @@ def test_sensor_noise_same_seed_same_numbers(gait):
 def test_delay_and_quantisation_act(gait, digital_1khz):
     ideal = digital_1khz.walk.rates()
     delayed = run_scenario(Scenario(steps=2, control_period=1e-3, control_delay=2)).walk.rates()
-    quantised = run_scenario(Scenario(steps=2, control_period=1e-3, encoder_resolution=1e-3)).walk.rates()
-    # Each acts from the first step: measured, its rate moves by 5.9e-4 and -1.7e-2 m/s (with 1e-3 rad
-    # encoders the second impact leaves the friction cone: one step walked, as with 3 steps).
-    assert delayed[0] != ideal[0] and quantised[0] != ideal[0]
-    assert not np.array_equal(ideal[:2], delayed) and not np.array_equal(ideal[:2], quantised)
+    quantised = run_scenario(Scenario(steps=2, control_period=1e-3, encoder_resolution=1e-4))
+    # Each acts from the first step: measured, the rate moves by 5.9e-4 and -1.8e-4 m/s. (With 1e-3 rad
+    # encoders the backward-difference velocities jump by 1 rad/s and the held torques take the stance
+    # force out of the friction cone at t = 0.043 s: foot_slipped, tested below.)
+    assert quantised.status == "walking"
+    assert delayed[0] != ideal[0] and quantised.walk.rates()[0] != ideal[0]
+    assert not np.array_equal(ideal[:2], delayed) and not np.array_equal(ideal[:2], quantised.walk.rates())
+    coarse = run_scenario(Scenario(steps=2, control_period=1e-3, encoder_resolution=1e-3))
+    assert coarse.status == "foot_slipped" and coarse.walk.duration < 0.05
 
 
 def test_integrator_failure_is_a_numerical_failure_not_a_fall(gait, monkeypatch):
