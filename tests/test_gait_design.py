@@ -98,7 +98,7 @@ def test_family_of_three_speeds_designs_and_walks():
         run = walk(build_closed_loop(row.gait), 10)
         assert run.status == "walking", run.reason
         assert max(abs(s.rate - row.speed) for s in run.steps) < 1e-4
-    # 0.65 m/s lies between the shipped 0.50 and 0.80 gaits: interpolated; 0.15 below the slowest.
+    # 0.65 m/s lies between the shipped 0.50 and 0.80 gaits (interpolated), 0.15 between 0.10 and 0.20.
     assert "interpolated" in rows[2].gait.report["design"]["route"]
     assert "wgk2003-0.20" in rows[0].gait.report["design"]["route"]
 
