@@ -146,8 +146,8 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
     value: the hip below the height floor, the torso tilted too far, no heel strike within
     `limits.max_step_time`; the hip moving backwards (stopped) has its own witness. Falls
     are also checked at the start of each step.
-    `fall_detection=False` keeps only the heel-strike witness (for studying the
-    passive dynamics).
+    `fall_detection=False` drops the fall and stop checks, and with `stance_checks=False`
+    only the heel-strike witness is left (for studying the passive dynamics).
 
     Every cache entry and output port that depends on the continuous state lists the
     time among its prerequisites: after a rejected integrator step Drake restores the
