@@ -611,15 +611,21 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
         return self._scratch.Eval(context)
 
     @staticmethod
-    def feet(feet: np.ndarray, leg: int) -> tuple[np.ndarray, np.ndarray]:
+    def foot_values(feet: np.ndarray, leg: int) -> tuple[list[float], list[float]]:
+        """World (x, z, x', z') of the stance and swing feet, as floats, from the ``feet`` input's 8
+        values (leg 0's foot first)."""
+        f = np.asarray(feet).ravel().tolist()
+        return f[4 * leg : 4 * leg + 4], f[4 - 4 * leg : 8 - 4 * leg]
+
+    @classmethod
+    def feet(cls, feet: np.ndarray, leg: int) -> tuple[np.ndarray, np.ndarray]:
         """World (x, z) of the stance and swing feet from the ``feet`` input's 8 values."""
-        rows = np.asarray(feet).reshape(2, 4)[:, :2]
-        return rows[leg], rows[1 - leg]
+        stance, swing = cls.foot_values(feet, leg)
+        return np.array(stance[:2]), np.array(swing[:2])
 
     def guard_value(self, feet: np.ndarray, leg: int) -> float:
-        f = np.asarray(feet).ravel().tolist()
-        stance, swing = 4 * leg, 4 - 4 * leg  # where each foot's (x, z, x', z') starts
-        return max(f[swing + 1], self.min_step_length - (f[swing] - f[stance]))
+        stance, swing = self.foot_values(feet, leg)
+        return max(swing[1], self.min_step_length - (swing[0] - stance[0]))
 
     def hip(self, x: np.ndarray, model: RabbitModel | None = None) -> tuple[np.ndarray, np.ndarray]:
         """World position and velocity of the hip for plant state x."""
@@ -657,8 +663,7 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
 
     def _time_to_impact(self, context) -> float:
         leg = self.stance_leg(context)
-        f = self._feet.Eval(context).tolist()
-        stance, swing = f[4 * leg : 4 * leg + 4], f[4 - 4 * leg : 8 - 4 * leg]
+        stance, swing = self.foot_values(self._feet.Eval(context), leg)
         if not (swing[0] - stance[0] >= self.min_step_length and swing[1] > 0.0):
             return math.inf
         a = self._acceleration.Eval(context)
