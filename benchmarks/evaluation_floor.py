@@ -1,4 +1,4 @@
-"""What one derivative evaluation of the rigid closed loop costs, and how much of it is pydrake's floor.
+"""What one derivative evaluation of the closed loop costs, and how much of it is pydrake's floor.
 
 The integrator evaluates the closed loop's time derivatives at a new (t, x) six or seven times per
 step. This measures that evaluation (set time and state, EvalTimeDerivatives on the diagram) for:
@@ -9,7 +9,21 @@ step. This measures that evaluation (set time and state, EvalTimeDerivatives on 
   this is Drake's and pybind11's cost for the three Python callbacks an evaluation needs;
 - the MultibodyPlant and LAPACK calls of one evaluation alone (set state, force elements,
   inverse dynamics, mass matrix, the Cholesky solve and the 4 x 4 solve of the law);
-- the controller's law alone (numpy on a given support solve).
+- the controller's law alone (numpy on a given support solve);
+
+and the same for the compliant ground's closed loop (`wgk2003-0.30`), whose evaluation runs the
+floating plant's forward dynamics and the controller's own support solve on the pinned model:
+
+- the package's compliant closed loop at states of its first 0.6 s;
+- a skeleton of its wiring (contact plant, joint torques, stance estimator, controller) with
+  trivial Python calculations;
+- the MultibodyPlant and LAPACK calls it needs (floating plant: set state, swing-foot point and
+  Jacobian, forward dynamics with the applied force; pinned model: the rigid loop's calls).
+
+Each section ends with an upper bound on the speed of a default run: its derivative evaluations
+per simulated second (measured on a short walk) at the floor's cost, with nothing else (no
+witnesses, loggers or per-step work). Where that bound is below a target, the target is out of
+reach in pydrake for this architecture.
 
 CPU time (time.process_time), the best of --repeats rounds of --states states each.
 
@@ -23,14 +37,17 @@ import time
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem, ValueProducer
 from scipy.linalg import lapack
 
-from rabbit_drake.closed_loop import build_closed_loop, fixed_point_state
+from rabbit_drake.closed_loop import build_closed_loop, fixed_point_state, walk
 from rabbit_drake.gaits import load_gait
 from rabbit_drake.model import NQ, NU, RabbitModel
+from rabbit_drake.simulation import make_simulator
 
 GAIT = "wgk2003-0.50"
+COMPLIANT_GAIT = "wgk2003-0.30"
 
 
 class _Solve:
@@ -81,12 +98,13 @@ def skeleton():
     return builder.Build()
 
 
-def per_evaluation(diagram, states, repeats: int) -> float:
-    """CPU us per EvalTimeDerivatives at a new (t, x), as the integrator's stages do it."""
-    context = diagram.CreateDefaultContext()
+def per_evaluation(diagram, states, repeats: int, context=None) -> float:
+    """CPU us per EvalTimeDerivatives at a new (t, x), as the integrator's stages do it (in a copy of
+    `context`, discrete state and all, when given)."""
+    context = diagram.CreateDefaultContext() if context is None else context.Clone()
     xc = context.get_mutable_continuous_state_vector()
     best = float("inf")
-    t = 0.0
+    t = context.get_time()
     for _ in range(repeats):
         start = time.process_time()
         for x in states:
@@ -108,42 +126,161 @@ def per_call(f, states, repeats: int) -> float:
     return 1e6 * best / len(states)
 
 
-def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=7)
-    parser.add_argument("--states", type=int, default=400)
-    args = parser.parse_args(argv)
-    gait = load_gait(GAIT)
-    q0, v0 = fixed_point_state(gait)
-    rng = np.random.default_rng(0)
-    states = [np.concatenate([q0, v0]) + 0.01 * rng.standard_normal(2 * NQ) for _ in range(args.states)]
+class _SkeletonContactPlant(LeafSystem):
+    """The compliant plant's wiring: 14 plant states and 2 bristles, a contact cache, an acceleration
+    cache on the applied force, and its four output ports."""
 
-    loop = build_closed_loop(gait)
-    package = per_evaluation(loop.diagram, states, args.repeats)
-    frame = per_evaluation(skeleton(), states, args.repeats)
+    def __init__(self):
+        super().__init__()
+        self.DeclareContinuousState(16)
+        state = {self.time_ticket(), self.xc_ticket()}
+        self._force = self.DeclareVectorInputPort("generalized_force", 7)
+        self._contact = self.DeclareCacheEntry(
+            "contact",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(_Solve()),
+                calc=lambda c, v: setattr(
+                    v.get_mutable_value(), "x", c.get_continuous_state_vector().CopyToVector()
+                ),
+            ),
+            prerequisites_of_calc=state,
+        )
+        self._acceleration = self.DeclareCacheEntry(
+            "acceleration",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(_Solve()),
+                calc=lambda c, v: (self._contact.Eval(c), self._force.Eval(c)),
+            ),
+            prerequisites_of_calc=state | {self._force.ticket()},
+        )
+        self._zeros = np.zeros(16)
+        contact = {self._contact.ticket()}
+        self.DeclareVectorOutputPort(
+            "state",
+            14,
+            lambda c, o: o.SetFromVector(c.get_continuous_state_vector().CopyToVector()[:14]),
+            prerequisites_of_calc=state,
+        )
+        for name, n in (("contact_forces", 4), ("feet", 8)):
+            self.DeclareVectorOutputPort(
+                name, n, lambda c, o: (self._contact.Eval(c), None)[1], prerequisites_of_calc=contact
+            )
+        self.DeclareVectorOutputPort(
+            "generalized_acceleration",
+            7,
+            lambda c, o: (self._acceleration.Eval(c), None)[1],
+            prerequisites_of_calc={self._acceleration.ticket()},
+        )
 
-    model = RabbitModel(gait.params)
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        self._acceleration.Eval(context)
+        derivatives.SetFromVector(self._zeros)
+
+
+class _SkeletonTorques(LeafSystem):
+    def __init__(self):
+        super().__init__()
+        self._u = self.DeclareVectorInputPort("u", NU)
+        self._hip = self.DeclareVectorInputPort("hip_force", 2)
+        self._leg = self.DeclareVectorInputPort("stance_leg", 1)
+        self.DeclareVectorInputPort("plant_state", 14)
+        self._zeros = np.zeros(7)
+
+        def calc(c, o):
+            self._u.Eval(c)
+            self._leg.Eval(c)
+            self._hip.HasValue(c)
+            o.SetFromVector(self._zeros)
+
+        self.DeclareVectorOutputPort("generalized_force", 7, calc)
+
+
+class _SkeletonEstimator(LeafSystem):
+    def __init__(self):
+        super().__init__()
+        self._x = self.DeclareVectorInputPort("plant_state", 14)
+        for name, n in (("contact_forces", 4), ("feet", 8), ("plant_acceleration", 7)):
+            self.DeclareVectorInputPort(name, n)
+        self.DeclareDiscreteState(1)
+        xd = self.xd_ticket()
+        self.DeclareVectorOutputPort(
+            "state",
+            2 * NQ,
+            lambda c, o: o.SetFromVector(self._x.Eval(c)[: 2 * NQ]),
+            prerequisites_of_calc={self._x.ticket(), xd},
+        )
+        self.DeclareVectorOutputPort(
+            "stance_leg", 1, lambda c, o: o.SetAtIndex(0, c.get_discrete_state(0).GetAtIndex(0)), {xd}
+        )
+
+
+class _SkeletonStateController(LeafSystem):
+    def __init__(self):
+        super().__init__()
+        self._x = self.DeclareVectorInputPort("state", 2 * NQ)
+        self._u = np.zeros(NU)
+        self.DeclareVectorOutputPort("u", NU, lambda c, o: (self._x.Eval(c), o.SetFromVector(self._u)))
+
+
+def compliant_skeleton():
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(_SkeletonContactPlant())
+    torques = builder.AddSystem(_SkeletonTorques())
+    estimator = builder.AddSystem(_SkeletonEstimator())
+    controller = builder.AddSystem(_SkeletonStateController())
+    for name in ("contact_forces", "feet"):
+        builder.Connect(plant.GetOutputPort(name), estimator.GetInputPort(name))
+    builder.Connect(
+        plant.GetOutputPort("generalized_acceleration"), estimator.GetInputPort("plant_acceleration")
+    )
+    builder.Connect(plant.GetOutputPort("state"), estimator.GetInputPort("plant_state"))
+    builder.Connect(plant.GetOutputPort("state"), torques.GetInputPort("plant_state"))
+    builder.Connect(estimator.GetOutputPort("stance_leg"), torques.GetInputPort("stance_leg"))
+    builder.Connect(estimator.GetOutputPort("state"), controller.GetInputPort("state"))
+    builder.Connect(controller.GetOutputPort("u"), torques.GetInputPort("u"))
+    builder.Connect(torques.GetOutputPort("generalized_force"), plant.GetInputPort("generalized_force"))
+    return builder.Build()
+
+
+def evaluations_per_second(loop, steps: int) -> float:
+    """Derivative evaluations per simulated second of a default walk of `steps` steps."""
+    result = walk(loop, steps)
+    return result.stats["derivative_evaluations"] / result.duration
+
+
+def pinned_calls(model: RabbitModel):
+    """The pinned model's MultibodyPlant and LAPACK calls of one evaluation (support solve, law)."""
     s = model.scratch("pinned")
     plant, ctx = s.plant, s.context
     rhs = np.asfortranarray(np.zeros((NQ, NU + 1)))
     A = np.eye(NU) + 0.1
 
-    def mbp(x):
+    def calls(x):
         plant.SetPositionsAndVelocities(ctx, x)
         plant.CalcForceElementsContribution(ctx, s.forces)
         rhs[:, NU] = plant.CalcInverseDynamics(ctx, s.zero_v, s.forces)
         lapack.dposv(plant.CalcMassMatrix(ctx), rhs)
         lapack.dgesv(A, rhs[:NU, NU])
 
-    dynamics = per_call(mbp, states, args.repeats)
+    return calls
+
+
+def rigid_rows(args, rng) -> tuple[list, float, float]:
+    gait = load_gait(GAIT)
+    q0, v0 = fixed_point_state(gait)
+    states = [np.concatenate([q0, v0]) + 0.01 * rng.standard_normal(2 * NQ) for _ in range(args.states)]
+    loop = build_closed_loop(gait)
+    package = per_evaluation(loop.diagram, states, args.repeats)
+    frame = per_evaluation(skeleton(), states, args.repeats)
+    model = RabbitModel(gait.params)
+    dynamics = per_call(pinned_calls(model), states, args.repeats)
     controller = loop.controller
     curves = controller.curves_at(0.0)
     X = model.support_solve(states[0])
     law = per_call(lambda x: controller.law(x, X, curves), states, args.repeats)
     solve = per_call(model.support_solve, states, args.repeats)
-
     rows = [
-        ("package closed loop, one derivative evaluation", package),
+        (f"rigid closed loop ({GAIT}), one derivative evaluation", package),
         ("  skeleton: same wiring, trivial Python calcs (Drake + pybind11)", frame),
         ("  MultibodyPlant + LAPACK calls of one evaluation", dynamics),
         ("  floor: skeleton + those calls", frame + dynamics),
@@ -151,9 +288,91 @@ def main(argv=None) -> None:
         ("  HzdController.law (numpy, one dgesv)", law),
         ("  the rest (ports' own numpy and bookkeeping)", package - frame - solve - law),
     ]
-    print(f"CPU us per evaluation, best of {args.repeats} x {args.states} states (gait {GAIT})")
-    for name, us in rows:
-        print(f"{name:<68}{us:8.1f}")
+    return rows, frame + dynamics, evaluations_per_second(build_closed_loop(gait), 10)
+
+
+def compliant_states(loop, gait, seconds: float = 0.6) -> list:
+    """The compliant loop's continuous states at the end of its integrator steps over `seconds`."""
+    context = loop.diagram.CreateDefaultContext()
+    q0, v0 = fixed_point_state(gait)
+    loop.plant.set_state(loop.plant.GetMyMutableContextFromRoot(context), q0, v0)
+    simulator = make_simulator(
+        loop.diagram, context, accuracy=loop.plant.default_accuracy, integrator=loop.plant.default_integrator
+    )
+    states = []
+
+    def keep(root_context):
+        states.append(root_context.get_continuous_state_vector().CopyToVector())
+        return EventStatus.DidNothing()
+
+    simulator.set_monitor(keep)
+    simulator.AdvanceTo(seconds)
+    return states
+
+
+def compliant_rows(args) -> tuple[list, float, float]:
+    gait = load_gait(COMPLIANT_GAIT)
+    loop = build_closed_loop(gait, ground="compliant")
+    states = compliant_states(loop, gait)
+    states = (states * (1 + args.states // max(len(states), 1)))[: args.states]
+    context = loop.diagram.CreateDefaultContext()
+    q0, v0 = fixed_point_state(gait)
+    loop.plant.set_state(loop.plant.GetMyMutableContextFromRoot(context), q0, v0)
+    package = per_evaluation(loop.diagram, states, args.repeats, context)
+    frame = per_evaluation(compliant_skeleton(), states, args.repeats)
+
+    contact = loop.plant.dynamics.contact
+    mbp = contact.plant
+    floating = mbp.CreateDefaultContext()
+    force = mbp.get_applied_generalized_force_input_port().FixValue(floating, np.zeros(mbp.num_velocities()))
+    acceleration = mbp.get_generalized_acceleration_output_port()
+    # The contact's own frames: leg 1's foot, the lower end of the swing tibia.
+    tibia, foot, world = contact._swing_tibia, contact._p_foot, contact._world
+    tau = np.zeros(mbp.num_velocities())
+    nx = mbp.num_positions() + mbp.num_velocities()
+    pinned = pinned_calls(RabbitModel(gait.params))
+    S = loop.plant.estimator.coordinates
+
+    def calls(x):
+        mbp.SetPositionsAndVelocities(floating, x[:nx])
+        mbp.CalcPointsPositions(floating, tibia, foot, world)
+        mbp.CalcJacobianTranslationalVelocity(floating, JacobianWrtVariable.kV, tibia, foot, world, world)
+        force.GetMutableData().get_mutable_value().SetFromVector(tau)
+        acceleration.Eval(floating)
+        pinned(S(x[:nx], 0))
+
+    calls_us = per_call(calls, states, args.repeats)
+    controller = loop.controller
+    curves = controller.curves_at(0.0)
+    x0 = S(states[0][:nx], 0)
+    X = controller.model.support_solve(x0)
+    law = per_call(lambda x: controller.law(x0, X, curves), states[:50], args.repeats)
+    rows = [
+        (f"compliant closed loop ({COMPLIANT_GAIT}), one derivative evaluation", package),
+        ("  skeleton: same wiring, trivial Python calcs (Drake + pybind11)", frame),
+        ("  MultibodyPlant + LAPACK calls (floating dynamics, pinned solve)", calls_us),
+        ("  floor: skeleton + those calls", frame + calls_us),
+        ("  HzdController.law (numpy, one dgesv)", law),
+    ]
+    return rows, frame + calls_us, evaluations_per_second(build_closed_loop(gait, ground="compliant"), 2)
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--states", type=int, default=400)
+    args = parser.parse_args(argv)
+    rng = np.random.default_rng(0)
+    print(f"CPU us per evaluation, best of {args.repeats} x {args.states} states")
+    for section, target in ((rigid_rows(args, rng), 50), (compliant_rows(args), 10)):
+        rows, floor, per_second = section
+        for name, us in rows:
+            print(f"{name:<72}{us:8.1f}")
+        bound = 1e6 / (per_second * floor)
+        print(
+            f"  a default run: {per_second:.0f} evaluations per simulated second; at the floor, the "
+            f"evaluations alone run at {bound:.1f}x real time (target {target}x)"
+        )
 
 
 if __name__ == "__main__":
