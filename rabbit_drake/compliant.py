@@ -88,26 +88,29 @@ class _Scratch:
             self.key = key
 
 
-class _Contact(ContactSample):
-    """The contact at one state (cache value of `CompliantDynamics`) with the scratch plant context
-    it and the forward dynamics compute in (copied as fresh scratch when a Context is cloned)."""
-
-    __slots__ = ("scratch",)
-
-    def __init__(self, plant: MultibodyPlant):
-        super().__init__(plant.num_velocities())
-        self.scratch = _Scratch(plant)
-
-
 class _Accelerations:
-    """The time derivatives (q', v', s') at one state and input (cache value), with the state and
-    input they were computed at; v' is ``derivatives[nq : nq + nv]``."""
+    """The time derivatives (q', v', s') at one state and input, with the state and input they were
+    computed at; v' is ``derivatives[nq : nq + nv]``."""
 
     __slots__ = ("derivatives", "key")
 
     def __init__(self, nq: int, nv: int):
         self.derivatives = np.zeros(nq + nv + 2)
         self.key = None
+
+
+class _Contact(ContactSample):
+    """The contact at one state (cache value of `CompliantDynamics`) with the Context's scratch: the
+    plant context the contact and the forward dynamics compute in (copied as fresh scratch when a
+    Context is cloned) and the time derivatives last computed in it (`_Accelerations`, keyed by
+    the state and input they belong to)."""
+
+    __slots__ = ("scratch", "accelerations")
+
+    def __init__(self, plant: MultibodyPlant):
+        super().__init__(plant.num_velocities())
+        self.scratch = _Scratch(plant)
+        self.accelerations = _Accelerations(plant.num_positions(), plant.num_velocities())
 
 
 class _Witnesses:
@@ -162,11 +165,12 @@ class CompliantDynamics(LeafSystem):
     bogacki_shampine3 rejects, Drake restores the continuous state without notifying
     state-only cache entries, so a plant's kinematics and accelerations still belong to the
     rejected trial state and the retried step starts from the wrong derivative. Here the
-    contact and the accelerations are cache entries that list the time among their
-    prerequisites (Drake does reset the time), and each keeps the state it was computed at:
-    Drake marks every state-dependent value out of date at the start of each integrator step,
-    and a value whose state is unchanged (the state at which the last step ended and the
-    witnesses and loggers evaluated it) is then not computed again.
+    contact is a cache entry that lists the time among its prerequisites (Drake does reset the
+    time; so do Drake's own cache of the time derivatives and the ``generalized_acceleration``
+    port), and the contact and the derivatives each keep the state (and input) they were
+    computed at: Drake marks every state-dependent value out of date at the start of each
+    integrator step, and a value whose state is unchanged (the state at which the last step
+    ended and the witnesses and loggers evaluated it) is then not computed again.
     """
 
     def __init__(self, plant: MultibodyPlant, contact: GroundContactParams | None = None):
@@ -183,13 +187,6 @@ class CompliantDynamics(LeafSystem):
             "contact",
             ValueProducer(allocate=lambda: AbstractValue.Make(_Contact(plant)), calc=self._calc_contact),
             prerequisites_of_calc=state,
-        )
-        self._acceleration = self.DeclareCacheEntry(
-            "generalized acceleration",
-            ValueProducer(
-                allocate=lambda: AbstractValue.Make(_Accelerations(nq, nv)), calc=self._calc_acceleration
-            ),
-            prerequisites_of_calc=state | {self._force.ticket()},
         )
         self.DeclareVectorOutputPort(
             "state",
@@ -213,8 +210,8 @@ class CompliantDynamics(LeafSystem):
         self.DeclareVectorOutputPort(
             "generalized_acceleration",
             nv,
-            lambda c, o: o.SetFromVector(self._acceleration.Eval(c).derivatives[self._nq : self._nx]),
-            prerequisites_of_calc={self._acceleration.ticket()},
+            lambda c, o: o.SetFromVector(self._derivatives(c)[self._nq : self._nx]),
+            prerequisites_of_calc=state | {self._force.ticket()},
         )
 
     @property
@@ -258,13 +255,18 @@ class CompliantDynamics(LeafSystem):
         scratch.key = x.tobytes() if held else None
         sample.state, sample.state_sum, sample.key = xc, sum(values), key
 
-    def _calc_acceleration(self, context, value: AbstractValue) -> None:
-        acceleration = value.get_mutable_value()
+    def _derivatives(self, context) -> np.ndarray:
+        """(q', v', s') in this context: those last computed in it when its state and input are the
+        ones they were computed at (not a cache entry of their own: DoCalcTimeDerivatives reads
+        them straight from the contact's value, one Eval and one Python callback fewer per
+        evaluation; the ``generalized_acceleration`` port, Drake-cached on the state and the
+        input, reads them here as well)."""
         sample = self._sample.Eval(context)
+        acceleration = sample.accelerations
         tau = self._force.Eval(context) + sample.generalized_force
         key = sample.key + tau.tobytes()
         if key == acceleration.key:
-            return
+            return acceleration.derivatives
         nq, nx = self._nq, self._nx
         xc, derivatives = sample.state, acceleration.derivatives
         derivatives[:nq] = xc[nq:nx]
@@ -279,9 +281,10 @@ class CompliantDynamics(LeafSystem):
             scratch.force.GetMutableData().get_mutable_value().SetFromVector(tau)
             derivatives[nq:nx] = self._plant_acceleration.Eval(scratch.context)
         acceleration.key = key
+        return derivatives
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        derivatives.SetFromVector(self._acceleration.Eval(context).derivatives)
+        derivatives.SetFromVector(self._derivatives(context))
 
 
 class JointTorques(LeafSystem):
