@@ -73,18 +73,20 @@ class _Scratch:
         self.force = plant.get_applied_generalized_force_input_port().FixValue(
             self.context, np.zeros(plant.num_velocities())
         )
-        self.key = None  # the plant state (bytes) the context holds, or None
+        # The bytes of the continuous state (plant state, then bristles) whose plant state the
+        # context holds, or None: the contact's key, so holding it is a comparison of bytes.
+        self.key = None
 
     def __deepcopy__(self, memo):
         return _Scratch(self.plant)
 
-    def hold(self, x: np.ndarray) -> None:
-        """Puts the finite plant state x in the context, unless it already holds it: the contact's
-        kinematics and the forward dynamics of one state share one plant update (and the plant's
-        position kinematics)."""
-        key = x.tobytes()
+    def hold(self, key: bytes, state: np.ndarray) -> None:
+        """Puts the plant state of the finite continuous state `state` (`key` its bytes) in the
+        context, unless it already holds it: the contact's kinematics and the forward dynamics of
+        one state share one plant update (and the plant's position kinematics)."""
         if key != self.key:
-            self.plant.SetPositionsAndVelocities(self.context, x)
+            plant = self.plant
+            plant.SetPositionsAndVelocities(self.context, state[: plant.num_multibody_states()])
             self.key = key
 
 
@@ -247,13 +249,12 @@ class CompliantDynamics(LeafSystem):
         key = xc.tobytes()
         if key == sample.key:
             return  # out of date by Drake's bookkeeping only: the state is the one it was computed at
-        values = xc.tolist()
         scratch = sample.scratch
-        x = xc[: self._nx]
-        # The contact puts a finite x in the scratch context (the forward dynamics then reuse it).
-        held = self.contact.evaluate(scratch.context, x, values[self._nx :], sample)
-        scratch.key = x.tobytes() if held else None
-        sample.state, sample.state_sum, sample.key = xc, sum(values), key
+        # The contact puts a finite state's plant state in the scratch context (the forward
+        # dynamics then reuse it).
+        held = self.contact.evaluate(scratch.context, xc, xc.tolist(), sample)
+        scratch.key = key if held else None
+        sample.key = key
 
     def _derivatives(self, context) -> np.ndarray:
         """(q', v', s') in this context: those last computed in it when its state and input are the
@@ -277,7 +278,7 @@ class CompliantDynamics(LeafSystem):
             derivatives[nq:nx] = np.nan
         else:
             scratch = sample.scratch
-            scratch.hold(xc[:nx])
+            scratch.hold(sample.key, xc)
             scratch.force.GetMutableData().get_mutable_value().SetFromVector(tau)
             derivatives[nq:nx] = self._plant_acceleration.Eval(scratch.context)
         acceleration.key = key

@@ -199,11 +199,18 @@ class GroundContact:
             raise ValueError(f"params must be a GroundContactParams, got {type(self.params).__name__}")
         self.plant = plant
         self._nq, self._nv = plant.num_positions(), plant.num_velocities()
+        self._nx = self._nq + self._nv
         # Leg 0's foot is the floating base: its world position and velocity are the prismatic joints'
         # coordinates, and a force there does work only through them.
         foot_x, foot_z = plant.GetJointByName("foot_x"), plant.GetJointByName("foot_z")
-        self._base_q = (foot_x.position_start(), foot_z.position_start())
         self._base_v = (foot_x.velocity_start(), foot_z.velocity_start())
+        # Where leg 0's foot's (x, z, x', z') are in the plant state.
+        self._base = (
+            foot_x.position_start(),
+            foot_z.position_start(),
+            self._nq + self._base_v[0],
+            self._nq + self._base_v[1],
+        )
         # Leg 1's foot: the swing tibia's lower end, one tibia length below its frame at the knee (both
         # tibias are equally long; the stance chain's foot frame gives the length).
         p_foot = plant.GetFrameByName("stance_tibia_foot_frame").GetFixedPoseInBodyFrame().translation()
@@ -211,45 +218,52 @@ class GroundContact:
         self._swing_tibia = plant.GetBodyByName(TIBIAS[1]).body_frame()
         self._world = plant.world_frame()
 
-    def evaluate(self, scratch, x: np.ndarray, bristles: list, out: ContactSample) -> bool:
-        """Fills `out` for plant state x and bristle frictions (s0, s1), computing in the plant
-        context `scratch`, which it leaves holding x (positions and velocities: the forward dynamics
-        of the same state can reuse its kinematics); True.
+    def evaluate(self, scratch, state: np.ndarray, values: list, out: ContactSample) -> bool:
+        """Fills `out` for the continuous state `state` of `compliant.CompliantDynamics` (the plant
+        state x, then the bristle frictions s0, s1; `values` is ``state.tolist()``), computing in
+        the plant context `scratch`, which it leaves holding x (positions and velocities: the
+        forward dynamics of the same state can reuse its kinematics); True. ``out.state`` and
+        ``out.state_sum`` become `state` and the sum of its values (``out.key`` is the caller's).
 
         A non-finite state (a diverged integrator stage; MultibodyPlant refuses non-finite
         positions) gives NaN everywhere, so an error-controlled integrator rejects the step; the
         context is then left alone, and the answer is False.
         """
-        xl = x.tolist()
-        if not math.isfinite(sum(xl) + sum(bristles)):
+        nq, nx = self._nq, self._nx
+        # One pass over the values for both sums: the finiteness test (plant state, then the
+        # bristles' sum) and state_sum, sum(values) by the same left fold.
+        x_sum, s0, s1 = sum(values[:nx]), values[nx], values[nx + 1]
+        out.state, out.state_sum = state, x_sum + s0 + s1
+        if not math.isfinite(x_sum + (s0 + s1)):
             out.feet, out.forces = np.full((2, 4), np.nan), np.full((2, 2), np.nan)
             out.bristle_rates, out.generalized_force = np.full(2, np.nan), np.full(self._nv, np.nan)
             return False
-        plant, nq = self.plant, self._nq
-        plant.SetPositionsAndVelocities(scratch, x)
-        p1 = plant.CalcPointsPositions(scratch, self._swing_tibia, self._p_foot, self._world).ravel().tolist()
+        plant = self.plant
+        plant.SetPositionsAndVelocities(scratch, state[:nx])
+        p1 = plant.CalcPointsPositions(scratch, self._swing_tibia, self._p_foot, self._world).tolist()
         J1 = plant.CalcJacobianTranslationalVelocity(
             scratch, JacobianWrtVariable.kV, self._swing_tibia, self._p_foot, self._world, self._world
         )[::2]  # rows x and z
-        v1 = (J1 @ x[nq:]).tolist()
-        (ix, iz), (jx, jz) = self._base_q, self._base_v
-        feet = ((xl[ix], xl[iz], xl[nq + jx], xl[nq + jz]), (p1[0], p1[2], v1[0], v1[1]))
-        F_T0, F_N0, rate0 = self.foot(feet[0], bristles[0])
-        F_T1, F_N1, rate1 = self.foot(feet[1], bristles[1])
+        v1 = (J1 @ state[nq:nx]).tolist()
+        ix, iz, ivx, ivz = self._base
+        feet = ((values[ix], values[iz], values[ivx], values[ivz]), (p1[0][0], p1[2][0], v1[0], v1[1]))
+        F_T0, F_N0, rate0 = self.foot(feet[0], s0)
+        F_T1, F_N1, rate1 = self.foot(feet[1], s1)
         out.feet = np.array(feet)
         out.forces = forces = np.array(((F_T0, F_N0), (F_T1, F_N1)))
         out.bristle_rates = np.array((rate0, rate1))
         if math.isfinite(F_T0 + F_N0 + F_T1 + F_N1):
-            out.generalized_force = self._generalized_force(J1, forces)
+            out.generalized_force = self._generalized_force(J1, forces, F_T0, F_N0)
         else:  # an overflowing force: inf * 0 and inf - inf are NaN, no warning wanted
             with np.errstate(invalid="ignore", over="ignore"):
-                out.generalized_force = self._generalized_force(J1, forces)
+                out.generalized_force = self._generalized_force(J1, forces, F_T0, F_N0)
         return True
 
-    def _generalized_force(self, J1: np.ndarray, forces: np.ndarray) -> np.ndarray:
-        """J0' F0 + J1' F1: leg 0's foot is the floating base (J0 selects its prismatic joints)."""
+    def _generalized_force(self, J1: np.ndarray, forces: np.ndarray, F_T0: float, F_N0: float) -> np.ndarray:
+        """J0' F0 + J1' F1: leg 0's foot is the floating base (J0 selects its prismatic joints);
+        (F_T0, F_N0) is ``forces[0]``, as floats."""
         tau = J1.T @ forces[1]
-        (F_T0, F_N0), (jx, jz) = forces[0].tolist(), self._base_v
+        jx, jz = self._base_v
         tau[jx] += F_T0
         tau[jz] += F_N0
         return tau
