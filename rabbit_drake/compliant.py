@@ -362,6 +362,8 @@ class JointTorques(LeafSystem):
             F = self._hip_force.Eval(context)
             if any(F.tolist()):  # the state and the scratch model only for a force (or NaN)
                 x, model = self._state.Eval(context), self._scratch.Eval(context)
+            else:  # a zero force is no force (generalized_force need not test it again)
+                F = None
         output.SetFromVector(self.generalized_force(u, leg, model, x, F))
 
 
