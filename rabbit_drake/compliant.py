@@ -65,7 +65,7 @@ class _Scratch:
     generalized force input fixed (and settable), with the plant state it holds. Copying a Context
     (Clone) gives the copy fresh scratch: it holds no state, only room to compute in."""
 
-    __slots__ = ("plant", "context", "force", "key")
+    __slots__ = ("plant", "context", "force", "force_vector", "key")
 
     def __init__(self, plant: MultibodyPlant):
         self.plant = plant
@@ -73,6 +73,9 @@ class _Scratch:
         self.force = plant.get_applied_generalized_force_input_port().FixValue(
             self.context, np.zeros(plant.num_velocities())
         )
+        # The fixed value's vector, fetched once: `set_force` still calls GetMutableData, which is
+        # what tells the plant that its input changed.
+        self.force_vector = self.force.GetMutableData().get_mutable_value()
         # The bytes of the continuous state (plant state, then bristles) whose plant state the
         # context holds, or None: the contact's key, so holding it is a comparison of bytes.
         self.key = None
@@ -88,6 +91,11 @@ class _Scratch:
             plant = self.plant
             plant.SetPositionsAndVelocities(self.context, state[: plant.num_multibody_states()])
             self.key = key
+
+    def set_force(self, tau: np.ndarray) -> None:
+        """Sets the plant's applied generalized force to tau."""
+        self.force.GetMutableData()  # marks the input changed (its vector is force_vector)
+        self.force_vector.SetFromVector(tau)
 
 
 class _Accelerations:
@@ -279,7 +287,7 @@ class CompliantDynamics(LeafSystem):
         else:
             scratch = sample.scratch
             scratch.hold(sample.key, xc)
-            scratch.force.GetMutableData().get_mutable_value().SetFromVector(tau)
+            scratch.set_force(tau)
             derivatives[nq:nx] = self._plant_acceleration.Eval(scratch.context)
         acceleration.key = key
         return derivatives
