@@ -760,7 +760,10 @@ def cmd_analyze(args) -> int:
     if args.figure:
         check_figure_path("--figure", args.figure)
     gait = load_gait(args.gait)
-    result = analyze(gait, gains, full_order=not args.no_full_order, verify=args.verify)
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    if workers < 1:
+        raise CliError(f"--workers must be an integer >= 1, got {workers}")
+    result = analyze(gait, gains, full_order=not args.no_full_order, verify=args.verify, workers=workers)
     if args.optimise_delta_alpha:
         from .delta_alpha import compare
 
@@ -1234,6 +1237,11 @@ def make_parser() -> argparse.ArgumentParser:
         help="also cross-check every derivative against finite differences of full simulations",
     )
     p.add_argument("--no-full-order", action="store_true", help="skip the full-order Poincare-map Jacobian")
+    p.add_argument(
+        "--workers",
+        type=int,
+        help="processes for the full-order Jacobian's 18 one-step runs (default: all cores; 1: this process)",
+    )
     p.add_argument(
         "--optimise-delta-alpha",
         action="store_true",

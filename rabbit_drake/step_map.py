@@ -7,6 +7,10 @@ from central finite differences of full-model simulations instead.
 
 from __future__ import annotations
 
+import concurrent.futures
+import multiprocessing
+import os
+import sys
 import warnings
 from dataclasses import asdict, dataclass
 
@@ -329,7 +333,9 @@ def verify_linearisation(
     return out
 
 
-def full_order_jacobian(gait: Gait, settings: FullModelSettings | None = None, h: float = 1e-3) -> np.ndarray:
+def full_order_jacobian(
+    gait: Gait, settings: FullModelSettings | None = None, h: float = 1e-3, workers: int = 1
+) -> np.ndarray:
     """Jacobian of the full-order Poincare map on S at the fixed point, by central differences.
 
     Coordinates on S: (q31, q32, q41, q42, q') of the pre-impact state; q1
@@ -339,7 +345,12 @@ def full_order_jacobian(gait: Gait, settings: FullModelSettings | None = None, h
     a reference at accuracy 1e-10, max |J - J_ref| over the shipped gaits is
     2e-4 with h = 1e-3 and up to 6e-3 with h = 1e-4, where the integration
     error divided by h dominates.
+
+    `workers` > 1 computes the columns on that many processes forked from this one (Linux; each
+    column is two independent runs from fresh contexts, so J is bit for bit the serial one).
     """
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     settings = settings or FullModelSettings()
     model = RabbitModel(gait.params)
     zd = _zero_dynamics_with_fixed_point(gait, model)
@@ -353,12 +364,42 @@ def full_order_jacobian(gait: Gait, settings: FullModelSettings | None = None, h
         x, _ = _one_step(loop, (impact.q_plus, impact.v_plus), settings)
         return np.concatenate([x[:NU], x[NQ:]])
 
-    J = np.zeros((2 * NQ - 1, 2 * NQ - 1))
-    for j in range(2 * NQ - 1):
+    def column(j: int) -> np.ndarray:
         e = np.zeros(2 * NQ - 1)
         e[j] = h
-        J[:, j] = (poincare(x_star + e) - poincare(x_star - e)) / (2 * h)
-    return J
+        return (poincare(x_star + e) - poincare(x_star - e)) / (2 * h)
+
+    return np.column_stack(_map_forked(column, range(2 * NQ - 1), workers))
+
+
+# The function a forked worker of `_map_forked` applies: inherited through fork, never pickled (a
+# diagram does not pickle), and set only in the worker processes.
+_FORKED_FUNCTION = {}
+
+
+def _set_forked_function(function) -> None:
+    _FORKED_FUNCTION["f"] = function
+
+
+def _call_forked_function(item):
+    return _FORKED_FUNCTION["f"](item)
+
+
+def _map_forked(function, items, workers: int) -> list:
+    """[function(item) for item in items], on `workers` processes forked from this one where fork is
+    safe (Linux), else here. The workers inherit `function` and all it holds, so it may close over
+    Drake systems; only the items and results travel."""
+    items = list(items)
+    workers = min(workers, len(items), os.cpu_count() or 1)
+    if workers < 2 or not sys.platform.startswith("linux"):
+        return [function(item) for item in items]
+    with concurrent.futures.ProcessPoolExecutor(
+        workers,
+        mp_context=multiprocessing.get_context("fork"),
+        initializer=_set_forked_function,
+        initargs=(function,),
+    ) as pool:
+        return list(pool.map(_call_forked_function, items))
 
 
 def sorted_eigenvalues(J: np.ndarray) -> np.ndarray:
@@ -377,8 +418,10 @@ def analyze(
     full_order: bool = True,
     verify: bool = False,
     settings: FullModelSettings | None = None,
+    workers: int = 1,
 ) -> dict:
-    """Everything `rabbit-drake analyze` reports, as a JSON-ready dict."""
+    """Everything `rabbit-drake analyze` reports, as a JSON-ready dict (`workers`: see
+    `full_order_jacobian`)."""
     gains = gains if gains is not None else PiGains(5.0, 2.0)
     model = RabbitModel(gait.params)
     lin = linearise(gait, model=model)
@@ -399,7 +442,7 @@ def analyze(
         "recommended_gains": recommend_gains(lin),
     }
     if full_order:
-        J = full_order_jacobian(gait, settings)
+        J = full_order_jacobian(gait, settings, workers=workers)
         out["full_order_eigenvalues"] = _complex_list(sorted_eigenvalues(J))
     if verify:
         fd = verify_linearisation(gait, settings)

@@ -78,6 +78,27 @@ def test_full_order_poincare_map_theorem_2(gait, lin):
     assert np.all(eig[1:] < 1e-3)
 
 
+def test_forked_workers_give_the_serial_numbers(gait):
+    # `full_order_jacobian(workers=...)` forks workers that inherit a closure over a Drake diagram:
+    # here 1-step walks from perturbed states of one closed loop, forked and in this process.
+    from rabbit_drake.closed_loop import fixed_point_state
+    from rabbit_drake.step_map import _map_forked
+
+    loop = build_closed_loop(gait)
+    q0, v0 = fixed_point_state(gait)
+
+    def one_step(k):
+        run = walk(loop, 1, initial_state=(q0, v0 * (1 + 1e-3 * k)))
+        return np.array([run.steps[0].rate, run.steps[0].step_time])
+
+    serial = _map_forked(one_step, range(3), workers=1)
+    forked = _map_forked(one_step, range(3), workers=2)
+    assert all(np.array_equal(a, b) for a, b in zip(serial, forked))
+    assert not np.array_equal(serial[0], serial[2])  # the items differ, and so do their results
+    with pytest.raises(ValueError, match="workers must be an integer >= 1"):
+        full_order_jacobian(gait, workers=0)
+
+
 def estimated_spectral_radius(errors: np.ndarray) -> float:
     """Max |root| of the 3rd-order linear recurrence fitted to a sequence (the closed loop is 3-D)."""
     e = np.asarray(errors)
