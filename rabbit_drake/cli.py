@@ -1240,7 +1240,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--workers",
         type=int,
-        help="processes for the full-order Jacobian's 18 one-step runs (default: all cores; 1: this process)",
+        help="processes for the one-step runs of the full-order Jacobian and --verify (default: all cores; "
+        "1: this process)",
     )
     p.add_argument(
         "--optimise-delta-alpha",

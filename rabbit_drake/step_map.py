@@ -299,8 +299,10 @@ def verify_linearisation(
     h_zeta: float = 1e-3,
     h_w: float = 1e-3,
     table: bool = True,
+    workers: int = 1,
 ) -> dict:
-    """a11, b1, a21, b2 and every sensitivity from central differences of one-step full-model simulations."""
+    """a11, b1, a21, b2 and every sensitivity from central differences of one-step full-model simulations
+    (`workers`: see `full_order_jacobian`)."""
     settings = settings or FullModelSettings()
     model = RabbitModel(gait.params)
     zd = _zero_dynamics_with_fixed_point(gait, model)
@@ -308,28 +310,29 @@ def verify_linearisation(
     dz = h_zeta * zeta_star
 
     nominal = build_closed_loop(gait, stabiliser=settings.stabiliser)
+    # The one-step runs, as (zeta-, the delta_alpha direction (i, k) or None, w), in +/- pairs.
+    runs = [(zeta_star + dz, None, 0.0), (zeta_star - dz, None, 0.0)]
+    runs += [(zeta_star, None, h_w), (zeta_star, None, -h_w)]
+    directions = [(i, k) for i in range(NU if table else 0) for k in range(2, gait.order - 1)]
+    runs += [(zeta_star, d, w) for d in directions for w in (h_w, -h_w)]
 
-    def step(zeta_minus, delta_alpha=None, w=0.0):
-        loop = (
-            nominal
-            if delta_alpha is None
-            else build_closed_loop(gait, delta_alpha=delta_alpha, stabiliser=settings.stabiliser)
-        )
+    def step(run):
+        zeta_minus, direction, w = run
+        loop = nominal
+        if direction is not None:
+            e = np.zeros((NU, gait.order + 1))
+            e[direction] = 1.0
+            loop = build_closed_loop(gait, delta_alpha=e, stabiliser=settings.stabiliser)
         x, rate = _one_step(loop, zd.post_impact_state(zeta_minus), settings, w)
         return _zeta(model, x), rate
 
-    (zp, rp), (zm, rm) = step(zeta_star + dz), step(zeta_star - dz)
+    (zp, rp), (zm, rm), (zwp, rwp), (zwm, rwm), *rest = _map_forked(step, runs, workers)
     out = {"a11": (zp - zm) / (2 * dz), "a21": (rp - rm) / (2 * dz)}
-    (zp, rp), (zm, rm) = step(zeta_star, w=h_w), step(zeta_star, w=-h_w)
-    out["b1"], out["b2"] = (zp - zm) / (2 * h_w), (rp - rm) / (2 * h_w)
-    rows = []
-    for i in range(NU if table else 0):
-        for k in range(2, gait.order - 1):
-            e = np.zeros((NU, gait.order + 1))
-            e[i, k] = 1.0
-            (zp, rp), (zm, rm) = step(zeta_star, e, h_w), step(zeta_star, e, -h_w)
-            rows.append({"i": i + 1, "k": k, "drho": (zp - zm) / (2 * h_w), "dvbar": (rp - rm) / (2 * h_w)})
-    out["sensitivity"] = rows
+    out["b1"], out["b2"] = (zwp - zwm) / (2 * h_w), (rwp - rwm) / (2 * h_w)
+    out["sensitivity"] = [
+        {"i": i + 1, "k": k, "drho": (zp - zm) / (2 * h_w), "dvbar": (rp - rm) / (2 * h_w)}
+        for (i, k), (zp, rp), (zm, rm) in zip(directions, rest[0::2], rest[1::2])
+    ]
     return out
 
 
@@ -445,7 +448,7 @@ def analyze(
         J = full_order_jacobian(gait, settings, workers=workers)
         out["full_order_eigenvalues"] = _complex_list(sorted_eigenvalues(J))
     if verify:
-        fd = verify_linearisation(gait, settings)
+        fd = verify_linearisation(gait, settings, workers=workers)
         out["finite_difference_check"] = {
             **{
                 k: {
