@@ -9,7 +9,8 @@ step. This measures that evaluation (set time and state, EvalTimeDerivatives on 
   this is Drake's and pybind11's cost for the three Python callbacks an evaluation needs;
 - the MultibodyPlant and LAPACK calls of one evaluation alone (set state, force elements,
   inverse dynamics, mass matrix, the Cholesky solve and the 4 x 4 solve of the law);
-- the controller's law alone (numpy on a given support solve);
+- the controller's law alone (numpy on a given support solve), and what the support solve and
+  the law cost inside the loop's evaluation (the evaluation without each: it answering a constant);
 
 and the same for the compliant ground's closed loop (`wgk2003-0.30`), whose evaluation runs the
 floating plant's forward dynamics and the controller's own support solve on the pinned model:
@@ -33,6 +34,7 @@ python benchmarks/evaluation_floor.py [--repeats 7] [--states 400]
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
 
 import numpy as np
@@ -42,6 +44,7 @@ from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem, V
 from scipy.linalg import lapack
 
 from rabbit_drake.closed_loop import build_closed_loop, fixed_point_state, walk
+from rabbit_drake.controller import HzdController
 from rabbit_drake.gaits import load_gait
 from rabbit_drake.model import NQ, NU, RabbitModel
 from rabbit_drake.simulation import make_simulator
@@ -105,14 +108,15 @@ def per_evaluation(diagram, states, repeats: int, context=None) -> float:
     xc = context.get_mutable_continuous_state_vector()
     best = float("inf")
     t = context.get_time()
-    for _ in range(repeats):
+    for round_ in range(repeats + 1):  # round 0 warms the context's caches up, untimed
         start = time.process_time()
         for x in states:
             t += 1e-4
             context.SetTime(t)
             xc.SetFromVector(x)
             diagram.EvalTimeDerivatives(context)
-        best = min(best, time.process_time() - start)
+        if round_:
+            best = min(best, time.process_time() - start)
     return 1e6 * best / len(states)
 
 
@@ -265,6 +269,17 @@ def pinned_calls(model: RabbitModel):
     return calls
 
 
+@contextlib.contextmanager
+def _answering(cls, name: str, function):
+    """`cls.name` replaced by `function` inside the block (to weigh a part by its absence)."""
+    original = getattr(cls, name)
+    setattr(cls, name, function)
+    try:
+        yield
+    finally:
+        setattr(cls, name, original)
+
+
 def rigid_rows(args, rng) -> tuple[list, float, float]:
     gait = load_gait(GAIT)
     q0, v0 = fixed_point_state(gait)
@@ -279,14 +294,23 @@ def rigid_rows(args, rng) -> tuple[list, float, float]:
     X = model.support_solve(states[0])
     law = per_call(lambda x: controller.law(x, X, curves), states, args.repeats)
     solve = per_call(model.support_solve, states, args.repeats)
+    # The same two in the loop, where they cost more than alone (caches): the loop's evaluation
+    # with the support solve, then also the law, answering a constant.
+    U = np.ones(NU)
+    with _answering(RabbitModel, "support_solve", lambda self, x, hip_force=False: X):
+        no_solve = per_evaluation(build_closed_loop(gait).diagram, states, args.repeats)
+        with _answering(HzdController, "law", lambda self, x, X, curves: U):
+            neither = per_evaluation(build_closed_loop(gait).diagram, states, args.repeats)
     rows = [
         (f"rigid closed loop ({GAIT}), one derivative evaluation", package),
         ("  skeleton: same wiring, trivial Python calcs (Drake + pybind11)", frame),
         ("  MultibodyPlant + LAPACK calls of one evaluation", dynamics),
         ("  floor: skeleton + those calls", frame + dynamics),
-        ("  RabbitModel.support_solve (MultibodyPlant + its numpy)", solve),
-        ("  HzdController.law (numpy, one dgesv)", law),
-        ("  the rest (ports' own numpy and bookkeeping)", package - frame - solve - law),
+        ("  RabbitModel.support_solve alone (MultibodyPlant + its numpy)", solve),
+        ("  HzdController.law alone (numpy, one dgesv)", law),
+        ("  in the loop: RabbitModel.support_solve", package - no_solve),
+        ("  in the loop: HzdController.law", no_solve - neither),
+        ("  in the loop: the rest beyond the skeleton (ports' numpy, bookkeeping)", neither - frame),
     ]
     return rows, frame + dynamics, evaluations_per_second(build_closed_loop(gait), 10)
 
