@@ -290,6 +290,7 @@ def test_output_paths_are_checked_before_the_work(capsys, tmp_path, monkeypatch)
     cases = [
         (["analyze", "--gait", "wgk2003-0.50", "--figure", str(tmp_path / "missing" / "g.png")], "--figure"),
         (["analyze", "--gait", "wgk2003-0.50", "--figure", str(tmp_path / "g.xyz")], "--figure"),
+        (["analyze", "--gait", "wgk2003-0.50", "--workers", "0"], "--workers"),
         (["design", "--speed", "0.4", "--out", str(a_file / "g.json")], "--out"),
         (["design", "--speed", "0.4", "--out", str(tmp_path)], "--out"),
         (["reproduce", "--out", str(a_file)], "--out"),
