@@ -303,6 +303,7 @@ def verify_linearisation(
 ) -> dict:
     """a11, b1, a21, b2 and every sensitivity from central differences of one-step full-model simulations
     (`workers`: see `full_order_jacobian`)."""
+    _check_workers(workers)
     settings = settings or FullModelSettings()
     model = RabbitModel(gait.params)
     zd = _zero_dynamics_with_fixed_point(gait, model)
@@ -352,8 +353,7 @@ def full_order_jacobian(
     `workers` > 1 computes the columns on that many processes forked from this one (Linux; each
     column is two independent runs from fresh contexts, so J is bit for bit the serial one).
     """
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    _check_workers(workers)
     settings = settings or FullModelSettings()
     model = RabbitModel(gait.params)
     zd = _zero_dynamics_with_fixed_point(gait, model)
@@ -388,10 +388,16 @@ def _call_forked_function(item):
     return _FORKED_FUNCTION["f"](item)
 
 
+def _check_workers(workers) -> None:
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+
+
 def _map_forked(function, items, workers: int) -> list:
     """[function(item) for item in items], on `workers` processes forked from this one where fork is
     safe (Linux), else here. The workers inherit `function` and all it holds, so it may close over
     Drake systems; only the items and results travel."""
+    _check_workers(workers)
     items = list(items)
     workers = min(workers, len(items), os.cpu_count() or 1)
     if workers < 2 or not sys.platform.startswith("linux"):
@@ -425,6 +431,7 @@ def analyze(
 ) -> dict:
     """Everything `rabbit-drake analyze` reports, as a JSON-ready dict (`workers`: see
     `full_order_jacobian`)."""
+    _check_workers(workers)
     gains = gains if gains is not None else PiGains(5.0, 2.0)
     model = RabbitModel(gait.params)
     lin = linearise(gait, model=model)

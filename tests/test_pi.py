@@ -95,8 +95,11 @@ def test_forked_workers_give_the_serial_numbers(gait):
     forked = _map_forked(one_step, range(3), workers=2)
     assert all(np.array_equal(a, b) for a, b in zip(serial, forked))
     assert not np.array_equal(serial[0], serial[2])  # the items differ, and so do their results
-    with pytest.raises(ValueError, match="workers must be an integer >= 1"):
-        full_order_jacobian(gait, workers=0)
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="workers must be an integer >= 1"):
+            full_order_jacobian(gait, workers=bad)
+        with pytest.raises(ValueError, match="workers must be an integer >= 1"):
+            verify_linearisation(gait, workers=bad)
 
 
 def estimated_spectral_radius(errors: np.ndarray) -> float:
