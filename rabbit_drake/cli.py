@@ -1248,7 +1248,7 @@ def make_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="find the delta_alpha with the most DC gain per unit of peak-torque change (Remark 3's "
         "eq. 22 held) and compare it with the paper's: DC gain, speed band, gains, experiment A "
-        "(which walks 4 x 40 steps: about half a minute)",
+        "(which walks 4 x 40 steps: about 5 s)",
     )
     p.add_argument(
         "--no-experiment", action="store_true", help="with --optimise-delta-alpha: skip experiment A"
