@@ -395,12 +395,13 @@ def _check_workers(workers) -> None:
 
 def _map_forked(function, items, workers: int) -> list:
     """[function(item) for item in items], on `workers` processes forked from this one where fork is
-    safe (Linux), else here. The workers inherit `function` and all it holds, so it may close over
-    Drake systems; only the items and results travel."""
+    safe (Linux, and this process not a daemon), else here. The workers inherit `function` and all
+    it holds, so it may close over Drake systems; only the items and results travel."""
     _check_workers(workers)
     items = list(items)
     workers = min(workers, len(items), os.cpu_count() or 1)
-    if workers < 2 or not sys.platform.startswith("linux"):
+    # A daemonic process (a Dask worker, say) may not have children: its runs stay in it.
+    if workers < 2 or not sys.platform.startswith("linux") or multiprocessing.current_process().daemon:
         return [function(item) for item in items]
     with concurrent.futures.ProcessPoolExecutor(
         workers,

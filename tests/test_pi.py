@@ -95,6 +95,16 @@ def test_forked_workers_give_the_serial_numbers(gait):
     forked = _map_forked(one_step, range(3), workers=2)
     assert all(np.array_equal(a, b) for a, b in zip(serial, forked))
     assert not np.array_equal(serial[0], serial[2])  # the items differ, and so do their results
+    # In a daemonic process (a Dask worker, say), which may not have children, the runs stay in it.
+    import multiprocessing
+
+    fork = multiprocessing.get_context("fork")
+    answers = fork.Queue()
+    daemon = fork.Process(target=lambda: answers.put(_map_forked(lambda k: k * k, range(4), 2)), daemon=True)
+    daemon.start()
+    assert answers.get(timeout=60) == [0, 1, 4, 9]
+    daemon.join(timeout=60)
+    assert daemon.exitcode == 0
     for bad in (0, 1.5, True):
         with pytest.raises(ValueError, match="workers must be an integer >= 1"):
             full_order_jacobian(gait, workers=bad)
