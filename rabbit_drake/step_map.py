@@ -7,10 +7,6 @@ from central finite differences of full-model simulations instead.
 
 from __future__ import annotations
 
-import concurrent.futures
-import multiprocessing
-import os
-import sys
 import warnings
 from dataclasses import asdict, dataclass
 
@@ -24,6 +20,7 @@ from .impact import rigid_impact
 from .model import NQ, NU, RabbitModel
 from .params import RABBIT_FRICTION, RABBIT_TORQUE_LIMIT
 from .supervisor import PiGains
+from .sweep import check_workers, map_forked
 from .virtual_constraints import Gait, pre_impact_configuration, validate_delta_alpha
 from .zero_dynamics import DEFAULT_NODES, ZeroDynamics
 
@@ -303,7 +300,6 @@ def verify_linearisation(
 ) -> dict:
     """a11, b1, a21, b2 and every sensitivity from central differences of one-step full-model simulations
     (`workers`: see `full_order_jacobian`)."""
-    _check_workers(workers)
     settings = settings or FullModelSettings()
     model = RabbitModel(gait.params)
     zd = _zero_dynamics_with_fixed_point(gait, model)
@@ -327,7 +323,7 @@ def verify_linearisation(
         x, rate = _one_step(loop, zd.post_impact_state(zeta_minus), settings, w)
         return _zeta(model, x), rate
 
-    (zp, rp), (zm, rm), (zwp, rwp), (zwm, rwm), *rest = _map_forked(step, runs, workers)
+    (zp, rp), (zm, rm), (zwp, rwp), (zwm, rwm), *rest = map_forked(step, runs, workers)
     out = {"a11": (zp - zm) / (2 * dz), "a21": (rp - rm) / (2 * dz)}
     out["b1"], out["b2"] = (zwp - zwm) / (2 * h_w), (rwp - rwm) / (2 * h_w)
     out["sensitivity"] = [
@@ -351,9 +347,9 @@ def full_order_jacobian(
     error divided by h dominates.
 
     `workers` > 1 computes the columns on that many processes forked from this one (Linux; each
-    column is two independent runs from fresh contexts, so J is bit for bit the serial one).
+    column is two independent runs from fresh contexts, so J is bit for bit the serial one;
+    `sweep.map_forked`).
     """
-    _check_workers(workers)
     settings = settings or FullModelSettings()
     model = RabbitModel(gait.params)
     zd = _zero_dynamics_with_fixed_point(gait, model)
@@ -372,44 +368,7 @@ def full_order_jacobian(
         e[j] = h
         return (poincare(x_star + e) - poincare(x_star - e)) / (2 * h)
 
-    return np.column_stack(_map_forked(column, range(2 * NQ - 1), workers))
-
-
-# The function a forked worker of `_map_forked` applies: inherited through fork, never pickled (a
-# diagram does not pickle), and set only in the worker processes.
-_FORKED_FUNCTION = {}
-
-
-def _set_forked_function(function) -> None:
-    _FORKED_FUNCTION["f"] = function
-
-
-def _call_forked_function(item):
-    return _FORKED_FUNCTION["f"](item)
-
-
-def _check_workers(workers) -> None:
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-
-
-def _map_forked(function, items, workers: int) -> list:
-    """[function(item) for item in items], on `workers` processes forked from this one where fork is
-    safe (Linux, and this process not a daemon), else here. The workers inherit `function` and all
-    it holds, so it may close over Drake systems; only the items and results travel."""
-    _check_workers(workers)
-    items = list(items)
-    workers = min(workers, len(items), os.cpu_count() or 1)
-    # A daemonic process (a Dask worker, say) may not have children: its runs stay in it.
-    if workers < 2 or not sys.platform.startswith("linux") or multiprocessing.current_process().daemon:
-        return [function(item) for item in items]
-    with concurrent.futures.ProcessPoolExecutor(
-        workers,
-        mp_context=multiprocessing.get_context("fork"),
-        initializer=_set_forked_function,
-        initargs=(function,),
-    ) as pool:
-        return list(pool.map(_call_forked_function, items))
+    return np.column_stack(map_forked(column, range(2 * NQ - 1), workers))
 
 
 def sorted_eigenvalues(J: np.ndarray) -> np.ndarray:
@@ -432,7 +391,7 @@ def analyze(
 ) -> dict:
     """Everything `rabbit-drake analyze` reports, as a JSON-ready dict (`workers`: see
     `full_order_jacobian`)."""
-    _check_workers(workers)
+    check_workers(workers)  # before the work
     gains = gains if gains is not None else PiGains(5.0, 2.0)
     model = RabbitModel(gait.params)
     lin = linearise(gait, model=model)

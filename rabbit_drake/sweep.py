@@ -22,6 +22,7 @@ import itertools
 import math
 import multiprocessing
 import os
+import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -217,14 +218,53 @@ def _scheduler_name(scheduler: str) -> str:
     )
 
 
+def check_workers(workers) -> None:
+    """ValueError unless `workers` (a number of processes) is an integer >= 1."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+
+
+# The function a worker of `map_forked` applies: inherited through fork, never pickled (a diagram
+# does not pickle), and set only in the worker processes.
+_FORKED_FUNCTION = {}
+
+
+def _set_forked_function(function) -> None:
+    _FORKED_FUNCTION["f"] = function
+
+
+def _call_forked_function(item):
+    return _FORKED_FUNCTION["f"](item)
+
+
+def map_forked(function, items, workers: int) -> list:
+    """[function(item) for item in items], on `workers` processes forked from this one where fork is
+    safe (Linux, and this process not a daemon), else here. The workers inherit `function` and all
+    it holds, so it may close over Drake systems (which `Workers` cannot take: a diagram does not
+    pickle); only the items and results travel."""
+    check_workers(workers)
+    items = list(items)
+    workers = min(workers, len(items), os.cpu_count() or 1)
+    # A daemonic process (a Dask worker, say) may not have children: its runs stay in it.
+    if workers < 2 or not sys.platform.startswith("linux") or multiprocessing.current_process().daemon:
+        return [function(item) for item in items]
+    with concurrent.futures.ProcessPoolExecutor(
+        workers,
+        mp_context=multiprocessing.get_context("fork"),
+        initializer=_set_forked_function,
+        initargs=(function,),
+    ) as pool:
+        return list(pool.map(_call_forked_function, items))
+
+
 class Workers:
     """Where runs go: this process, a local process pool or a Dask cluster, started once and reused
     (an envelope's bisection rounds share one pool). Use as a context manager, or `close()`."""
 
     def __init__(self, scheduler: str = "processes", workers: int | None = None):
         self.scheduler = _scheduler_name(scheduler)
-        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+        if workers is not None:
+            check_workers(workers)
         self.workers = workers
         self._pool = None
         self._client = None
@@ -477,6 +517,9 @@ def sweep_to_file(
 __all__ = [
     "SweepResult",
     "SweepSpec",
+    "Workers",
+    "check_workers",
+    "map_forked",
     "read_table",
     "run_one",
     "run_sweep",

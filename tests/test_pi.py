@@ -82,7 +82,7 @@ def test_forked_workers_give_the_serial_numbers(gait):
     # `full_order_jacobian(workers=...)` forks workers that inherit a closure over a Drake diagram:
     # here 1-step walks from perturbed states of one closed loop, forked and in this process.
     from rabbit_drake.closed_loop import fixed_point_state
-    from rabbit_drake.step_map import _map_forked
+    from rabbit_drake.sweep import map_forked
 
     loop = build_closed_loop(gait)
     q0, v0 = fixed_point_state(gait)
@@ -91,8 +91,8 @@ def test_forked_workers_give_the_serial_numbers(gait):
         run = walk(loop, 1, initial_state=(q0, v0 * (1 + 1e-3 * k)))
         return np.array([run.steps[0].rate, run.steps[0].step_time])
 
-    serial = _map_forked(one_step, range(3), workers=1)
-    forked = _map_forked(one_step, range(3), workers=2)
+    serial = map_forked(one_step, range(3), workers=1)
+    forked = map_forked(one_step, range(3), workers=2)
     assert all(np.array_equal(a, b) for a, b in zip(serial, forked))
     assert not np.array_equal(serial[0], serial[2])  # the items differ, and so do their results
     # In a daemonic process (a Dask worker, say), which may not have children, the runs stay in it.
@@ -100,7 +100,7 @@ def test_forked_workers_give_the_serial_numbers(gait):
 
     fork = multiprocessing.get_context("fork")
     answers = fork.Queue()
-    daemon = fork.Process(target=lambda: answers.put(_map_forked(lambda k: k * k, range(4), 2)), daemon=True)
+    daemon = fork.Process(target=lambda: answers.put(map_forked(lambda k: k * k, range(4), 2)), daemon=True)
     daemon.start()
     assert answers.get(timeout=60) == [0, 1, 4, 9]
     daemon.join(timeout=60)
