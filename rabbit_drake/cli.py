@@ -761,8 +761,6 @@ def cmd_analyze(args) -> int:
         check_figure_path("--figure", args.figure)
     gait = load_gait(args.gait)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
-    if workers < 1:
-        raise CliError(f"--workers must be an integer >= 1, got {workers}")
     result = analyze(gait, gains, full_order=not args.no_full_order, verify=args.verify, workers=workers)
     if args.optimise_delta_alpha:
         from .delta_alpha import compare
@@ -1273,6 +1271,13 @@ def main(argv: list[str] | None = None) -> int:
     from .gait_design import GaitDesignError
 
     try:
+        if getattr(args, "workers", None) is not None:
+            from .sweep import check_workers
+
+            try:
+                check_workers(args.workers)
+            except ValueError as err:
+                raise CliError(f"--{err}") from None  # "--workers must be an integer >= 1, got 0"
         code = args.func(args)
         sys.stdout.flush()
         return code

@@ -339,3 +339,17 @@ def test_gaits_table_has_the_stability_of_each_orbit(capsys):
         # Recomputed from the zero dynamics, not read back from the gait file.
         expected = ZeroDynamics.of(load_gait(name)).has_stable_orbit
         assert stable == ("yes" if expected else "no"), name
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["reproduce", "--out", "unused", "--workers", "0"],
+        ["analyze", "--gait", "wgk2003-0.50", "--workers", "-1"],
+        ["envelope", "speed-range", "--gait", "wgk2003-0.50", "--workers", "0"],
+        ["design", "--speeds", "0.2:0.3:0.1", "--out-dir", "unused", "--workers", "0"],
+    ],
+)
+def test_workers_below_one_is_an_error_naming_the_option(capsys, argv):
+    code, _, err = run(capsys, *argv)
+    assert code == 2 and err.startswith(f"rabbit-drake {argv[0]}: error: --workers must be an integer >= 1")
