@@ -95,7 +95,7 @@ class GaitCurves:
 
         The zero dynamics' own formula: a ValueError if zeta+ is too small to complete the step.
         """
-        return self.zd._theta_dot(zeta_plus)
+        return self.zd.theta_dot(zeta_plus)
 
 
 def _positive(name: str, value) -> float:

@@ -184,7 +184,9 @@ class ZeroDynamics:
         d2 = float(value(self.delta_zero_sq))
         return (max(float(value(self.V_max)), 0.0) / d2, float("inf"))
 
-    def _theta_dot(self, zeta_plus, zeta_floor: float | None = None):
+    def theta_dot(self, zeta_plus, zeta_floor: float | None = None):
+        """theta' on Z at the nodes for a step started at zeta+ (xi2 = theta' / kappa1); a ValueError
+        if zeta+ is too small to complete the step."""
         zeta = zeta_plus - self.V_zero
         if zeta_floor is not None:
             # For optimisers visiting infeasible points: hold zeta at the floor, constant.
@@ -200,7 +202,7 @@ class ZeroDynamics:
 
     def step_time(self, zeta_plus):
         """T(zeta+) = integral dtheta / theta'(theta) over the step."""
-        return self.dtheta * (self._Q[-1] @ (1.0 / self._theta_dot(zeta_plus)))
+        return self.dtheta * (self._Q[-1] @ (1.0 / self.theta_dot(zeta_plus)))
 
     def rate(self, zeta_minus):
         """Average walking rate of the step after a pre-impact zeta- (paper eq. 11)."""
@@ -224,7 +226,7 @@ class ZeroDynamics:
 
     def along_step(self, zeta_plus, zeta_floor: float | None = None) -> StepProfile:
         """The motion on Z from zeta+, with the torques and ground reaction it needs."""
-        theta_dot = self._theta_dot(zeta_plus, zeta_floor)
+        theta_dot = self.theta_dot(zeta_plus, zeta_floor)
         m = self.model.params.total_mass
         g = np.array([0.0, -self.model.params.gravity])
         qdot, qddot, u, forces, feet = [], [], [], [], []
