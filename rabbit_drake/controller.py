@@ -31,13 +31,25 @@ class FiniteTime:
         if not (np.isfinite(self.epsilon) and self.epsilon > 0):
             raise ValueError(f"FiniteTime.epsilon must be positive, got {self.epsilon!r}")
 
-    def __call__(self, y, ydot):
+    def __call__(self, y, ydot) -> np.ndarray:
+        """v for outputs y and their rates y', elementwise: with x1 = y, x2 = eps y',
+        phi = x1 + sign(x2) |x2|^(2-a) / (2-a), psi = -sign(x2) |x2|^a - sign(phi) |phi|^(a/(2-a))."""
         a, eps = self.a, self.epsilon
-        x1, x2 = y, eps * ydot
-        sign_x2, abs_x2 = np.sign(x2), np.abs(x2)
-        phi = x1 + sign_x2 * abs_x2 ** (2 - a) / (2 - a)
-        psi = -sign_x2 * abs_x2**a - np.sign(phi) * np.abs(phi) ** (a / (2 - a))
-        return psi / eps**2
+        b, e2, copysign = 2 - a, eps**2, math.copysign
+        try:
+            # In Python floats, element by element: the law calls this at every derivative
+            # evaluation, and on its four outputs that costs a third of numpy's ufuncs on 4-vectors.
+            v = []
+            for x1, rate in zip(np.asarray(y, dtype=float).tolist(), np.asarray(ydot, dtype=float).tolist()):
+                x2 = eps * rate
+                m = abs(x2)
+                phi = x1 + copysign(m**b, x2) / b
+                v.append((-copysign(m**a, x2) - copysign(abs(phi) ** (a / b), phi)) / e2)
+        except OverflowError:  # |x| ** p beyond 1e308 (a wild trial state): numpy answers inf
+            x2 = eps * np.asarray(ydot, dtype=float)
+            phi = y + np.sign(x2) * np.abs(x2) ** b / b
+            return (-np.sign(x2) * np.abs(x2) ** a - np.sign(phi) * np.abs(phi) ** (a / b)) / e2
+        return np.array(v)
 
 
 @dataclass(frozen=True)

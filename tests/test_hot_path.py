@@ -42,6 +42,26 @@ def test_law_is_the_computed_torque_of_the_model(gait, stabiliser):
             assert controller.torques(q, v, w) == pytest.approx(expected, rel=1e-10, abs=1e-9)
 
 
+def test_finite_time_stabiliser_is_bhat_bernsteins_psi():
+    """v = psi(y, eps y') / eps^2 elementwise (the float loop against the formula in numpy): odd in
+    (y, y'), zero at the origin, and inf (never an OverflowError) at a wild trial state."""
+    ft = FiniteTime(a=0.8, epsilon=0.2)
+    rng = np.random.default_rng(3)
+    y, ydot = rng.normal(0, 0.05, (2, 200, NU))
+    y[::7, 0], ydot[::5, 1] = 0.0, 0.0
+    a, eps = ft.a, ft.epsilon
+    x2 = eps * ydot
+    phi = y + np.sign(x2) * np.abs(x2) ** (2 - a) / (2 - a)
+    expected = (-np.sign(x2) * np.abs(x2) ** a - np.sign(phi) * np.abs(phi) ** (a / (2 - a))) / eps**2
+    got = np.array([ft(yi, vi) for yi, vi in zip(y, ydot)])
+    assert got == pytest.approx(expected, rel=1e-13, abs=1e-15)
+    assert np.array([ft(-yi, -vi) for yi, vi in zip(y, ydot)]) == pytest.approx(-got, rel=1e-15)
+    assert np.array_equal(ft([0.0] * NU, [0.0] * NU), np.zeros(NU))
+    with np.errstate(over="ignore"):
+        wild = ft(np.zeros(NU), np.array([1e307, -1e307, 0.0, 0.0]))
+    assert wild[0] == -np.inf and wild[1] == np.inf
+
+
 def test_support_solve_is_kept_for_its_state_and_recomputed_for_another(gait):
     model = RabbitModel(gait.params)
     support = SupportSolve(model.fork())
