@@ -161,8 +161,12 @@ class HzdController(LeafSystem):
     State:
       - continuous (with `torque_limit`, continuous mode): the time spent with a torque
         saturated, s;
-      - discrete (with `sampled`): the torques waiting in the delay line (1 + delay rows of 4),
-        the previous measured angles, the sample count and the saturated time.
+      - discrete (with `sampled`): group 0, the torques waiting in the delay line (delay rows of 4,
+        oldest first), the previous measured angles and velocity estimate, the sample count, the
+        walker's step count it is labelled for and an after-impact flag; group 1, the torques
+        applied now (the ``u`` output); group 2, the saturated time. The last two are outputs
+        read at every derivative evaluation and logged at every step: state output ports are
+        Drake's own, with no Python call.
 
     Output ports:
       - ``u`` (4): joint torques, N m (clipped to +-torque_limit when given).
@@ -271,39 +275,28 @@ class HzdController(LeafSystem):
                     prerequisites_of_calc={self.nothing_ticket()},
                 )
         else:
-            self._n_delay = sampled.delay + 1
-            # Layout: delay line (n_delay x 4, oldest first), previous measured q (5) and velocity
-            # estimate (5), sample count, saturated time, the walker's step count the state above is
-            # labelled for.
-            n = NU * self._n_delay
+            # Group 0: delay line (delay x 4, oldest first), previous measured q (5) and velocity
+            # estimate (5), sample count, the walker's step count the state is labelled for.
+            n = NU * sampled.delay
             self._layout = {
                 "line": slice(0, n),
                 "q_prev": slice(n, n + NQ),
                 "v_prev": slice(n + NQ, n + 2 * NQ),
                 "count": n + 2 * NQ,
-                "saturated": n + 2 * NQ + 1,
-                "steps": n + 2 * NQ + 2,
-                "impact": n + 2 * NQ + 3,  # 1 after an impact, until the next sample
+                "steps": n + 2 * NQ + 1,
+                "impact": n + 2 * NQ + 2,  # 1 after an impact, until the next sample
             }
-            self._digital = self.DeclareDiscreteState(n + 2 * NQ + 4)
+            self._digital = self.DeclareDiscreteState(n + 2 * NQ + 3)
+            self._applied = self.DeclareDiscreteState(NU)
+            self._saturated_time = self.DeclareDiscreteState(1)
             self._record = self.DeclareVectorInputPort("step_record", StepRecord.SIZE)
             self.DeclareInitializationDiscreteUpdateEvent(self._initialise_sampling)
             self.DeclarePeriodicDiscreteUpdateEvent(sampled.period, 0.0, self._sample)
             # At an impact the legs are relabelled (q+ = R q-): the held torques stay on the same
             # physical motors, and the previous reading is relabelled for the next difference.
             self.DeclarePerStepDiscreteUpdateEvent(self._follow_relabelling)
-            self.DeclareVectorOutputPort(
-                "u",
-                NU,
-                lambda c, o: o.SetFromVector(c.get_discrete_state(0).get_value()[:NU]),
-                prerequisites_of_calc={self.xd_ticket()},
-            )
-            self.DeclareVectorOutputPort(
-                "saturated_time",
-                1,
-                lambda c, o: o.SetAtIndex(0, c.get_discrete_state(0).GetAtIndex(self._layout["saturated"])),
-                prerequisites_of_calc={self.xd_ticket()},
-            )
+            self.DeclareStateOutputPort("u", self._applied)
+            self.DeclareStateOutputPort("saturated_time", self._saturated_time)
         self.DeclareVectorOutputPort(
             "outputs", 2 * NU, self._calc_outputs, prerequisites_of_calc=state | {self._w.ticket()}
         )
@@ -449,60 +442,75 @@ class HzdController(LeafSystem):
         xd[self._layout["q_prev"]] = self.sampled.measure(x[:NQ] - self.sampled.period * x[NQ:], 0)
         xd[self._layout["v_prev"]] = x[NQ:]
         xd[self._layout["count"]] = 0
-        xd[self._layout["saturated"]] = 0.0
         xd[self._layout["line"]] = 0.0
         xd[self._layout["steps"]] = self._step_count(context)
+        xd[self._layout["impact"]] = 0.0
+        discrete_state.get_mutable_vector(1).SetZero()
+        discrete_state.get_mutable_vector(2).SetZero()
         return EventStatus.Succeeded()
 
     def _step_count(self, context) -> int:
         return int(self._record.Eval(context)[StepRecord.STEP_COUNT]) if self._record.HasValue(context) else 0
 
-    def _relabelled(self, xd: np.ndarray, steps: int) -> np.ndarray:
-        """The digital state relabelled for `steps` impacts (R once per impact since it was labelled)."""
+    def _relabelled(self, context, steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """Discrete groups 0 and 1 (the applied torques) of the context, relabelled for `steps`
+        impacts (R once per impact since they were labelled); the context's own values, not
+        copies, when they are labelled for `steps` already."""
         L = self._layout
+        xd, applied = context.get_discrete_state(0).get_value(), context.get_discrete_state(1).get_value()
+        labelled = int(xd[L["steps"]])
+        if steps == labelled:
+            return xd, applied
         xd = xd.copy()
-        if steps != int(xd[L["steps"]]):
-            xd[L["impact"]] = 1.0
-        if (steps - int(xd[L["steps"]])) % 2:
-            xd[L["line"]] = xd[L["line"]].reshape(self._n_delay, NU)[:, [1, 0, 3, 2]].reshape(-1)
+        xd[L["impact"]] = 1.0
+        if (steps - labelled) % 2:
+            legs = [1, 0, 3, 2]  # (q31, q32, q41, q42) -> (q32, q31, q42, q41)
+            xd[L["line"]] = xd[L["line"]].reshape(-1, NU)[:, legs].reshape(-1)
             xd[L["q_prev"]] = R @ xd[L["q_prev"]]
+            applied = applied[legs]
         xd[L["steps"]] = steps
-        return xd
+        return xd, applied
 
     def _follow_relabelling(self, context, discrete_state):
         steps = self._step_count(context)
-        current = discrete_state.get_vector(0).get_value()
-        if steps == int(current[self._layout["steps"]]):
+        if steps == int(context.get_discrete_state(0).GetAtIndex(self._layout["steps"])):
             return EventStatus.DidNothing()
-        discrete_state.get_mutable_vector(0).SetFromVector(self._relabelled(current, steps))
+        xd, applied = self._relabelled(context, steps)
+        discrete_state.get_mutable_vector(0).SetFromVector(xd)
+        discrete_state.get_mutable_vector(1).SetFromVector(applied)
         return EventStatus.Succeeded()
 
     def _sample(self, context, discrete_state):
         L = self._layout
-        old = self._relabelled(context.get_discrete_state(0).get_value(), self._step_count(context))
-        new = discrete_state.get_mutable_vector(0).get_mutable_value()
-        new[L["steps"]] = old[L["steps"]]
-        new[L["impact"]] = 0.0
+        old, applied = self._relabelled(context, self._step_count(context))
         k = int(old[L["count"]])
-        q_true = self._state.Eval(context)[:NQ]
-        q = self.sampled.measure(q_true, k + 1)
+        q = self.sampled.measure(self._state.Eval(context)[:NQ], k + 1)
+        model = self._workspace.Eval(context)
         if old[L["impact"]]:
             # The difference would span an impact: map the last estimate through the controller's
             # impact model instead (pre-impact labels are R q), as a model-based controller would.
-            v = rigid_impact(self._workspace.Eval(context), R @ q, old[L["v_prev"]]).v_plus
+            v = rigid_impact(model, R @ q, old[L["v_prev"]]).v_plus
         else:
             v = (q - old[L["q_prev"]]) / self.sampled.period
         x = np.concatenate([q, v])
-        u = self.law(x, self._workspace.Eval(context).support_solve(x), self._curves.Eval(context))
-        if not np.all(np.isfinite(u)):
+        u = self.law(x, model.support_solve(x), self._curves.Eval(context))
+        if not math.isfinite(u.sum()):
             u = np.zeros(NU)  # a singular measurement: the digital controller applies no torque
-        line = old[L["line"]].reshape(self._n_delay, NU)
-        line = np.vstack([line[1:], self.clip(u)]) if self._n_delay > 1 else self.clip(u)[None, :]
-        new[L["line"]] = line.reshape(-1)
+        new = discrete_state.get_mutable_vector(0).get_mutable_value()
+        held = self.clip(u)
+        if self.sampled.delay:  # the oldest waiting torques are applied now; these wait
+            line = old[L["line"]]
+            held, new[L["line"]] = line[:NU], np.concatenate([line[NU:], held])
+        discrete_state.get_mutable_vector(1).SetFromVector(held)
         new[L["q_prev"]] = q
         new[L["v_prev"]] = v
         new[L["count"]] = k + 1
-        new[L["saturated"]] = old[L["saturated"]] + (self.sampled.period if self._saturated(u) else 0.0)
+        new[L["steps"]] = old[L["steps"]]
+        new[L["impact"]] = 0.0
+        if self._saturated(u):
+            discrete_state.get_mutable_vector(2).SetAtIndex(
+                0, context.get_discrete_state(2).GetAtIndex(0) + self.sampled.period
+            )
         return EventStatus.Succeeded()
 
 
