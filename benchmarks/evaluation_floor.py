@@ -16,8 +16,9 @@ and the same for the compliant ground's closed loop (`wgk2003-0.30`), whose eval
 floating plant's forward dynamics and the controller's own support solve on the pinned model:
 
 - the package's compliant closed loop at states of its first 0.6 s;
-- a skeleton of its wiring (contact plant, joint torques, stance estimator, controller) with
-  trivial Python calculations;
+- a skeleton of its wiring (contact plant, stance estimator and controller with trivial Python
+  calculations, and the package's C++ switches for the joint torques and the stance-leg
+  coordinates);
 - the MultibodyPlant and LAPACK calls it needs (floating plant: set state, swing-foot point and
   Jacobian, forward dynamics with the applied force; pinned model: the rigid loop's calls).
 
@@ -44,6 +45,7 @@ from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem, V
 from scipy.linalg import lapack
 
 from rabbit_drake.closed_loop import build_closed_loop, fixed_point_state, walk
+from rabbit_drake.compliant import LegSwitch
 from rabbit_drake.controller import HzdController
 from rabbit_drake.gaits import load_gait
 from rabbit_drake.model import NQ, NU, RabbitModel
@@ -132,13 +134,14 @@ def per_call(f, states, repeats: int) -> float:
 
 class _SkeletonContactPlant(LeafSystem):
     """The compliant plant's wiring: 14 plant states and 2 bristles, a contact cache, an acceleration
-    cache on the applied force, and its four output ports."""
+    cache on the applied force (and the hip force's HasValue), and its four output ports."""
 
     def __init__(self):
         super().__init__()
         self.DeclareContinuousState(16)
         state = {self.time_ticket(), self.xc_ticket()}
         self._force = self.DeclareVectorInputPort("generalized_force", 7)
+        self._hip = self.DeclareVectorInputPort("hip_force", 2)
         self._contact = self.DeclareCacheEntry(
             "contact",
             ValueProducer(
@@ -153,7 +156,7 @@ class _SkeletonContactPlant(LeafSystem):
             "acceleration",
             ValueProducer(
                 allocate=lambda: AbstractValue.Make(_Solve()),
-                calc=lambda c, v: (self._contact.Eval(c), self._force.Eval(c)),
+                calc=lambda c, v: (self._contact.Eval(c), self._force.Eval(c), self._hip.HasValue(c)),
             ),
             prerequisites_of_calc=state | {self._force.ticket()},
         )
@@ -181,40 +184,18 @@ class _SkeletonContactPlant(LeafSystem):
         derivatives.SetFromVector(self._zeros)
 
 
-class _SkeletonTorques(LeafSystem):
-    def __init__(self):
-        super().__init__()
-        self._u = self.DeclareVectorInputPort("u", NU)
-        self._hip = self.DeclareVectorInputPort("hip_force", 2)
-        self._leg = self.DeclareVectorInputPort("stance_leg", 1)
-        self.DeclareVectorInputPort("plant_state", 14)
-        self._zeros = np.zeros(7)
-
-        def calc(c, o):
-            self._u.Eval(c)
-            self._leg.Eval(c)
-            self._hip.HasValue(c)
-            o.SetFromVector(self._zeros)
-
-        self.DeclareVectorOutputPort("generalized_force", 7, calc)
-
-
 class _SkeletonEstimator(LeafSystem):
     def __init__(self):
         super().__init__()
-        self._x = self.DeclareVectorInputPort("plant_state", 14)
+        self.DeclareVectorInputPort("plant_state", 14)
         for name, n in (("contact_forces", 4), ("feet", 8), ("plant_acceleration", 7)):
             self.DeclareVectorInputPort(name, n)
         self.DeclareDiscreteState(1)
-        xd = self.xd_ticket()
-        self.DeclareVectorOutputPort(
-            "state",
-            2 * NQ,
-            lambda c, o: o.SetFromVector(self._x.Eval(c)[: 2 * NQ]),
-            prerequisites_of_calc={self._x.ticket(), xd},
-        )
-        self.DeclareVectorOutputPort(
-            "stance_leg", 1, lambda c, o: o.SetAtIndex(0, c.get_discrete_state(0).GetAtIndex(0)), {xd}
+        self.DeclareAbstractOutputPort(
+            "stance_selector",
+            lambda: AbstractValue.Make(LegSwitch.selector(0)),
+            lambda c, v: v.set_value(LegSwitch.selector(int(c.get_discrete_state(0).GetAtIndex(0)))),
+            prerequisites_of_calc={self.xd_ticket()},
         )
 
 
@@ -227,10 +208,13 @@ class _SkeletonStateController(LeafSystem):
 
 
 def compliant_skeleton():
+    """The compliant loop's wiring with trivial Python: its three Python systems and, as in the
+    package, Drake's C++ LegSwitch systems for the joint torques and the stance-leg coordinates."""
     builder = DiagramBuilder()
     plant = builder.AddSystem(_SkeletonContactPlant())
-    torques = builder.AddSystem(_SkeletonTorques())
+    torques = builder.AddSystem(LegSwitch((np.zeros((7, NU)),) * 2, "u", "generalized_force"))
     estimator = builder.AddSystem(_SkeletonEstimator())
+    coordinates = builder.AddSystem(LegSwitch((np.zeros((2 * NQ, 14)),) * 2, "plant_state", "state"))
     controller = builder.AddSystem(_SkeletonStateController())
     for name in ("contact_forces", "feet"):
         builder.Connect(plant.GetOutputPort(name), estimator.GetInputPort(name))
@@ -238,9 +222,10 @@ def compliant_skeleton():
         plant.GetOutputPort("generalized_acceleration"), estimator.GetInputPort("plant_acceleration")
     )
     builder.Connect(plant.GetOutputPort("state"), estimator.GetInputPort("plant_state"))
-    builder.Connect(plant.GetOutputPort("state"), torques.GetInputPort("plant_state"))
-    builder.Connect(estimator.GetOutputPort("stance_leg"), torques.GetInputPort("stance_leg"))
-    builder.Connect(estimator.GetOutputPort("state"), controller.GetInputPort("state"))
+    builder.Connect(plant.GetOutputPort("state"), coordinates.GetInputPort("plant_state"))
+    for switch in (torques, coordinates):
+        builder.Connect(estimator.GetOutputPort("stance_selector"), switch.GetInputPort("stance_selector"))
+    builder.Connect(coordinates.GetOutputPort("state"), controller.GetInputPort("state"))
     builder.Connect(controller.GetOutputPort("u"), torques.GetInputPort("u"))
     builder.Connect(torques.GetOutputPort("generalized_force"), plant.GetInputPort("generalized_force"))
     return builder.Build()

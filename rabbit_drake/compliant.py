@@ -22,20 +22,23 @@ import math
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import (
     BasicVector,
     Diagram,
     DiagramBuilder,
     EventStatus,
+    InputPortIndex,
     LeafSystem,
     PublishEvent,
     UnrestrictedUpdateEvent,
     ValueProducer,
     WitnessFunctionDirection,
 )
+from pydrake.systems.primitives import MatrixGain, PortSwitch
 
 from .contact import ContactSample, GroundContact, GroundContactParams
-from .model import NQ, NU, B, R, RabbitModel, build_rabbit_plant, coordinate_map
+from .model import NQ, B, R, RabbitModel, build_rabbit_plant, coordinate_map
 from .params import RabbitParams
 from .walking import (
     LimitsAsAttributes,
@@ -56,6 +59,7 @@ __all__ = [
     "GroundContact",
     "GroundContactParams",
     "JointTorques",
+    "LegSwitch",
     "StanceEstimator",
 ]
 
@@ -146,6 +150,7 @@ class CompliantDynamics(LeafSystem):
         name: CompliantDynamics
         input_ports:
         - applied_generalized_force
+        - hip_force
         output_ports:
         - state
         - contact_forces
@@ -153,8 +158,10 @@ class CompliantDynamics(LeafSystem):
         - generalized_acceleration
 
     Input ports:
-      - ``applied_generalized_force`` (7): joint torques and external forces as generalized forces
-        on the plant's velocities (`JointTorques`).
+      - ``applied_generalized_force`` (7): the joint torques as generalized forces on the plant's
+        velocities (`JointTorques`).
+      - ``hip_force`` (2): external force (F_x, F_z) on the hips (the torso frame's origin), N;
+        zero when unconnected. It enters as J_hip' F with the plant's own hip Jacobian.
 
     State (continuous): the plant's 7 positions and 7 velocities (q' = v: its joints are
     prismatic and revolute), and the bristle friction s = sigma0 z_b of leg 0's and leg 1's
@@ -191,6 +198,9 @@ class CompliantDynamics(LeafSystem):
         self._nq, self._nx = nq, nq + nv
         self.DeclareContinuousState(nq, nv, 2)
         self._force = self.DeclareVectorInputPort("applied_generalized_force", nv)
+        self._hip_force = self.DeclareVectorInputPort("hip_force", 2)
+        self._torso = plant.GetBodyByName("torso").body_frame()  # its origin is the hip
+        self._hip_point, self._world = np.zeros((3, 1)), plant.world_frame()
         self._plant_acceleration = plant.get_generalized_acceleration_output_port()
         state = {self.time_ticket(), self.xc_ticket()}
         self._sample = self.DeclareCacheEntry(
@@ -230,6 +240,9 @@ class CompliantDynamics(LeafSystem):
 
     def get_applied_generalized_force_input_port(self):
         return self._force
+
+    def get_hip_force_input_port(self):
+        return self._hip_force
 
     def get_state_output_port(self):
         return self.GetOutputPort("state")
@@ -272,21 +285,40 @@ class CompliantDynamics(LeafSystem):
         input, reads them here as well)."""
         sample = self._sample.Eval(context)
         acceleration = sample.accelerations
-        tau = self._force.Eval(context) + sample.generalized_force
-        key = sample.key + tau.tobytes()
+        applied = self._force.Eval(context)
+        values = applied.tolist()
+        hip = None
+        if self._hip_force.HasValue(context):
+            hip = self._hip_force.Eval(context)
+            if any(hip.tolist()):
+                values += hip.tolist()
+            else:  # a zero force is no force (no Jacobian)
+                hip = None
+        key = sample.key + applied.tobytes() + (b"" if hip is None else hip.tobytes())
         if key == acceleration.key:
             return acceleration.derivatives
         nq, nx = self._nq, self._nx
         xc, derivatives = sample.state, acceleration.derivatives
         derivatives[:nq] = xc[nq:nx]
         derivatives[nx:] = sample.bristle_rates
-        if not math.isfinite(sum(tau.tolist(), sample.state_sum)):
+        tau = None
+        if math.isfinite(sum(values, sample.state_sum)):
+            tau = applied + sample.generalized_force
+            if not math.isfinite(sum(tau.tolist())):
+                tau = None  # an overflowing ground force
+        if tau is None:
             # MultibodyPlant throws on NaN; NaN accelerations make an error-controlled integrator
             # reject the trial step and retry a shorter one.
             derivatives[nq:nx] = np.nan
         else:
             scratch = sample.scratch
             scratch.hold(sample.key, xc)
+            if hip is not None:
+                world = self._world
+                J_hip = self.plant.CalcJacobianTranslationalVelocity(
+                    scratch.context, JacobianWrtVariable.kV, self._torso, self._hip_point, world, world
+                )
+                tau = tau + J_hip[0:3:2].T.dot(hip)
             scratch.set_force(tau)
             derivatives[nq:nx] = self._plant_acceleration.Eval(scratch.context)
         acceleration.key = key
@@ -296,83 +328,69 @@ class CompliantDynamics(LeafSystem):
         derivatives.SetFromVector(self._derivatives(context))
 
 
-class JointTorques(LeafSystem):
-    """Maps the controller's torques (in the current stance leg's coordinates) and a hip force to the
-    floating plant's generalized forces.
+class LegSwitch(Diagram):
+    """y = M[leg] x for the current stance leg: two MatrixGains and Drake's PortSwitch, selected by
+    the stance estimator's ``stance_selector`` output (`LegSwitch.selector`).
 
-    .. pydrake_system::
+    Input ports:
+      - the input (size of M[0]'s columns), named by `input_name`;
+      - ``stance_selector`` (abstract InputPortIndex): which leg's gain passes.
 
-        name: JointTorques
-        input_ports:
-        - u
-        - hip_force
-        - stance_leg
-        - plant_state
-        output_ports:
-        - generalized_force
+    Output port: the output (size of M[0]'s rows), named by `output_name`.
+
+    Everything here is Drake's C++: the closed loop evaluates it at every derivative evaluation,
+    and the selector, a function of the estimator's discrete state, is not recomputed in between.
+    """
+
+    LEGS = ("leg0", "leg1")
+
+    def __init__(self, maps: tuple[np.ndarray, np.ndarray], input_name: str, output_name: str):
+        super().__init__()
+        builder = DiagramBuilder()
+        switch = builder.AddNamedSystem("switch", PortSwitch(maps[0].shape[0]))
+        for leg, (name, M) in enumerate(zip(self.LEGS, maps)):
+            port = switch.DeclareInputPort(name)
+            if port.get_index() != self.selector(leg):
+                raise AssertionError(f"PortSwitch numbered {name} {port.get_index()}")
+            gain = builder.AddNamedSystem(f"gain_{name}", MatrixGain(np.asarray(M, dtype=float)))
+            builder.Connect(gain.get_output_port(), port)
+            if leg == 0:
+                builder.ExportInput(gain.get_input_port(), input_name)
+            else:
+                builder.ConnectInput(input_name, gain.get_input_port())
+        builder.ExportInput(switch.get_port_selector_input_port(), "stance_selector")
+        builder.ExportOutput(switch.get_output_port(), output_name)
+        builder.BuildInto(self)
+
+    @staticmethod
+    def selector(leg: int) -> InputPortIndex:
+        """The ``stance_selector`` value that passes leg `leg`'s gain (the switch's port 0 is the
+        selector itself)."""
+        return InputPortIndex(1 + leg)
+
+
+class JointTorques(LegSwitch):
+    """Maps the controller's torques (in the current stance leg's coordinates) to the floating plant's
+    generalized forces.
 
     Input ports:
       - ``u`` (4): torques on (q31, q32, q41, q42) of the reference notes, relative to the current
         stance leg, N m.
-      - ``hip_force`` (2): external force (F_x, F_z) on the hips, N; zero when unconnected.
-      - ``stance_leg`` (1): 0 or 1, the current stance leg (leg 0 is the plant's "stance" chain).
-      - ``plant_state`` (14): the floating plant's state (for the hip Jacobian).
+      - ``stance_selector`` (abstract): the current stance leg (`StanceEstimator`).
 
     Output ports:
       - ``generalized_force`` (7): for the plant's ``applied_generalized_force`` input.
 
     With plant velocities v = T_floating q_e' and q = P q_e[:5] (P = I for leg 0, R for leg 1),
-    power balance u . q'[:4] = tau . v gives tau = T_floating^-T [I5; 0] P' B u; the hip force
-    adds T_floating^-T J_e' F with the hip Jacobian J_e = [J_hip(q), I2] in q_e = (q, foot).
+    power balance u . q'[:4] = tau . v gives tau = T_floating^-T [I5; 0] P' B u. (The hip force
+    is applied by `CompliantDynamics`, on the plant's own hip Jacobian.)
     """
 
-    def __init__(self, model: RabbitModel, plant: MultibodyPlant):
-        super().__init__()
-        T = coordinate_map(plant)
-        self._T_inv = np.linalg.inv(T)
+    def __init__(self, plant: MultibodyPlant):
+        T_inv_T = np.linalg.inv(coordinate_map(plant)).T
         E = np.vstack([np.eye(NQ), np.zeros((2, NQ))])
-        self._T_inv_T = self._T_inv.T
-        self.maps = (self._T_inv_T @ E @ B, self._T_inv_T @ E @ R.T @ B)
-        self._nq = plant.num_positions()
-        n = plant.num_positions() + plant.num_velocities()
-        self._u = self.DeclareVectorInputPort("u", NU)
-        self._hip_force = self.DeclareVectorInputPort("hip_force", 2)
-        self._stance = self.DeclareVectorInputPort("stance_leg", 1)
-        self._state = self.DeclareVectorInputPort("plant_state", n)
-        self._scratch = declare_scratch(self, "scratch model", model.fork)
-        self.DeclareVectorOutputPort("generalized_force", plant.num_velocities(), self._calc)
-
-    def generalized_force(
-        self, u, stance_leg: int, model: RabbitModel | None, x=None, hip_force=None
-    ) -> np.ndarray:
-        """tau on the plant's velocities for torques u (and the hip force at plant state x; `model`,
-        for its hip Jacobian, is needed only with a nonzero force).
-
-        NaN when an input or the state is not finite (a controller's answer to a wild trial state).
-        """
-        values = np.asarray(u).tolist()
-        pushed = hip_force is not None and np.any(hip_force)
-        if pushed:
-            values += np.asarray(hip_force).tolist() + np.asarray(x).tolist()
-        if not math.isfinite(sum(values)):
-            return np.full(self.maps[0].shape[0], np.nan)
-        tau = self.maps[stance_leg].dot(u)
-        if pushed:
-            q_p = (self._T_inv @ x[: self._nq])[:NQ]
-            tau = tau + self._T_inv_T @ np.concatenate([model.hip_jacobian(q_p).T @ hip_force, hip_force])
-        return tau
-
-    def _calc(self, context, output: BasicVector):
-        u = self._u.Eval(context)
-        leg = int(self._stance.Eval(context)[0])
-        F = x = model = None
-        if self._hip_force.HasValue(context):
-            F = self._hip_force.Eval(context)
-            if any(F.tolist()):  # the state and the scratch model only for a force (or NaN)
-                x, model = self._state.Eval(context), self._scratch.Eval(context)
-            else:  # a zero force is no force (generalized_force need not test it again)
-                F = None
-        output.SetFromVector(self.generalized_force(u, leg, model, x, F))
+        self.maps = (T_inv_T @ E @ B, T_inv_T @ E @ R.T @ B)
+        super().__init__(self.maps, "u", "generalized_force")
 
 
 class StanceEstimator(LimitsAsAttributes, LeafSystem):
@@ -387,11 +405,10 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
         - feet
         - plant_acceleration
         output_ports:
-        - state
+        - stance_selector
         - step_record
         - stance_force
         - guard
-        - stance_leg
         - floating_positions
         - time_to_impact
 
@@ -412,13 +429,13 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
         the foot the last step landed on, and the number of stance switches that were not steps.
 
     Output ports:
-      - ``state`` (10): (q, q') in the reference notes' coordinates relative to the current
-        stance leg (R applied to the plant's angles when leg 1 is in stance).
+      - ``stance_selector`` (abstract InputPortIndex): the current stance leg, for the
+        `LegSwitch` systems that give the state in its coordinates (`coordinates`: R applied to
+        the plant's angles when leg 1 is in stance) and map the joint torques (`JointTorques`).
       - ``step_record`` (19): discrete state group 0.
       - ``stance_force`` (2): (F_T, F_N) on the current stance foot, N.
       - ``guard`` (1): the touchdown witness, max(z_swing, min_step_length - (x_swing -
         x_stance)): the swing foot's world height once it is `min_step_length` ahead.
-      - ``stance_leg`` (1): 0 or 1.
       - ``floating_positions`` (7): the floating plant's positions (for animation).
       - ``time_to_impact`` (1): predicted time until the guard reaches zero, the first
         positive root of z + z' t + z'' t^2 / 2 of the swing foot's height; infinity while
@@ -531,8 +548,11 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
                 xd,
             },
         )
-        self.DeclareVectorOutputPort(
-            "state", 2 * NQ, self._calc_state, prerequisites_of_calc={self._state.ticket(), xd}
+        self.DeclareAbstractOutputPort(
+            "stance_selector",
+            lambda: AbstractValue.Make(LegSwitch.selector(0)),
+            lambda context, value: value.set_value(LegSwitch.selector(self.stance_leg(context))),
+            prerequisites_of_calc={xd},
         )
         self.DeclareStateOutputPort("step_record", self._record)
         self.DeclareVectorOutputPort(
@@ -543,12 +563,6 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
             1,
             lambda c, o: o.SetAtIndex(0, self._guard(c)),
             prerequisites_of_calc={self._feet.ticket(), xd},
-        )
-        self.DeclareVectorOutputPort(
-            "stance_leg",
-            1,
-            lambda context, output: output.SetAtIndex(0, self.stance_leg(context)),
-            prerequisites_of_calc={xd},
         )
         self.DeclareVectorOutputPort(
             "floating_positions",
@@ -617,6 +631,11 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
     def stance_leg(self, context) -> int:
         return int(context.get_discrete_state(1).GetAtIndex(self.Aux.STANCE_LEG))
 
+    @property
+    def coordinate_maps(self) -> tuple[np.ndarray, np.ndarray]:
+        """S[leg], 10 x 14: (q, q') in leg `leg`'s coordinates from the plant state."""
+        return self._S
+
     def coordinates(self, x: np.ndarray, leg: int) -> np.ndarray:
         """(q, q') in leg `leg`'s coordinates (the reference notes' with that leg in stance)."""
         return self._S[leg].dot(x)
@@ -661,13 +680,6 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
         return abs(F_T) / F_N if F_N > 0.0 else 0.0
 
     # ------------------------------------------------------------------ ports
-    def _calc_state(self, context, output: BasicVector):
-        x = self._state.Eval(context)
-        if math.isfinite(sum(x.tolist())):
-            output.SetFromVector(self.coordinates(x, self.stance_leg(context)))
-        else:  # a wild trial state: no inf * 0 warnings, NaN for the controller
-            output.SetFromVector(np.full(2 * NQ, np.nan))
-
     def _calc_stance_force(self, context, output: BasicVector):
         leg = self.stance_leg(context)
         output.SetFromVector(self._forces.Eval(context)[2 * leg : 2 * leg + 2])
@@ -823,9 +835,12 @@ class CompliantRabbit(WalkerPorts, Diagram):
         - feet
 
     Inside: `CompliantDynamics` (the floating 7-DOF MultibodyPlant of
-    `build_rabbit_plant(params, floating=True)` with the ground of `contact`), `JointTorques`
-    (u in the current stance leg's coordinates and the hip force to generalized forces) and
-    `StanceEstimator` (touchdown, stance leg, step record, falls, rest).
+    `build_rabbit_plant(params, floating=True)` with the ground of `contact`, and the hip force),
+    `StanceEstimator` (touchdown, stance leg, step record, falls, rest), and two `LegSwitch`
+    systems on the estimator's stance leg: `JointTorques` (u in the current stance leg's
+    coordinates to generalized forces) and ``stance_coordinates`` (the ``state`` output). The
+    switches are Drake's C++ systems: of the loop's derivative evaluation, only the plant, the
+    estimator's and the controller's own calculations are Python.
 
     Input ports:
       - ``u`` (4): joint torques on (q31, q32, q41, q42) relative to the current stance leg, N m.
@@ -892,12 +907,15 @@ class CompliantRabbit(WalkerPorts, Diagram):
         mbp = build_rabbit_plant(self.model.params, floating=True)
         builder = DiagramBuilder()
         dynamics = builder.AddNamedSystem("dynamics", CompliantDynamics(mbp, self.contact_params))
-        torques = builder.AddNamedSystem("joint_torques", JointTorques(self.model, mbp))
+        torques = builder.AddNamedSystem("joint_torques", JointTorques(mbp))
         estimator = builder.AddNamedSystem(
             "stance_estimator", StanceEstimator(self.model, mbp, slip_ratio=slip_ratio, **estimator_options)
         )
+        coordinates = builder.AddNamedSystem(
+            "stance_coordinates", LegSwitch(estimator.coordinate_maps, "plant_state", "state")
+        )
         state = dynamics.get_state_output_port()
-        builder.Connect(state, torques.GetInputPort("plant_state"))
+        builder.Connect(state, coordinates.GetInputPort("plant_state"))
         builder.Connect(state, estimator.GetInputPort("plant_state"))
         builder.Connect(
             torques.GetOutputPort("generalized_force"), dynamics.get_applied_generalized_force_input_port()
@@ -907,10 +925,13 @@ class CompliantRabbit(WalkerPorts, Diagram):
         builder.Connect(
             dynamics.get_generalized_acceleration_output_port(), estimator.GetInputPort("plant_acceleration")
         )
-        builder.Connect(estimator.GetOutputPort("stance_leg"), torques.GetInputPort("stance_leg"))
+        selector = estimator.GetOutputPort("stance_selector")
+        for switch in (torques, coordinates):
+            builder.Connect(selector, switch.GetInputPort("stance_selector"))
         builder.ExportInput(torques.GetInputPort("u"), "u")
-        builder.ExportInput(torques.GetInputPort("hip_force"), "hip_force")
-        for name in ("state", "step_record", "stance_force", "floating_positions", "guard", "time_to_impact"):
+        builder.ExportInput(dynamics.get_hip_force_input_port(), "hip_force")
+        builder.ExportOutput(coordinates.GetOutputPort("state"), "state")
+        for name in ("step_record", "stance_force", "floating_positions", "guard", "time_to_impact"):
             builder.ExportOutput(estimator.GetOutputPort(name), name)
         builder.ExportOutput(dynamics.get_contact_forces_output_port(), "contact_forces")
         builder.ExportOutput(dynamics.get_feet_output_port(), "feet")

@@ -300,10 +300,16 @@ def test_torques_and_hip_force_do_the_work_of_the_rigid_model(gait, leg):
     tau = plant.torques.GetOutputPort("generalized_force").Eval(torques_context)
     x = plant.get_state_output_port().Eval(context)
     assert tau @ v_plant == pytest.approx(u @ x[NQ : NQ + 4], rel=1e-12)
+    # The hip force, applied by the dynamics: M (v'_F - v'_0) is its generalized force.
+    accelerations = plant.EvalTimeDerivatives(context).CopyToVector()[7:14]
     plant.get_hip_force_input_port().FixValue(context, F_hip)
-    tau_f = plant.torques.GetOutputPort("generalized_force").Eval(torques_context)
+    pushed = plant.EvalTimeDerivatives(context).CopyToVector()[7:14]
+    mbp = plant.dynamics.plant
+    mbp_context = mbp.CreateDefaultContext()
+    mbp.SetPositionsAndVelocities(mbp_context, plant.plant_state(context))
+    tau_f = mbp.CalcMassMatrix(mbp_context) @ (pushed - accelerations)
     _, v_hip = plant.estimator.hip(plant.plant_state(context))
-    assert (tau_f - tau) @ v_plant == pytest.approx(F_hip @ v_hip, rel=1e-10)
+    assert tau_f @ v_plant == pytest.approx(F_hip @ v_hip, rel=1e-10)
 
 
 def test_ground_forces_do_the_work_of_the_feet(gait):
