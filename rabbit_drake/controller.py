@@ -34,22 +34,31 @@ class FiniteTime:
     def __call__(self, y, ydot) -> np.ndarray:
         """v for outputs y and their rates y', elementwise: with x1 = y, x2 = eps y',
         phi = x1 + sign(x2) |x2|^(2-a) / (2-a), psi = -sign(x2) |x2|^a - sign(phi) |phi|^(a/(2-a))."""
+        y, ydot = np.asarray(y, dtype=float), np.asarray(ydot, dtype=float)
+        try:
+            return np.array(self.values(y.tolist(), ydot.tolist()))
+        except OverflowError:  # |x| ** p beyond 1e308 (a wild trial state): numpy answers inf
+            a, eps = self.a, self.epsilon
+            b = 2 - a
+            x2 = eps * ydot
+            phi = y + np.sign(x2) * np.abs(x2) ** b / b
+            return (-np.sign(x2) * np.abs(x2) ** a - np.sign(phi) * np.abs(phi) ** (a / b)) / eps**2
+
+    def values(self, y: list[float], ydot: list[float]) -> list[float]:
+        """v as Python floats, element by element (OverflowError where a power exceeds 1e308).
+
+        The law calls this at every derivative evaluation: on its four outputs, Python floats cost a
+        third of numpy's ufuncs on 4-vectors.
+        """
         a, eps = self.a, self.epsilon
         b, e2, copysign = 2 - a, eps**2, math.copysign
-        try:
-            # In Python floats, element by element: the law calls this at every derivative
-            # evaluation, and on its four outputs that costs a third of numpy's ufuncs on 4-vectors.
-            v = []
-            for x1, rate in zip(np.asarray(y, dtype=float).tolist(), np.asarray(ydot, dtype=float).tolist()):
-                x2 = eps * rate
-                m = abs(x2)
-                phi = x1 + copysign(m**b, x2) / b
-                v.append((-copysign(m**a, x2) - copysign(abs(phi) ** (a / b), phi)) / e2)
-        except OverflowError:  # |x| ** p beyond 1e308 (a wild trial state): numpy answers inf
-            x2 = eps * np.asarray(ydot, dtype=float)
-            phi = y + np.sign(x2) * np.abs(x2) ** b / b
-            return (-np.sign(x2) * np.abs(x2) ** a - np.sign(phi) * np.abs(phi) ** (a / b)) / e2
-        return np.array(v)
+        v = []
+        for x1, rate in zip(y, ydot):
+            x2 = eps * rate
+            m = abs(x2)
+            phi = x1 + copysign(m**b, x2) / b
+            v.append((-copysign(m**a, x2) - copysign(abs(phi) ** (a / b), phi)) / e2)
+        return v
 
 
 @dataclass(frozen=True)
@@ -388,9 +397,16 @@ class HzdController(LeafSystem):
         if isinstance(self.stabiliser, PD):
             weights = np.array((self.stabiliser.kp, self.stabiliser.kd * theta_dot, theta_dot * theta_dot))
             rhs = self._pd_gain.dot(x) + weights.dot(terms.reshape(3, NU))
-        else:
-            v = self.stabiliser(x[:NU] - terms[:NU], x[NQ : NQ + NU] - dhd * theta_dot)
-            rhs = v + (theta_dot * theta_dot) * terms[2 * NU :]
+        else:  # FiniteTime, in Python floats: y = q[:4] - hd, y' = q'[:4] - dhd/dtheta theta'
+            xs, hd = x.tolist(), terms.tolist()
+            y = [xs[i] - hd[i] for i in range(NU)]
+            ydot = [xs[NQ + i] - hd[NU + i] * theta_dot for i in range(NU)]
+            try:
+                v = self.stabiliser.values(y, ydot)
+            except OverflowError:
+                v = self.stabiliser(y, ydot).tolist()
+            w2 = theta_dot * theta_dot
+            rhs = np.array([v[i] + w2 * hd[2 * NU + i] for i in range(NU)])
         _, _, u, info = lapack.dgesv(J_y_X[:, :NU], rhs + J_y_X[:, NU])
         return u if info == 0 else np.full(NU, np.nan)
 
