@@ -218,13 +218,13 @@ class CompliantDynamics(LeafSystem):
         self.DeclareVectorOutputPort(
             "contact_forces",
             4,
-            lambda c, o: o.SetFromVector(self._sample.Eval(c).forces.reshape(-1)),
+            lambda c, o: o.SetFromVector(self._sample.Eval(c).values[8:]),
             prerequisites_of_calc=contact,
         )
         self.DeclareVectorOutputPort(
             "feet",
             8,
-            lambda c, o: o.SetFromVector(self._sample.Eval(c).feet.reshape(-1)),
+            lambda c, o: o.SetFromVector(self._sample.Eval(c).values[:8]),
             prerequisites_of_calc=contact,
         )
         self.DeclareVectorOutputPort(

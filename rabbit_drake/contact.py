@@ -169,16 +169,28 @@ class ContactSample:
     - ``generalized_force`` (nv): the ground forces as generalized forces of the floating plant;
     - ``state``: the continuous state it was computed at (plant state, then bristles), ``key``
       its bytes (None before the first), ``state_sum`` the sum of its values (in order).
+
+    The contact keeps feet and forces as Python floats (``values``: the 8 foot values, then
+    F_T0, F_N0, F_T1, F_N1) and makes the arrays only when asked: a derivative evaluation needs
+    the generalized force and the bristle rates, the ports of the feet and forces are read once
+    per integrator step.
     """
 
-    __slots__ = ("feet", "forces", "bristle_rates", "generalized_force", "state", "state_sum", "key")
+    __slots__ = ("values", "bristle_rates", "generalized_force", "state", "state_sum", "key")
 
     def __init__(self, nv: int):
-        self.feet = np.zeros((2, 4))
-        self.forces = np.zeros((2, 2))
-        self.bristle_rates = np.zeros(2)
+        self.values = (0.0,) * 12
+        self.bristle_rates = (0.0, 0.0)
         self.generalized_force = np.zeros(nv)
         self.state, self.state_sum, self.key = None, 0.0, None
+
+    @property
+    def feet(self) -> np.ndarray:
+        return np.array(self.values[:8]).reshape(2, 4)
+
+    @property
+    def forces(self) -> np.ndarray:
+        return np.array(self.values[8:]).reshape(2, 2)
 
 
 class GroundContact:
@@ -235,8 +247,8 @@ class GroundContact:
         x_sum, s0, s1 = sum(values[:nx]), values[nx], values[nx + 1]
         out.state, out.state_sum = state, x_sum + s0 + s1
         if not math.isfinite(x_sum + (s0 + s1)):
-            out.feet, out.forces = np.full((2, 4), np.nan), np.full((2, 2), np.nan)
-            out.bristle_rates, out.generalized_force = np.full(2, np.nan), np.full(self._nv, np.nan)
+            out.values, out.bristle_rates = (math.nan,) * 12, (math.nan, math.nan)
+            out.generalized_force = np.full(self._nv, np.nan)
             return False
         plant = self.plant
         plant.SetPositionsAndVelocities(scratch, state[:nx])
@@ -246,23 +258,22 @@ class GroundContact:
         )[::2]  # rows x and z
         v1 = (J1 @ state[nq:nx]).tolist()
         ix, iz, ivx, ivz = self._base
-        feet = ((values[ix], values[iz], values[ivx], values[ivz]), (p1[0][0], p1[2][0], v1[0], v1[1]))
-        F_T0, F_N0, rate0 = self.foot(feet[0], s0)
-        F_T1, F_N1, rate1 = self.foot(feet[1], s1)
-        out.feet = np.array(feet)
-        out.forces = forces = np.array(((F_T0, F_N0), (F_T1, F_N1)))
-        out.bristle_rates = np.array((rate0, rate1))
+        foot0 = (values[ix], values[iz], values[ivx], values[ivz])
+        foot1 = (p1[0][0], p1[2][0], v1[0], v1[1])
+        F_T0, F_N0, rate0 = self.foot(foot0, s0)
+        F_T1, F_N1, rate1 = self.foot(foot1, s1)
+        out.values = foot0 + foot1 + (F_T0, F_N0, F_T1, F_N1)
+        out.bristle_rates = (rate0, rate1)
         if math.isfinite(F_T0 + F_N0 + F_T1 + F_N1):
-            out.generalized_force = self._generalized_force(J1, forces, F_T0, F_N0)
+            out.generalized_force = self._generalized_force(J1, F_T0, F_N0, F_T1, F_N1)
         else:  # an overflowing force: inf * 0 and inf - inf are NaN, no warning wanted
             with np.errstate(invalid="ignore", over="ignore"):
-                out.generalized_force = self._generalized_force(J1, forces, F_T0, F_N0)
+                out.generalized_force = self._generalized_force(J1, F_T0, F_N0, F_T1, F_N1)
         return True
 
-    def _generalized_force(self, J1: np.ndarray, forces: np.ndarray, F_T0: float, F_N0: float) -> np.ndarray:
-        """J0' F0 + J1' F1: leg 0's foot is the floating base (J0 selects its prismatic joints);
-        (F_T0, F_N0) is ``forces[0]``, as floats."""
-        tau = J1.T @ forces[1]
+    def _generalized_force(self, J1: np.ndarray, F_T0: float, F_N0: float, F_T1: float, F_N1: float):
+        """J0' F0 + J1' F1: leg 0's foot is the floating base (J0 selects its prismatic joints)."""
+        tau = J1.T @ np.array((F_T1, F_N1))
         jx, jz = self._base_v
         tau[jx] += F_T0
         tau[jz] += F_N0
