@@ -351,17 +351,50 @@ def compliant_rows(args) -> tuple[list, float, float]:
         pinned(S(x[:nx], 0))
 
     calls_us = per_call(calls, states, args.repeats)
+    pinned_us = per_call(lambda x: pinned(S(x[:nx], 0)), states, args.repeats)
     controller = loop.controller
     curves = controller.curves_at(0.0)
     x0 = S(states[0][:nx], 0)
     X = controller.model.support_solve(x0)
     law = per_call(lambda x: controller.law(x0, X, curves), states[:50], args.repeats)
+    # In the loop, as for the rigid loop: the contact law's Python (its plant calls kept), then also
+    # the controller's support solve, then also the law, answering constants.
+    sample = loop.plant.dynamics.sample(loop.plant.dynamics.GetMyContextFromRoot(context))
+    kept = (sample.values, sample.bristle_rates, sample.generalized_force)
+
+    def plant_calls_only(self, scratch, state, values, out):
+        plant, frame, point, w = self.plant, self._swing_tibia, self._p_foot, self._world
+        plant.SetPositionsAndVelocities(scratch, state[:nx])
+        plant.CalcPointsPositions(scratch, frame, point, w)
+        plant.CalcJacobianTranslationalVelocity(scratch, JacobianWrtVariable.kV, frame, point, w, w)
+        out.values, out.bristle_rates, out.generalized_force = kept
+        out.state, out.state_sum = state, sum(values)
+        return True
+
+    def loop_evaluation():
+        c = build_closed_loop(gait, ground="compliant")
+        root = c.diagram.CreateDefaultContext()
+        c.plant.set_state(c.plant.GetMyMutableContextFromRoot(root), q0, v0)
+        return per_evaluation(c.diagram, states, args.repeats, root)
+
+    U = np.ones(NU)
+    with _answering(type(contact), "evaluate", plant_calls_only):
+        no_contact = loop_evaluation()
+        with _answering(RabbitModel, "support_solve", lambda self, x, hip_force=False: X):
+            no_solve = loop_evaluation()
+            with _answering(HzdController, "law", lambda self, x, X, curves: U):
+                neither = loop_evaluation()
+    rest = neither - frame - (calls_us - pinned_us)  # `neither` still makes the floating plant's calls
     rows = [
         (f"compliant closed loop ({COMPLIANT_GAIT}), one derivative evaluation", package),
         ("  skeleton: same wiring, trivial Python calcs (Drake + pybind11)", frame),
         ("  MultibodyPlant + LAPACK calls (floating dynamics, pinned solve)", calls_us),
         ("  floor: skeleton + those calls", frame + calls_us),
-        ("  HzdController.law (numpy, one dgesv)", law),
+        ("  HzdController.law alone (numpy, one dgesv)", law),
+        ("  in the loop: the contact law's Python (GroundContact.evaluate)", package - no_contact),
+        ("  in the loop: the controller's RabbitModel.support_solve", no_contact - no_solve),
+        ("  in the loop: HzdController.law", no_solve - neither),
+        ("  in the loop: the rest beyond the skeleton and the plant calls", rest),
     ]
     return rows, frame + calls_us, evaluations_per_second(build_closed_loop(gait, ground="compliant"), 2)
 

@@ -273,7 +273,8 @@ class GroundContact:
 
     def _generalized_force(self, J1: np.ndarray, F_T0: float, F_N0: float, F_T1: float, F_N1: float):
         """J0' F0 + J1' F1: leg 0's foot is the floating base (J0 selects its prismatic joints)."""
-        tau = J1.T @ np.array((F_T1, F_N1))
+        # A foot in the air exerts nothing: no product for it (one of the feet is, most of the time).
+        tau = J1.T @ np.array((F_T1, F_N1)) if F_N1 or F_T1 else np.zeros(self._nv)
         jx, jz = self._base_v
         tau[jx] += F_T0
         tau[jz] += F_N0
