@@ -765,7 +765,7 @@ def cmd_analyze(args) -> int:
     if args.optimise_delta_alpha:
         from .delta_alpha import compare
 
-        comparison = compare(gait, experiment=not args.no_experiment)
+        comparison = compare(gait, experiment=not args.no_experiment, workers=workers)
         result["delta_alpha_comparison"] = comparison
         if args.save_gait:
             optimised = np.array(comparison["optimised"]["delta_alpha"])
@@ -1238,15 +1238,15 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--workers",
         type=int,
-        help="processes for the one-step runs of the full-order Jacobian and --verify (default: all cores; "
-        "1: this process)",
+        help="processes for the one-step runs of the full-order Jacobian and --verify, and for "
+        "--optimise-delta-alpha's walks (default: all cores; 1: this process)",
     )
     p.add_argument(
         "--optimise-delta-alpha",
         action="store_true",
         help="find the delta_alpha with the most DC gain per unit of peak-torque change (Remark 3's "
         "eq. 22 held) and compare it with the paper's: DC gain, speed band, gains, experiment A "
-        "(which walks 4 x 40 steps: about 5 s)",
+        "(which walks 4 x 40 steps on the --workers: about 2.5 s on 2 cores, 5 s in one process)",
     )
     p.add_argument(
         "--no-experiment", action="store_true", help="with --optimise-delta-alpha: skip experiment A"

@@ -321,12 +321,38 @@ def describe(gait: Gait, delta_alpha: np.ndarray, grads: StepMapGradients, exper
     return out
 
 
-def compare(gait: Gait, experiment: bool = True) -> dict:
-    """The paper's delta_alpha_3^2 = 1 beside the optimised one, for `analyze --optimise-delta-alpha`."""
+def _experiment_a_run(job: tuple) -> dict:
+    """`experiment_a_response` of one (gait, gains) (for `sweep.map_forked`)."""
+    gait, gains = job
+    return experiment_a_response(gait, gains)
+
+
+def compare(gait: Gait, experiment: bool = True, workers: int = 1) -> dict:
+    """The paper's delta_alpha_3^2 = 1 beside the optimised one, for `analyze --optimise-delta-alpha`.
+
+    The four experiment A walks (each delta_alpha with the paper's and with its recommended gains)
+    run on `workers` processes forked from this one (`sweep.map_forked`); each is a run of its own,
+    so where it runs changes no number.
+    """
+    from .supervisor import PiGains
+    from .sweep import check_workers, map_forked
+
+    check_workers(workers)
     grads = step_map_gradients(gait)
     optimised = optimise_delta_alpha(gait, grads=grads)
-    return {
+    out = {
         "gait": gait.name,
-        "paper": describe(gait, default_delta_alpha(gait.order), grads, experiment),
-        "optimised": describe(gait, optimised, grads, experiment),
+        "paper": describe(gait, default_delta_alpha(gait.order), grads, experiment=False),
+        "optimised": describe(gait, optimised, grads, experiment=False),
     }
+    if experiment:
+        labels = ("paper", "optimised")
+        jobs = []
+        for label in labels:
+            rec = out[label]["recommended_gains"]
+            walked = gait.with_delta_alpha(np.array(out[label]["delta_alpha"]))
+            jobs += [(walked, None), (walked, PiGains(rec["Kp"], rec["KI"]))]
+        runs = map_forked(_experiment_a_run, jobs, workers)
+        for i, label in enumerate(labels):
+            out[label]["experiment_A"] = {"paper_gains": runs[2 * i], "recommended_gains": runs[2 * i + 1]}
+    return out

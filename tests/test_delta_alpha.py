@@ -151,3 +151,25 @@ def test_invalid_delta_alpha_in_a_gait_file_is_a_clear_error(tmp_path, change, m
     (tmp_path / "shape.json").write_text(json.dumps(data))
     with pytest.raises(GaitFileError, match="shape"):
         Gait.load(tmp_path / "shape.json")
+
+
+def test_compare_pairs_each_delta_alpha_with_its_gains_on_forked_workers(gait, monkeypatch):
+    """`compare`'s four experiment A walks (faked here: each answers what it was given) go to the
+    right delta_alpha and gains, back in order from the forked workers."""
+    from rabbit_drake import delta_alpha
+
+    def fake_run(job):
+        walked, gains = job
+        return {"delta_alpha": walked.delta_alpha.tolist(), "Kp": None if gains is None else gains.Kp}
+
+    monkeypatch.setattr(delta_alpha, "_experiment_a_run", fake_run)
+    with pytest.raises(ValueError, match="workers"):
+        delta_alpha.compare(gait, workers=0)  # before any work
+    result = delta_alpha.compare(gait, workers=2)
+    assert result["paper"]["delta_alpha"] != result["optimised"]["delta_alpha"]
+    for label in ("paper", "optimised"):
+        entry = result[label]
+        runs = entry["experiment_A"]
+        assert runs["paper_gains"] == {"delta_alpha": entry["delta_alpha"], "Kp": None}
+        recommended = entry["recommended_gains"]["Kp"]
+        assert runs["recommended_gains"] == {"delta_alpha": entry["delta_alpha"], "Kp": recommended}
