@@ -34,21 +34,16 @@ class FiniteTime:
     def __call__(self, y, ydot) -> np.ndarray:
         """v for outputs y and their rates y', elementwise: with x1 = y, x2 = eps y',
         phi = x1 + sign(x2) |x2|^(2-a) / (2-a), psi = -sign(x2) |x2|^a - sign(phi) |phi|^(a/(2-a))."""
-        y, ydot = np.asarray(y, dtype=float), np.asarray(ydot, dtype=float)
-        try:
-            return np.array(self.values(y.tolist(), ydot.tolist()))
-        except OverflowError:  # |x| ** p beyond 1e308 (a wild trial state): numpy answers inf
-            a, eps = self.a, self.epsilon
-            b = 2 - a
-            x2 = eps * ydot
-            phi = y + np.sign(x2) * np.abs(x2) ** b / b
-            return (-np.sign(x2) * np.abs(x2) ** a - np.sign(phi) * np.abs(phi) ** (a / b)) / eps**2
+        return np.array(
+            self.values(np.asarray(y, dtype=float).tolist(), np.asarray(ydot, dtype=float).tolist())
+        )
 
     def values(self, y: list[float], ydot: list[float]) -> list[float]:
-        """v as Python floats, element by element (OverflowError where a power exceeds 1e308).
+        """v as Python floats, element by element.
 
         The law calls this at every derivative evaluation: on its four outputs, Python floats cost a
-        third of numpy's ufuncs on 4-vectors.
+        quarter of numpy's ufuncs on 4-vectors. |x2| from 1e154 on (a wild trial state of the
+        integrator) counts as infinite: |x2|^(2-a) would overflow, where Python raises.
         """
         a, eps = self.a, self.epsilon
         b, e2, copysign = 2 - a, eps**2, math.copysign
@@ -56,7 +51,8 @@ class FiniteTime:
         for x1, rate in zip(y, ydot):
             x2 = eps * rate
             m = abs(x2)
-            phi = x1 + copysign(m**b, x2) / b
+            m_b = math.inf if m >= 1e154 else m**b
+            phi = x1 + copysign(m_b, x2) / b
             v.append((-copysign(m**a, x2) - copysign(abs(phi) ** (a / b), phi)) / e2)
         return v
 
@@ -401,10 +397,7 @@ class HzdController(LeafSystem):
             xs, hd = x.tolist(), terms.tolist()
             y = [xs[i] - hd[i] for i in range(NU)]
             ydot = [xs[NQ + i] - hd[NU + i] * theta_dot for i in range(NU)]
-            try:
-                v = self.stabiliser.values(y, ydot)
-            except OverflowError:
-                v = self.stabiliser(y, ydot).tolist()
+            v = self.stabiliser.values(y, ydot)
             w2 = theta_dot * theta_dot
             rhs = np.array([v[i] + w2 * hd[2 * NU + i] for i in range(NU)])
         _, _, u, info = lapack.dgesv(J_y_X[:, :NU], rhs + J_y_X[:, NU])

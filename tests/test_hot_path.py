@@ -57,9 +57,9 @@ def test_finite_time_stabiliser_is_bhat_bernsteins_psi():
     assert got == pytest.approx(expected, rel=1e-13, abs=1e-15)
     assert np.array([ft(-yi, -vi) for yi, vi in zip(y, ydot)]) == pytest.approx(-got, rel=1e-15)
     assert np.array_equal(ft([0.0] * NU, [0.0] * NU), np.zeros(NU))
-    with np.errstate(over="ignore"):
-        wild = ft(np.zeros(NU), np.array([1e307, -1e307, 0.0, 0.0]))
-    assert wild[0] == -np.inf and wild[1] == np.inf
+    with np.errstate(all="raise"):  # no numpy warning either
+        wild = ft(np.zeros(NU), np.array([1e307, -1e307, np.nan, 0.0]))
+    assert wild[0] == -np.inf and wild[1] == np.inf and np.isnan(wild[2])
 
 
 def test_support_solve_is_kept_for_its_state_and_recomputed_for_another(gait):
