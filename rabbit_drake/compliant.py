@@ -442,8 +442,8 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
         the touchdown is not armed (the swing foot less than `min_step_length` ahead) or
         the foot is not coming down.
 
-    Stance switches, each an unrestricted update that swaps the stance leg (so the state
-    output is relabelled):
+    Stance switches, each an unrestricted update that swaps the stance leg (so the
+    ``stance_selector`` changes, and with it the state `CompliantRabbit` outputs is relabelled):
       - ``touchdown`` (with `switch="touchdown"`, the default): the guard crosses zero from
         above, i.e. the swing foot enters the ground at least `min_step_length` ahead of the
         stance foot.
