@@ -265,6 +265,18 @@ def _answering(cls, name: str, function):
         setattr(cls, name, original)
 
 
+def without_parts(measure, parts) -> list[float]:
+    """measure() with the first of `parts` ((cls, name, function): `_answering`) answering, then the
+    first two, and so on: [one part gone, two gone, ...]. Differences of successive figures weigh
+    the parts in the loop."""
+    figures = []
+    with contextlib.ExitStack() as stack:
+        for cls, name, function in parts:
+            stack.enter_context(_answering(cls, name, function))
+            figures.append(measure())
+    return figures
+
+
 def rigid_rows(args, rng) -> tuple[list, float, float]:
     gait = load_gait(GAIT)
     q0, v0 = fixed_point_state(gait)
@@ -282,10 +294,13 @@ def rigid_rows(args, rng) -> tuple[list, float, float]:
     # The same two in the loop, where they cost more than alone (caches): the loop's evaluation
     # with the support solve, then also the law, answering a constant.
     U = np.ones(NU)
-    with _answering(RabbitModel, "support_solve", lambda self, x, hip_force=False: X):
-        no_solve = per_evaluation(build_closed_loop(gait).diagram, states, args.repeats)
-        with _answering(HzdController, "law", lambda self, x, X, curves: U):
-            neither = per_evaluation(build_closed_loop(gait).diagram, states, args.repeats)
+    no_solve, neither = without_parts(
+        lambda: per_evaluation(build_closed_loop(gait).diagram, states, args.repeats),
+        [
+            (RabbitModel, "support_solve", lambda self, x, hip_force=False: X),
+            (HzdController, "law", lambda self, x, X, curves: U),
+        ],
+    )
     rows = [
         (f"rigid closed loop ({GAIT}), one derivative evaluation", package),
         ("  skeleton: same wiring, trivial Python calcs (Drake + pybind11)", frame),
@@ -378,12 +393,14 @@ def compliant_rows(args) -> tuple[list, float, float]:
         return per_evaluation(c.diagram, states, args.repeats, root)
 
     U = np.ones(NU)
-    with _answering(type(contact), "evaluate", plant_calls_only):
-        no_contact = loop_evaluation()
-        with _answering(RabbitModel, "support_solve", lambda self, x, hip_force=False: X):
-            no_solve = loop_evaluation()
-            with _answering(HzdController, "law", lambda self, x, X, curves: U):
-                neither = loop_evaluation()
+    no_contact, no_solve, neither = without_parts(
+        loop_evaluation,
+        [
+            (type(contact), "evaluate", plant_calls_only),
+            (RabbitModel, "support_solve", lambda self, x, hip_force=False: X),
+            (HzdController, "law", lambda self, x, X, curves: U),
+        ],
+    )
     rest = neither - frame - (calls_us - pinned_us)  # `neither` still makes the floating plant's calls
     rows = [
         (f"compliant closed loop ({COMPLIANT_GAIT}), one derivative evaluation", package),
