@@ -297,11 +297,8 @@ def _experiment_a(path: str, eta: float, gains) -> dict:
 
 def describe(gait: Gait, delta_alpha: np.ndarray, grads: StepMapGradients, experiment: bool = True) -> dict:
     """DC gain, speed band, recommended gains and (optionally) experiment A for one delta_alpha."""
-    from .supervisor import PiGains
-
     fig = figures(grads, delta_alpha)
     lin = linearise(gait, delta_alpha)
-    rec = recommend_gains(lin)
     out = {
         "delta_alpha": delta_alpha.tolist(),
         "b1": fig.b1,
@@ -311,13 +308,10 @@ def describe(gait: Gait, delta_alpha: np.ndarray, grads: StepMapGradients, exper
         "dc_gain_per_torque": fig.dc_gain_per_torque,
         "satisfies_remark3": fig.satisfies_remark3,
         "speed_band": speed_band(gait, delta_alpha).to_dict(),
-        "recommended_gains": rec,
+        "recommended_gains": recommend_gains(lin),
     }
     if experiment:
-        paper, recommended = experiment_a_responses(
-            gait.with_delta_alpha(delta_alpha), [None, PiGains(rec["Kp"], rec["KI"])]
-        )
-        out["experiment_A"] = {"paper_gains": paper, "recommended_gains": recommended}
+        add_experiment_a(gait, [out])
     return out
 
 
@@ -327,15 +321,28 @@ def _experiment_a_run(job: tuple) -> dict:
     return experiment_a_response(gait, gains)
 
 
-def compare(gait: Gait, experiment: bool = True, workers: int = 1) -> dict:
-    """The paper's delta_alpha_3^2 = 1 beside the optimised one, for `analyze --optimise-delta-alpha`.
-
-    The four experiment A walks (each delta_alpha with the paper's and with its recommended gains)
-    run on `workers` processes forked from this one (`sweep.map_forked`); each is a run of its own,
-    so where it runs changes no number.
+def add_experiment_a(gait: Gait, entries: list[dict], workers: int = 1) -> None:
+    """Adds ``experiment_A`` to each `describe` entry: the gait on the entry's delta_alpha with the
+    paper's and with the entry's recommended gains. The walks run on `workers` processes forked
+    from this one (`sweep.map_forked`); each is a run of its own, so where it runs changes no number.
     """
     from .supervisor import PiGains
-    from .sweep import check_workers, map_forked
+    from .sweep import map_forked
+
+    jobs = []
+    for entry in entries:
+        rec = entry["recommended_gains"]
+        walked = gait.with_delta_alpha(np.array(entry["delta_alpha"]))
+        jobs += [(walked, None), (walked, PiGains(rec["Kp"], rec["KI"]))]
+    runs = map_forked(_experiment_a_run, jobs, workers)
+    for entry, paper, recommended in zip(entries, runs[0::2], runs[1::2]):
+        entry["experiment_A"] = {"paper_gains": paper, "recommended_gains": recommended}
+
+
+def compare(gait: Gait, experiment: bool = True, workers: int = 1) -> dict:
+    """The paper's delta_alpha_3^2 = 1 beside the optimised one, for `analyze --optimise-delta-alpha`
+    (its four experiment A walks on `workers` processes: `add_experiment_a`)."""
+    from .sweep import check_workers
 
     check_workers(workers)
     grads = step_map_gradients(gait)
@@ -346,13 +353,5 @@ def compare(gait: Gait, experiment: bool = True, workers: int = 1) -> dict:
         "optimised": describe(gait, optimised, grads, experiment=False),
     }
     if experiment:
-        labels = ("paper", "optimised")
-        jobs = []
-        for label in labels:
-            rec = out[label]["recommended_gains"]
-            walked = gait.with_delta_alpha(np.array(out[label]["delta_alpha"]))
-            jobs += [(walked, None), (walked, PiGains(rec["Kp"], rec["KI"]))]
-        runs = map_forked(_experiment_a_run, jobs, workers)
-        for i, label in enumerate(labels):
-            out[label]["experiment_A"] = {"paper_gains": runs[2 * i], "recommended_gains": runs[2 * i + 1]}
+        add_experiment_a(gait, [out["paper"], out["optimised"]], workers)
     return out
