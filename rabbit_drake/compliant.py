@@ -290,8 +290,9 @@ class CompliantDynamics(LeafSystem):
         hip = None
         if self._hip_force.HasValue(context):
             hip = self._hip_force.Eval(context)
-            if any(hip.tolist()):
-                values += hip.tolist()
+            force = hip.tolist()
+            if any(force):
+                values += force
             else:  # a zero force is no force (no Jacobian)
                 hip = None
         key = sample.key + applied.tobytes() + (b"" if hip is None else hip.tobytes())
