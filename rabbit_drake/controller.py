@@ -32,11 +32,16 @@ class FiniteTime:
             raise ValueError(f"FiniteTime.epsilon must be positive, got {self.epsilon!r}")
 
     def __call__(self, y, ydot) -> np.ndarray:
-        """v for outputs y and their rates y', elementwise: with x1 = y, x2 = eps y',
+        """v for outputs y and their rates y', elementwise (numpy broadcasting): with x1 = y, x2 = eps y',
         phi = x1 + sign(x2) |x2|^(2-a) / (2-a), psi = -sign(x2) |x2|^a - sign(phi) |phi|^(a/(2-a))."""
-        return np.array(
-            self.values(np.asarray(y, dtype=float).tolist(), np.asarray(ydot, dtype=float).tolist())
-        )
+        try:
+            y, ydot = np.broadcast_arrays(np.asarray(y, dtype=float), np.asarray(ydot, dtype=float))
+        except ValueError:
+            raise ValueError(
+                f"FiniteTime: y and ydot must have one shape (or broadcast to one), got "
+                f"{np.shape(y)} and {np.shape(ydot)}"
+            ) from None
+        return np.reshape(self.values(y.ravel().tolist(), ydot.ravel().tolist()), y.shape)
 
     def values(self, y: list[float], ydot: list[float]) -> list[float]:
         """v as Python floats, element by element.

@@ -60,6 +60,10 @@ def test_finite_time_stabiliser_is_bhat_bernsteins_psi():
     with np.errstate(all="raise"):  # no numpy warning either
         wild = ft(np.zeros(NU), np.array([1e307, -1e307, np.nan, 0.0]))
     assert wild[0] == -np.inf and wild[1] == np.inf and np.isnan(wild[2])
+    # numpy's broadcasting, as before the float loop; shapes that do not broadcast are a clear error.
+    assert ft(y[0, 0], ydot[0]) == pytest.approx(ft(np.full(NU, y[0, 0]), ydot[0]), rel=1e-15)
+    with pytest.raises(ValueError, match=r"y and ydot must have one shape .* got \(4,\) and \(3,\)"):
+        ft(y[0], ydot[0, :3])
 
 
 def test_support_solve_is_kept_for_its_state_and_recomputed_for_another(gait):
