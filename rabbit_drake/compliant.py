@@ -347,6 +347,9 @@ class LegSwitch(Diagram):
 
     def __init__(self, maps: tuple[np.ndarray, np.ndarray], input_name: str, output_name: str):
         super().__init__()
+        shapes = [np.shape(M) for M in maps]
+        if len(shapes) != 2 or len(shapes[0]) != 2 or shapes[0] != shapes[1]:
+            raise ValueError(f"maps must be two matrices of one shape (one per leg), got shapes {shapes}")
         builder = DiagramBuilder()
         switch = builder.AddNamedSystem("switch", PortSwitch(maps[0].shape[0]))
         for leg, (name, M) in enumerate(zip(self.LEGS, maps)):

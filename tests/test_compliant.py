@@ -281,6 +281,14 @@ def test_state_output_is_the_rigid_coordinates_for_both_stance_legs(gait):
     np.testing.assert_allclose(plant.get_stance_force_output_port().Eval(context), F[2:])
 
 
+def test_leg_switch_needs_two_matrices_of_one_shape():
+    from rabbit_drake.compliant import LegSwitch
+
+    for maps in ((np.zeros((2, 3)), np.zeros((3, 3))), (np.zeros((2, 3)),), (np.zeros(3), np.zeros(3))):
+        with pytest.raises(ValueError, match="maps must be two matrices of one shape"):
+            LegSwitch(maps, "x", "y")
+
+
 @pytest.mark.parametrize("leg", [0, 1])
 def test_torques_and_hip_force_do_the_work_of_the_rigid_model(gait, leg):
     # u acts on the current stance leg's q31..q42: the generalized force does work u . q'[:4];
