@@ -174,16 +174,15 @@ class HzdController(LeafSystem):
       - discrete (with `sampled`): group 0, the torques waiting in the delay line (delay rows of 4,
         oldest first), the previous measured angles and velocity estimate, the sample count, the
         walker's step count it is labelled for and an after-impact flag; group 1, the torques
-        applied now (the ``u`` output); group 2, the saturated time. The last two are outputs
-        read at every derivative evaluation and logged at every step: state output ports are
-        Drake's own, with no Python call.
+        applied now (the ``u`` output, relabelled from an impact on); group 2, the saturated time
+        (a state output port).
 
     Output ports:
       - ``u`` (4): joint torques, N m (clipped to +-torque_limit when given).
       - ``outputs`` (8): (y, y') at the plant's true state.
       - ``saturated_time`` (1): time so far during which at least one torque was clipped, s.
 
-    Continuous by default (u at every integrator stage); with `sampled` a periodic discrete
+    Continuous by default (u at every integrator stage); with `sampled` a periodic unrestricted
     update at `sampled.period` (see `SampledData`). A derivative evaluation never raises: where
     the decoupling matrix is singular (a wild trial state of the integrator) the torques are NaN,
     so an error-controlled integrator rejects the step and retries with a smaller one.
@@ -301,11 +300,25 @@ class HzdController(LeafSystem):
             self._saturated_time = self.DeclareDiscreteState(1)
             self._record = self.DeclareVectorInputPort("step_record", StepRecord.SIZE)
             self.DeclareInitializationDiscreteUpdateEvent(self._initialise_sampling)
-            self.DeclarePeriodicDiscreteUpdateEvent(sampled.period, 0.0, self._sample)
+            # An unrestricted update, so that the new torques are in the context before the
+            # discrete updates of the same instant: the plant's check where the integrator step
+            # starts then sees the force they produce (all discrete updates of one instant are
+            # computed from one context, which would hold the torques of the previous sample).
+            self.DeclarePeriodicUnrestrictedUpdateEvent(sampled.period, 0.0, self._sample)
             # At an impact the legs are relabelled (q+ = R q-): the held torques stay on the same
             # physical motors, and the previous reading is relabelled for the next difference.
             self.DeclarePerStepDiscreteUpdateEvent(self._follow_relabelling)
-            self.DeclareStateOutputPort("u", self._applied)
+            # The applied torques relabelled for the walker's step now: from an impact on, before the
+            # per-step relabelling stores them (the plant's check at that instant reads them). Cached
+            # on the discrete state and the step record, so computed once per sample and per impact.
+            self.DeclareVectorOutputPort(
+                "u",
+                NU,
+                lambda context, output: output.SetFromVector(
+                    self._relabelled(context, self._step_count(context))[1]
+                ),
+                prerequisites_of_calc={self.xd_ticket(), self._record.ticket()},
+            )
             self.DeclareStateOutputPort("saturated_time", self._saturated_time)
         self.DeclareVectorOutputPort(
             "outputs", 2 * NU, self._calc_outputs, prerequisites_of_calc=state | {self._w.ticket()}
@@ -494,7 +507,8 @@ class HzdController(LeafSystem):
         discrete_state.get_mutable_vector(1).SetFromVector(applied)
         return EventStatus.Succeeded()
 
-    def _sample(self, context, discrete_state):
+    def _sample(self, context, state):
+        discrete_state = state.get_mutable_discrete_state()
         L = self._layout
         old, applied = self._relabelled(context, self._step_count(context))
         k = int(old[L["count"]])

@@ -140,12 +140,15 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
     support a witness watches the stance foot (with `stance_checks`): F_N > 0 and
     |F_T| <= mu F_N, ending the run with ``foot_lifted`` or ``foot_slipped`` at the time
     of the violation; the same is checked where every integrator step starts, because the
-    force jumps with the torques of a digital controller and with a push (a margin that is
-    already negative is no crossing). A fall ends the simulation through a witness (the
-    stance foot's, on the smallest margin), with a reason starting with a `WalkStatus`
-    value: the hip below the height floor, the torso tilted too far, no heel strike within
-    `limits.max_step_time`; the hip moving backwards (stopped) has its own witness. Falls
-    are also checked at the start of each step.
+    force jumps with the torques of a digital controller, with a new w at an impact and with a
+    push (a margin that is already negative is no crossing). That check is a discrete update, so
+    it sees what the unrestricted updates of its instant wrote (the impact, a digital
+    controller's sample) but not the other discrete updates' (each is computed from the context
+    as it was): the systems whose outputs change the torques at that instant keep them current.
+    A fall ends the simulation through a witness (the stance foot's, on the smallest margin),
+    with a reason starting with a `WalkStatus` value: the hip below the height floor, the torso
+    tilted too far, no heel strike within `limits.max_step_time`; the hip moving backwards
+    (stopped) has its own witness. Falls are also checked at the start of each step.
     `fall_detection=False` drops the fall and stop checks, and with `stance_checks=False`
     only the heel-strike witness is left (for studying the passive dynamics).
 

@@ -57,3 +57,30 @@ def run_once(tmp_path_factory):
         return where
 
     return run
+
+
+@pytest.fixture
+def stance_check_torques(monkeypatch):
+    """(checked, acting): per step count, the torques the plant's check where an integrator step
+    starts used first in that step, and those the stance witness first saw (where the integrator
+    step starts, after every update of the instant: the torques that then act)."""
+    from rabbit_drake.plant import RabbitPlant
+    from rabbit_drake.walking import StepRecord
+
+    checked, acting = {}, {}
+    check, margins = RabbitPlant._check_start, RabbitPlant._check_margins
+
+    def step_of(context):
+        return int(context.get_discrete_state(0).GetAtIndex(StepRecord.STEP_COUNT))
+
+    def recording_check(self, context, discrete_state):
+        checked.setdefault(step_of(context), self.get_u_input_port().Eval(context).copy())
+        return check(self, context, discrete_state)
+
+    def recording_margins(self, context):
+        acting.setdefault(step_of(context), self.get_u_input_port().Eval(context).copy())
+        return margins(self, context)
+
+    monkeypatch.setattr(RabbitPlant, "_check_start", recording_check)
+    monkeypatch.setattr(RabbitPlant, "_check_margins", recording_margins)
+    return checked, acting

@@ -1,5 +1,7 @@
 """The physics watched through the whole step: the stance foot, torque limits, a digital controller."""
 
+import re
+
 import numpy as np
 import pytest
 from numpy.polynomial import chebyshev
@@ -168,6 +170,42 @@ def test_delay_and_quantisation_act(gait, digital_1khz):
     assert not np.array_equal(ideal[:2], delayed) and not np.array_equal(ideal[:2], quantised.walk.rates())
     coarse = run_scenario(Scenario(steps=2, control_period=1e-3, encoder_resolution=1e-3))
     assert coarse.status == "foot_slipped" and coarse.walk.duration < 0.05
+
+
+def test_torques_that_jump_out_of_the_friction_cone_end_the_run_at_that_sample():
+    # A digital controller's new torques take the stance force out of the cone at a sample, where no
+    # witness sees a crossing: the check where the integrator step starts must see the new torques
+    # (with those of the previous sample it ended the run one period late, at t = 0.710 s).
+    period = 2e-3
+    run = run_scenario(Scenario(steps=2, control_period=period, sensor_noise=1e-4, seed=3))
+    assert run.status == "foot_slipped"
+    t_end = run.walk.duration
+    assert t_end == pytest.approx(0.708, abs=1e-9)
+    assert t_end / period == pytest.approx(round(t_end / period), abs=1e-6)  # a sample instant
+    ratio = float(re.search(r"\|F_T\| / F_N = ([0-9.]+)", run.walk.reason).group(1))
+    assert ratio > 0.6
+    # The torques held up to that sample kept the foot inside the cone at the same state.
+    t, x = run.walk.logs["state"]
+    _, u = run.walk.logs["u"]
+    assert t[-1] == t_end
+    plant = RabbitPlant()
+    context = plant.CreateDefaultContext()
+    plant.set_state(context, x[:NQ, -1], x[NQ:, -1])
+    plant.get_u_input_port().FixValue(context, u[:, -1])
+    F_T, F_N = plant.get_stance_force_output_port().Eval(context)
+    assert abs(F_T) < 0.6 * F_N
+
+
+def test_the_stance_check_at_an_impact_sees_the_relabelled_digital_torques(stance_check_torques):
+    # At an impact the held torques follow the motors to the new labels (q+ = R q-): the plant's
+    # check where the next integrator step starts must use them so (it used them unrelabelled,
+    # the two legs' torques swapped: a margin of 0.43 where 0.38 acted).
+    checked, acting = stance_check_torques
+    run = run_scenario(Scenario(steps=3, control_period=1e-3, control_delay=1))
+    assert run.status == "walking"
+    assert sorted(checked) == sorted(acting) == [0, 1, 2, 3]
+    for step in checked:
+        np.testing.assert_array_equal(checked[step], acting[step])
 
 
 def test_integrator_failure_is_a_numerical_failure_not_a_fall(gait, monkeypatch):

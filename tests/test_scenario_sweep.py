@@ -102,7 +102,7 @@ def test_sweep_rows_are_the_same_serially_on_a_pool_and_on_dask():
     scenarios = [
         Scenario(steps=2, kp=5.0, ki=2.0, setpoint="0.48"),
         Scenario(steps=2, mismatch_torso=1.1),
-        # Seeded sensor noise (at 1e-4 rad this seed's torques jump out of the friction cone at t = 0.71 s).
+        # Seeded sensor noise (at 1e-4 rad this seed's torques jump out of the friction cone at t = 0.708 s).
         Scenario(steps=2, control_period=2e-3, sensor_noise=1e-5, seed=3),
     ]
     serial = run_sweep(scenarios, scheduler="serial", progress=False)
