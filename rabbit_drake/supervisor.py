@@ -107,8 +107,12 @@ class EventPiSupervisor(LeafSystem):
 
     The update is a per-step discrete update that acts when the plant's step
     counter changes: it runs at the impact time and sees the post-impact
-    record. The supervisor acts from step `from_step` on (the update at the
-    end of step from_step - 1 sets w for step from_step); before, w = 0.
+    record. The outputs are those of the updated state from the impact on: all
+    discrete updates of one instant are computed from one context, so the plant's
+    check of the stance force where that integrator step starts would otherwise
+    see the torques of the old w. The supervisor acts from step `from_step` on
+    (the update at the end of step from_step - 1 sets w for step from_step);
+    before, w = 0.
 
     Input ports:
       - ``step_record`` (19): the plant's step record.
@@ -150,10 +154,9 @@ class EventPiSupervisor(LeafSystem):
         initial = np.array([0.0, 0.0, np.nan, np.nan, 0.0])
         self._state = self.DeclareDiscreteState(initial)
         self.DeclarePerStepDiscreteUpdateEvent(self._update)
-        self.DeclareVectorOutputPort("w", 1, self._calc_w, prerequisites_of_calc={self.xd_ticket()})
-        self.DeclareVectorOutputPort(
-            "pi_state", 4, self._calc_pi_state, prerequisites_of_calc={self.xd_ticket()}
-        )
+        now = {self.xd_ticket(), self._record.ticket()}
+        self.DeclareVectorOutputPort("w", 1, self._calc_w, prerequisites_of_calc=now)
+        self.DeclareVectorOutputPort("pi_state", 4, self._calc_pi_state, prerequisites_of_calc=now)
 
     def get_step_record_input_port(self):
         return self._record
@@ -164,12 +167,15 @@ class EventPiSupervisor(LeafSystem):
     def get_pi_state_output_port(self):
         return self.GetOutputPort("pi_state")
 
-    def _update(self, context, discrete_state):
+    def _current(self, context) -> np.ndarray:
+        """The state (e, w, eta, eta*, count) for the plant's step record now: the stored one, or from
+        an impact until the per-step update stores it, the one that update stores."""
+        stored = context.get_discrete_state(0).get_value()
         record = self._record.Eval(context)
-        x = context.get_discrete_state(0).CopyToVector()
         count = int(record[StepRecord.STEP_COUNT])
-        if count == int(x[self.COUNT]):
-            return EventStatus.DidNothing()
+        if count == int(stored[self.COUNT]):
+            return stored
+        x = stored.copy()
         x[self.COUNT] = count
         eta = record[StepRecord.STEP_LENGTH] / record[StepRecord.STEP_TIME]
         x[self.ETA] = eta
@@ -184,11 +190,17 @@ class EventPiSupervisor(LeafSystem):
                 x[self.W] += self.gains.K3 * (0.5 * xi2**2 - self.zeta_star)
             x[self.E] = x[self.E] + error
             x[self.ETA_STAR] = eta_star
+        return x
+
+    def _update(self, context, discrete_state):
+        x = self._current(context)
+        if x is context.get_discrete_state(0).get_value():
+            return EventStatus.DidNothing()
         discrete_state.get_mutable_vector(0).SetFromVector(x)
         return EventStatus.Succeeded()
 
     def _calc_w(self, context, output: BasicVector):
-        output.SetAtIndex(0, context.get_discrete_state(0).GetAtIndex(self.W))
+        output.SetAtIndex(0, self._current(context)[self.W])
 
     def _calc_pi_state(self, context, output: BasicVector):
-        output.SetFromVector(context.get_discrete_state(0).CopyToVector()[:4])
+        output.SetFromVector(self._current(context)[:4])

@@ -1,10 +1,12 @@
 """Event-based PI control (paper section III): the supervisor, the linearised step map, the gains."""
 
+import dataclasses
 import json
 import warnings
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import Simulator
 
 from rabbit_drake.cli import main
 from rabbit_drake.closed_loop import HipForce, PiSettings, build_closed_loop, walk
@@ -23,6 +25,7 @@ from rabbit_drake.step_map import (
 )
 from rabbit_drake.supervisor import EventPiSupervisor, PiGains, SetpointSchedule
 from rabbit_drake.virtual_constraints import Gait
+from rabbit_drake.walking import StepRecord
 from rabbit_drake.zero_dynamics import ZeroDynamics
 
 PAPER = PiGains(5.0, 2.0)
@@ -177,6 +180,43 @@ def test_w_is_piecewise_constant_and_changes_only_at_impacts(gait):
             assert w[lo] == result.steps[k].w
     # The eta the supervisor saw at each impact is that step's rate.
     assert np.allclose(x[2, changes], result.rates(), rtol=1e-12)
+
+
+def test_w_is_the_new_one_from_the_impact_on():
+    """All discrete updates of one instant are computed from one context: a system reading w at the
+    impact (the plant's check of the stance force where the next integrator step starts) must see
+    the w that the update at that impact sets, not the old one."""
+    supervisor = EventPiSupervisor(PAPER, SetpointSchedule.constant(0.55))
+    context = supervisor.CreateDefaultContext()
+    record = np.zeros(StepRecord.SIZE)
+    record[[StepRecord.STEP_COUNT, StepRecord.STEP_LENGTH, StepRecord.STEP_TIME]] = 1, 0.36, 0.72
+    supervisor.get_step_record_input_port().FixValue(context, record)
+    expected = PAPER.Kp * (0.55 - 0.5)
+    # Before the per-step update has run (its state still holds w = 0 for step 1).
+    assert context.get_discrete_state(0).GetAtIndex(EventPiSupervisor.W) == 0.0
+    assert supervisor.get_w_output_port().Eval(context)[0] == pytest.approx(expected, rel=1e-12)
+    e, w, eta, eta_star = supervisor.get_pi_state_output_port().Eval(context)
+    assert (e, w, eta, eta_star) == pytest.approx((0.55 - 0.5, expected, 0.5, 0.55), rel=1e-12)
+    # The per-step update (one simulator step) stores exactly that, and the output stays.
+    Simulator(supervisor, context).AdvanceTo(1e-3)
+    stored = context.get_discrete_state(0).GetAtIndex(EventPiSupervisor.W)
+    assert stored == pytest.approx(expected, rel=1e-12)
+    assert supervisor.get_w_output_port().Eval(context)[0] == stored
+
+
+def test_the_stance_check_at_an_impact_sees_the_torques_of_the_new_w(gait, stance_check_torques):
+    """With delta_alpha on Bezier coefficient 2 (which `--optimise-delta-alpha` may choose), w moves
+    d2hd/ds2 at s = 0, so the torques jump with w at the impact: the plant's check where the first
+    integrator step of a step starts must see the torques that then act (81 N m apart before)."""
+    checked, acting = stance_check_torques
+    delta_alpha = np.array(gait.delta_alpha)
+    delta_alpha[1, 2] = 0.5
+    moved = dataclasses.replace(gait, delta_alpha=delta_alpha)
+    result = walk(build_closed_loop(moved, pi=PiSettings(PAPER, SetpointSchedule.constant(0.6))), 4)
+    assert result.status == "walking" and len({s.w for s in result.steps}) == 4
+    assert sorted(checked) == sorted(acting) == [0, 1, 2, 3, 4]
+    for step in checked:
+        np.testing.assert_array_equal(checked[step], acting[step])
 
 
 def test_supervisor_checks_its_arguments_first():
