@@ -193,9 +193,10 @@ class EventPiSupervisor(LeafSystem):
         return x
 
     def _update(self, context, discrete_state):
-        x = self._current(context)
-        if x is context.get_discrete_state(0).get_value():
+        stored = context.get_discrete_state(0).GetAtIndex(self.COUNT)
+        if int(self._record.Eval(context)[StepRecord.STEP_COUNT]) == int(stored):
             return EventStatus.DidNothing()
+        x = self._current(context)
         discrete_state.get_mutable_vector(0).SetFromVector(x)
         return EventStatus.Succeeded()
 

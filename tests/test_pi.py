@@ -197,11 +197,16 @@ def test_w_is_the_new_one_from_the_impact_on():
     assert supervisor.get_w_output_port().Eval(context)[0] == pytest.approx(expected, rel=1e-12)
     e, w, eta, eta_star = supervisor.get_pi_state_output_port().Eval(context)
     assert (e, w, eta, eta_star) == pytest.approx((0.55 - 0.5, expected, 0.5, 0.55), rel=1e-12)
-    # The per-step update (one simulator step) stores exactly that, and the output stays.
-    Simulator(supervisor, context).AdvanceTo(1e-3)
+    # The per-step update (one simulator step) stores exactly that, and the output stays. Until the
+    # next impact it changes nothing (an applied update would invalidate every value that depends
+    # on the discrete state, at every integrator step).
+    simulator = Simulator(supervisor, context)
+    simulator.AdvanceTo(1e-3)
     stored = context.get_discrete_state(0).GetAtIndex(EventPiSupervisor.W)
     assert stored == pytest.approx(expected, rel=1e-12)
     assert supervisor.get_w_output_port().Eval(context)[0] == stored
+    simulator.AdvanceTo(5e-3)
+    assert simulator.get_num_discrete_updates() == 1
 
 
 def test_the_stance_check_at_an_impact_sees_the_torques_of_the_new_w(gait, stance_check_torques):
