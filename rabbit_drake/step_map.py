@@ -8,6 +8,7 @@ from central finite differences of full-model simulations instead.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -334,7 +335,11 @@ def verify_linearisation(
 
 
 def full_order_jacobian(
-    gait: Gait, settings: FullModelSettings | None = None, h: float = 1e-3, workers: int = 1
+    gait: Gait,
+    settings: FullModelSettings | None = None,
+    h: float = 1e-3,
+    workers: int = 1,
+    meanwhile: Callable[[], None] | None = None,
 ) -> np.ndarray:
     """Jacobian of the full-order Poincare map on S at the fixed point, by central differences.
 
@@ -348,7 +353,7 @@ def full_order_jacobian(
 
     `workers` > 1 computes the columns on that many processes forked from this one (Linux; each
     column is two independent runs from fresh contexts, so J is bit for bit the serial one;
-    `sweep.map_forked`).
+    `sweep.map_forked`, which runs `meanwhile` here as they compute).
     """
     settings = settings or FullModelSettings()
     model = RabbitModel(gait.params)
@@ -368,7 +373,7 @@ def full_order_jacobian(
         e[j] = h
         return (poincare(x_star + e) - poincare(x_star - e)) / (2 * h)
 
-    return np.column_stack(map_forked(column, range(2 * NQ - 1), workers))
+    return np.column_stack(map_forked(column, range(2 * NQ - 1), workers, meanwhile))
 
 
 def sorted_eigenvalues(J: np.ndarray) -> np.ndarray:
@@ -390,14 +395,23 @@ def analyze(
     workers: int = 1,
 ) -> dict:
     """Everything `rabbit-drake analyze` reports, as a JSON-ready dict (`workers`: see
-    `full_order_jacobian`)."""
+    `full_order_jacobian`; the reduced-order analysis runs here while they compute)."""
     check_workers(workers)  # before the work
     gains = gains if gains is not None else PiGains(5.0, 2.0)
-    model = RabbitModel(gait.params)
-    lin = linearise(gait, model=model)
-    table = sensitivities(gait, model)
-    A = closed_loop_matrix(lin, gains.Kp, gains.KI)
-    eig = sorted_eigenvalues(A)
+    reduced = {}  # filled by reduced_order, here, while the workers compute the full-order map
+
+    def reduced_order() -> None:
+        model = RabbitModel(gait.params)
+        lin = linearise(gait, model=model)
+        table = sensitivities(gait, model)
+        eig = sorted_eigenvalues(closed_loop_matrix(lin, gains.Kp, gains.KI))
+        reduced.update(lin=lin, table=table, gains=recommend_gains(lin), eig=eig)
+
+    if full_order:
+        J = full_order_jacobian(gait, settings, workers=workers, meanwhile=reduced_order)
+    else:
+        reduced_order()
+    lin, table, eig = reduced["lin"], reduced["table"], reduced["eig"]
     out = {
         "gait": gait.name,
         **lin.to_dict(),
@@ -409,10 +423,9 @@ def analyze(
             "eigenvalues": _complex_list(eig),
             "spectral_radius": float(np.abs(eig).max()),
         },
-        "recommended_gains": recommend_gains(lin),
+        "recommended_gains": reduced["gains"],
     }
     if full_order:
-        J = full_order_jacobian(gait, settings, workers=workers)
         out["full_order_eigenvalues"] = _complex_list(sorted_eigenvalues(J))
     if verify:
         fd = verify_linearisation(gait, settings, workers=workers)

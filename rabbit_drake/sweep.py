@@ -237,16 +237,23 @@ def _call_forked_function(item):
     return _FORKED_FUNCTION["f"](item)
 
 
-def map_forked(function, items, workers: int) -> list:
+def map_forked(function, items, workers: int, meanwhile: Callable[[], None] | None = None) -> list:
     """[function(item) for item in items], on `workers` processes forked from this one where fork is
     safe (Linux, and this process not a daemon), else here. The workers inherit `function` and all
     it holds, so it may close over Drake systems (which `Workers` cannot take: a diagram does not
-    pickle); only the items and results travel."""
+    pickle); only the items and results travel.
+
+    `meanwhile()`, if given, runs in this process while the workers compute (before the items when
+    they run here): work of the caller's that does not need their results, which would otherwise
+    wait for them. It runs after the fork, so the workers do not see what it does.
+    """
     check_workers(workers)
     items = list(items)
     workers = min(workers, len(items), os.cpu_count() or 1)
     # A daemonic process (a Dask worker, say) may not have children: its runs stay in it.
     if workers < 2 or not sys.platform.startswith("linux") or multiprocessing.current_process().daemon:
+        if meanwhile is not None:
+            meanwhile()
         return [function(item) for item in items]
     with concurrent.futures.ProcessPoolExecutor(
         workers,
@@ -254,7 +261,10 @@ def map_forked(function, items, workers: int) -> list:
         initializer=_set_forked_function,
         initargs=(function,),
     ) as pool:
-        return list(pool.map(_call_forked_function, items))
+        results = pool.map(_call_forked_function, items)
+        if meanwhile is not None:
+            meanwhile()
+        return list(results)
 
 
 class Workers:

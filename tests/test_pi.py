@@ -97,10 +97,21 @@ def test_forked_workers_give_the_serial_numbers(gait):
     serial = map_forked(one_step, range(3), workers=1)
     forked = map_forked(one_step, range(3), workers=2)
     assert all(np.array_equal(a, b) for a, b in zip(serial, forked))
+    # `meanwhile` runs once, in this process, while the forked workers are there (`analyze` does
+    # the reduced-order analysis so); without workers, before the items.
+    import multiprocessing
+    import os
+
+    seen = []
+    meanwhile = lambda: seen.append((os.getpid(), len(multiprocessing.active_children())))  # noqa: E731
+    again = map_forked(one_step, range(3), workers=2, meanwhile=meanwhile)
+    assert all(np.array_equal(a, b) for a, b in zip(serial, again))
+    assert len(seen) == 1 and seen[0][0] == os.getpid() and seen[0][1] == 2
+    order = []
+    map_forked(order.append, range(2), workers=1, meanwhile=lambda: order.append("meanwhile"))
+    assert order == ["meanwhile", 0, 1]
     assert not np.array_equal(serial[0], serial[2])  # the items differ, and so do their results
     # In a daemonic process (a Dask worker, say), which may not have children, the runs stay in it.
-    import multiprocessing
-
     fork = multiprocessing.get_context("fork")
     answers = fork.Queue()
     daemon = fork.Process(target=lambda: answers.put(map_forked(lambda k: k * k, range(4), 2)), daemon=True)
