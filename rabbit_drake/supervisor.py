@@ -193,10 +193,9 @@ class EventPiSupervisor(LeafSystem):
         return x
 
     def _update(self, context, discrete_state):
-        stored = context.get_discrete_state(0).GetAtIndex(self.COUNT)
-        if int(self._record.Eval(context)[StepRecord.STEP_COUNT]) == int(stored):
-            return EventStatus.DidNothing()
         x = self._current(context)
+        if x[self.COUNT] == context.get_discrete_state(0).GetAtIndex(self.COUNT):
+            return EventStatus.DidNothing()  # no impact since the last update
         discrete_state.get_mutable_vector(0).SetFromVector(x)
         return EventStatus.Succeeded()
 

@@ -248,6 +248,8 @@ def map_forked(function, items, workers: int, meanwhile: Callable[[], None] | No
     wait for them. It runs after the fork, so the workers do not see what it does.
     """
     check_workers(workers)
+    if meanwhile is not None and not callable(meanwhile):
+        raise ValueError(f"meanwhile must be a function of no arguments, got {meanwhile!r}")
     items = list(items)
     workers = min(workers, len(items), os.cpu_count() or 1)
     # A daemonic process (a Dask worker, say) may not have children: its runs stay in it.

@@ -110,6 +110,9 @@ def test_forked_workers_give_the_serial_numbers(gait):
     order = []
     map_forked(order.append, range(2), workers=1, meanwhile=lambda: order.append("meanwhile"))
     assert order == ["meanwhile", 0, 1]
+    with pytest.raises(ValueError, match="meanwhile must be a function of no arguments, got 5"):
+        map_forked(order.append, range(2), workers=2, meanwhile=5)  # before any work
+    assert order == ["meanwhile", 0, 1]
     assert not np.array_equal(serial[0], serial[2])  # the items differ, and so do their results
     # In a daemonic process (a Dask worker, say), which may not have children, the runs stay in it.
     fork = multiprocessing.get_context("fork")
