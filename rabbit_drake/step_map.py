@@ -154,8 +154,9 @@ def recommend_gains(lin: StepMapLinearisation, use_K3: bool = False) -> dict:
 
     scale = gain_scale(lin)
     axis = np.linspace(-1.0, 4.0, 41) * scale
-    best = min(((spectral_radius(lin, p, i), p, i) for p in axis for i in axis), key=lambda t: t[0])
-    x0 = [best[1], best[2]] + ([0.0] if use_K3 else [])
+    # The grid's first smallest radius, Kp major (gain_grid's rows are KI).
+    j, i = np.unravel_index(int(np.argmin(gain_grid(lin, axis, axis).T)), (axis.size, axis.size))
+    x0 = [float(axis[j]), float(axis[i])] + ([0.0] if use_K3 else [])
 
     def objective(x):
         return spectral_radius(lin, x[0], x[1], x[2] if use_K3 else 0.0)
