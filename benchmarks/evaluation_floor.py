@@ -277,19 +277,37 @@ def without_parts(measure, parts) -> list[float]:
     return figures
 
 
+def rigid_states(count: int, rng) -> list:
+    """`count` states of the rigid loop near the fixed point of GAIT."""
+    q0, v0 = fixed_point_state(load_gait(GAIT))
+    return [np.concatenate([q0, v0]) + 0.01 * rng.standard_normal(2 * NQ) for _ in range(count)]
+
+
+def rigid_floor(states):
+    """measure(repeats) -> CPU us at `states` of the rigid loop's floor parts: the skeleton, the
+    MultibodyPlant and LAPACK calls of one evaluation, and the law alone (numpy on a given solve)."""
+    gait = load_gait(GAIT)
+    frame, model, controller = skeleton(), RabbitModel(gait.params), build_closed_loop(gait).controller
+    calls, curves, X = pinned_calls(model), controller.curves_at(0.0), model.support_solve(states[0])
+
+    def measure(repeats: int) -> tuple[float, float, float]:
+        return (
+            per_evaluation(frame, states, repeats),
+            per_call(calls, states, repeats),
+            per_call(lambda x: controller.law(x, X, curves), states, repeats),
+        )
+
+    return measure
+
+
 def rigid_rows(args, rng) -> tuple[list, float, float]:
     gait = load_gait(GAIT)
-    q0, v0 = fixed_point_state(gait)
-    states = [np.concatenate([q0, v0]) + 0.01 * rng.standard_normal(2 * NQ) for _ in range(args.states)]
+    states = rigid_states(args.states, rng)
     loop = build_closed_loop(gait)
     package = per_evaluation(loop.diagram, states, args.repeats)
-    frame = per_evaluation(skeleton(), states, args.repeats)
+    frame, dynamics, law = rigid_floor(states)(args.repeats)
     model = RabbitModel(gait.params)
-    dynamics = per_call(pinned_calls(model), states, args.repeats)
-    controller = loop.controller
-    curves = controller.curves_at(0.0)
     X = model.support_solve(states[0])
-    law = per_call(lambda x: controller.law(x, X, curves), states, args.repeats)
     solve = per_call(model.support_solve, states, args.repeats)
     # The same two in the loop, where they cost more than alone (caches): the loop's evaluation
     # with the support solve, then also the law, answering a constant.

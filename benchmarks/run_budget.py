@@ -47,7 +47,7 @@ from pydrake.systems.primitives import LogVectorOutput  # noqa: E402
 
 from rabbit_drake import closed_loop, scenario  # noqa: E402
 from rabbit_drake.gaits import load_gait  # noqa: E402
-from rabbit_drake.model import NQ, RabbitModel  # noqa: E402
+from rabbit_drake.model import NQ  # noqa: E402
 from rabbit_drake.scenario import Scenario, run_scenario  # noqa: E402
 from rabbit_drake.simulation import make_simulator  # noqa: E402
 from rabbit_drake.walking import StepRecord  # noqa: E402
@@ -110,28 +110,6 @@ def evaluation_cost(run, states: int, repeats: int) -> float:
     if context.get_continuous_state_vector().size() != logged[0].size:
         raise SystemExit("run_budget: the loop's continuous state is not the plant state it logs")
     return floor.per_evaluation(loop.diagram, logged[:states], repeats, context)
-
-
-def floor_parts(states: int):
-    """() -> (skeleton, MultibodyPlant + LAPACK calls, the law alone), CPU us of one round, as
-    `evaluation_floor` weighs them."""
-    gait = load_gait(floor.GAIT)
-    q0, v0 = closed_loop.fixed_point_state(gait)
-    rng = np.random.default_rng(0)
-    xs = [np.concatenate([q0, v0]) + 0.01 * rng.standard_normal(q0.size + v0.size) for _ in range(states)]
-    model = RabbitModel(gait.params)
-    controller = closed_loop.build_closed_loop(gait).controller
-    curves, X = controller.curves_at(0.0), model.support_solve(xs[0])
-    skeleton, calls = floor.skeleton(), floor.pinned_calls(model)
-
-    def measure():
-        return (
-            floor.per_evaluation(skeleton, xs, 1),
-            floor.per_call(calls, xs, 1),
-            floor.per_call(lambda x: controller.law(x, X, curves), xs, 1),
-        )
-
-    return measure
 
 
 class _SteppingPlant(floor.SkeletonPlant):
@@ -220,7 +198,7 @@ def main(argv=None) -> None:
     # Rounds of every measurement in turn, each figure the best of its rounds: the machine's speed
     # drifts, and the lines are compared with each other.
     run_scenario(Scenario(steps=1))  # warm-up: imports, Drake's first diagram
-    measure_floor = floor_parts(args.states)
+    measure_floor = floor.rigid_floor(floor.rigid_states(args.states, np.random.default_rng(0)))
     parts = run = None
     per_evaluation, floor_us = float("inf"), (float("inf"),) * 3
     for _ in range(args.repeats):
@@ -228,7 +206,7 @@ def main(argv=None) -> None:
         if parts is None or split["total"] < parts["total"]:
             parts, run = split, result
         per_evaluation = min(per_evaluation, evaluation_cost(result, args.states, 1))
-        floor_us = tuple(map(min, floor_us, measure_floor()))
+        floor_us = tuple(map(min, floor_us, measure_floor(1)))
     walk = run.walk
     evaluations, integrator_steps = walk.stats["derivative_evaluations"], walk.stats["steps_taken"]
     ms = {k: 1e3 * v for k, v in parts.items()}

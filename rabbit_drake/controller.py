@@ -510,7 +510,7 @@ class HzdController(LeafSystem):
     def _sample(self, context, state):
         discrete_state = state.get_mutable_discrete_state()
         L = self._layout
-        old, applied = self._relabelled(context, self._step_count(context))
+        old, _ = self._relabelled(context, self._step_count(context))  # the applied torques are new
         k = int(old[L["count"]])
         q = self.sampled.measure(self._state.Eval(context)[:NQ], k + 1)
         model = self._workspace.Eval(context)

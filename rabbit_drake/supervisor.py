@@ -6,7 +6,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
 from .walking import StepRecord
 
@@ -154,7 +155,13 @@ class EventPiSupervisor(LeafSystem):
         initial = np.array([0.0, 0.0, np.nan, np.nan, 0.0])
         self._state = self.DeclareDiscreteState(initial)
         self.DeclarePerStepDiscreteUpdateEvent(self._update)
-        now = {self.xd_ticket(), self._record.ticket()}
+        # The state for the step record now, computed once per impact for the update and both outputs.
+        self._now = self.DeclareCacheEntry(
+            "state now",
+            ValueProducer(allocate=lambda: AbstractValue.Make(initial.copy()), calc=self._calc_now),
+            prerequisites_of_calc={self.xd_ticket(), self._record.ticket()},
+        )
+        now = {self._now.ticket()}
         self.DeclareVectorOutputPort("w", 1, self._calc_w, prerequisites_of_calc=now)
         self.DeclareVectorOutputPort("pi_state", 4, self._calc_pi_state, prerequisites_of_calc=now)
 
@@ -192,15 +199,18 @@ class EventPiSupervisor(LeafSystem):
             x[self.ETA_STAR] = eta_star
         return x
 
+    def _calc_now(self, context, value) -> None:
+        value.get_mutable_value()[:] = self._current(context)
+
     def _update(self, context, discrete_state):
-        x = self._current(context)
+        x = self._now.Eval(context)
         if x[self.COUNT] == context.get_discrete_state(0).GetAtIndex(self.COUNT):
             return EventStatus.DidNothing()  # no impact since the last update
         discrete_state.get_mutable_vector(0).SetFromVector(x)
         return EventStatus.Succeeded()
 
     def _calc_w(self, context, output: BasicVector):
-        output.SetAtIndex(0, self._current(context)[self.W])
+        output.SetAtIndex(0, self._now.Eval(context)[self.W])
 
     def _calc_pi_state(self, context, output: BasicVector):
-        output.SetFromVector(self._current(context)[:4])
+        output.SetFromVector(self._now.Eval(context)[:4])
