@@ -17,7 +17,8 @@ package time, from the medians; > 1 means the package is faster).
 directory and run in a worker process, its runs interleaved with the others): a before/after
 table in one run, with each package run's speed-up over its `before` twin.
 
-python benchmarks/closed_loop_speed.py [--json] [--repeats 3] [--rtol 1e-4 1e-5 1e-6 1e-8] [--before main]
+python benchmarks/closed_loop_speed.py [--json] [--repeats 3] [--rtol 1e-4 1e-5 1e-6 1e-8]
+    [--accuracy 1e-4 4e-6 2e-6 1e-6 1e-8] [--before main]
 python benchmarks/closed_loop_speed.py --profile   # cProfile of the package's default rigid run
 """
 
@@ -389,7 +390,11 @@ def main(argv=None) -> None:
     parser.add_argument("--steps", type=int, default=10)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--rtol", type=float, nargs="+", default=[1e-4, 1e-5, 1e-6, 1e-8], help="baseline")
-    parser.add_argument("--accuracy", type=float, nargs="+", default=[1e-4, 1e-6, 1e-8], help="package")
+    # Between 1e-5 (the default) and 1e-6 the package's rate error falls from 8e-7 to 8e-8: the steps in
+    # between find the cheapest package run as accurate as the baseline at rtol 1e-5 and 1e-6.
+    parser.add_argument(
+        "--accuracy", type=float, nargs="+", default=[1e-4, 4e-6, 2e-6, 1e-6, 1e-8], help="package"
+    )
     parser.add_argument("--profile", action="store_true", help="profile the package's default rigid run")
     parser.add_argument("--before", metavar="REF", help="also measure the package at this git ref")
     parser.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)  # worker of --before
