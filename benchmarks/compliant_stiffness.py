@@ -38,16 +38,20 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 
-from rabbit_drake.closed_loop import build_closed_loop, fixed_point_state, walk
+from rabbit_drake.closed_loop import build_closed_loop, walk
 from rabbit_drake.compliant import CompliantRabbit
 from rabbit_drake.contact import GroundContactParams
 from rabbit_drake.controller import FiniteTime
 from rabbit_drake.gaits import load_gait
 from rabbit_drake.simulation import make_simulator
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from evaluation_floor import fixed_point_context  # noqa: E402
 
 GAIT = "wgk2003-0.30"
 STANCE_TIMES = (0.3, 0.5)  # s from the fixed point: single support (the first touchdown is at 0.86 s)
@@ -114,10 +118,7 @@ def jacobian(closed, context) -> np.ndarray:
 def stiffest_modes(count: int = 3) -> list[dict]:
     closed = loop()
     names = state_names(closed)
-    context = closed.diagram.CreateDefaultContext()
-    q0, v0 = fixed_point_state(closed.gait)
-    closed.plant.set_state(closed.plant.GetMyMutableContextFromRoot(context), q0, v0)
-    simulator = make_simulator(closed.diagram, context, accuracy=1e-6, integrator="rk5")
+    simulator = make_simulator(closed.diagram, fixed_point_context(closed), accuracy=1e-6, integrator="rk5")
     rows = []
     for t in STANCE_TIMES:
         simulator.AdvanceTo(t)
@@ -157,35 +158,26 @@ def stable_step(name: str, eigenvalue: complex) -> float:
     return lo
 
 
-def explicit_run(integrator: str, accuracy: float, steps: int) -> dict:
-    closed = loop()
+def timed_walk(
+    steps: int, integrator: str | None = None, accuracy: float | None = None, contact=None
+) -> dict:
+    """One `walk` of the loop (at walk's defaults where None), timed, with its rates."""
+    closed = loop(contact)
     start = time.process_time()
     result = walk(closed, steps, integrator=integrator, accuracy=accuracy)
     cpu = time.process_time() - start
-    times = result.logs["state"][0]
+    contact = closed.plant.contact_params
     return {
-        "integrator": integrator,
-        "accuracy": accuracy,
-        "status": result.status,
-        "sim_per_cpu": result.duration / cpu,
-        "evaluations_per_second": result.stats["derivative_evaluations"] / result.duration,
-        "median_step_ms": 1e3 * float(np.median(np.diff(times))),
-        "rates": result.rates().tolist(),
-    }
-
-
-def bristle_run(contact: GroundContactParams, steps: int = 25) -> dict:
-    closed = loop(contact)
-    start = time.process_time()
-    result = walk(closed, steps)
-    cpu = time.process_time() - start
-    return {
+        "integrator": result.stats["integrator"],
+        "accuracy": result.stats["accuracy"],
         "sigma0": contact.sigma0,
         "sigma1": contact.sigma1,
         "status": result.status,
         "sim_per_cpu": result.duration / cpu,
         "evaluations_per_second": result.stats["derivative_evaluations"] / result.duration,
-        "steady_rate": result.steady_rate(),
+        "median_step_ms": 1e3 * float(np.median(np.diff(result.logs["state"][0]))),
+        "rates": result.rates().tolist(),
+        "steady_rate": result.steady_rate() if len(result.steps) >= 5 else None,  # mean of the last 5
     }
 
 
@@ -199,9 +191,7 @@ def hip_x(closed, context) -> float:
 def bare_run(integrator: str, accuracy: float, seconds: float) -> dict:
     """The diagram from the fixed point for `seconds`, on a Simulator with Drake's named integrator."""
     closed = loop()
-    context = closed.diagram.CreateDefaultContext()
-    q0, v0 = fixed_point_state(closed.gait)
-    closed.plant.set_state(closed.plant.GetMyMutableContextFromRoot(context), q0, v0)
+    context = fixed_point_context(closed)
     simulator = Simulator(closed.diagram, context)
     context.SetAccuracy(1e-6)  # witnesses isolate to 1e-8 s, as in the package's runs
     ResetIntegratorFromFlags(simulator, {"rk5": "runge_kutta5"}.get(integrator, integrator), 0.02)
@@ -238,8 +228,8 @@ def main(argv=None) -> None:
     modes = stiffest_modes()
     stiffest = modes[0]["eigenvalues"][0]
     bounds = {name: stable_step(name, stiffest) for name in TABLEAUX}
-    reference = explicit_run(*REFERENCE, args.steps)
-    explicit = [explicit_run(name, accuracy, args.steps) for name, accuracy in EXPLICIT]
+    reference = timed_walk(args.steps, *REFERENCE)
+    explicit = [timed_walk(args.steps, name, accuracy) for name, accuracy in EXPLICIT]
     for run in explicit:
         n = min(len(run["rates"]), len(reference["rates"]))
         run["max_rate_error"] = float(np.max(np.abs(np.subtract(run["rates"][:n], reference["rates"][:n]))))
@@ -251,7 +241,7 @@ def main(argv=None) -> None:
     if args.bristles:
         default = GroundContactParams()
         bristles = [
-            bristle_run(c)
+            timed_walk(25, contact=c)
             for c in (
                 default,
                 GroundContactParams(sigma0=default.sigma0 / 2, sigma1=default.sigma1 / np.sqrt(2)),

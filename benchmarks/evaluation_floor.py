@@ -333,11 +333,16 @@ def rigid_rows(args, rng) -> tuple[list, float, float]:
     return rows, frame + dynamics, evaluations_per_second(build_closed_loop(gait), 10)
 
 
+def fixed_point_context(loop):
+    """A new context of the loop's diagram with the plant at its gait's fixed point."""
+    context = loop.diagram.CreateDefaultContext()
+    loop.plant.set_state(loop.plant.GetMyMutableContextFromRoot(context), *fixed_point_state(loop.gait))
+    return context
+
+
 def compliant_states(loop, gait, seconds: float = 0.6) -> list:
     """The compliant loop's continuous states at the end of its integrator steps over `seconds`."""
-    context = loop.diagram.CreateDefaultContext()
-    q0, v0 = fixed_point_state(gait)
-    loop.plant.set_state(loop.plant.GetMyMutableContextFromRoot(context), q0, v0)
+    context = fixed_point_context(loop)
     simulator = make_simulator(
         loop.diagram, context, accuracy=loop.plant.default_accuracy, integrator=loop.plant.default_integrator
     )
@@ -357,9 +362,7 @@ def compliant_rows(args) -> tuple[list, float, float]:
     loop = build_closed_loop(gait, ground="compliant")
     states = compliant_states(loop, gait)
     states = (states * (1 + args.states // max(len(states), 1)))[: args.states]
-    context = loop.diagram.CreateDefaultContext()
-    q0, v0 = fixed_point_state(gait)
-    loop.plant.set_state(loop.plant.GetMyMutableContextFromRoot(context), q0, v0)
+    context = fixed_point_context(loop)
     package = per_evaluation(loop.diagram, states, args.repeats, context)
     frame = per_evaluation(compliant_skeleton(), states, args.repeats)
 
@@ -406,9 +409,7 @@ def compliant_rows(args) -> tuple[list, float, float]:
 
     def loop_evaluation():
         c = build_closed_loop(gait, ground="compliant")
-        root = c.diagram.CreateDefaultContext()
-        c.plant.set_state(c.plant.GetMyMutableContextFromRoot(root), q0, v0)
-        return per_evaluation(c.diagram, states, args.repeats, root)
+        return per_evaluation(c.diagram, states, args.repeats, fixed_point_context(c))
 
     U = np.ones(NU)
     no_contact, no_solve, neither = without_parts(
