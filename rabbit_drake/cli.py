@@ -16,8 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .compliant import CompliantRabbit
 from .params import RABBIT_FRICTION, RabbitParams
-from .simulation import DEFAULT_ACCURACY
+from .plant import RabbitPlant
 
 
 class CliError(Exception):
@@ -260,8 +261,9 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--accuracy",
         type=float,
-        help=f"integrator accuracy (default: {DEFAULT_ACCURACY:g} on rigid ground, which holds the rate to "
-        "1e-6 m/s; 1e-4 on compliant ground)",
+        help=f"integrator accuracy (default: on rigid ground {RabbitPlant.default_accuracy:g}, and "
+        f"{RabbitPlant.finite_time_accuracy:g} with the finite-time stabiliser in continuous time, which "
+        f"hold the rate to 1e-6 m/s; {CompliantRabbit.default_accuracy:g} on compliant ground)",
     )
     p.add_argument(
         "--integrator",

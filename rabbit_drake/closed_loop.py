@@ -363,6 +363,7 @@ def walk(
 ) -> WalkResult:
     """Simulate `steps` steps from the gait's fixed point (or `initial_state`, just after an impact).
 
+    `accuracy` None is `default_accuracy(loop)`, `integrator` None the plant's measured choice.
     `w` holds the controller's parameter fixed (a loop without supervisor); `progress(k)` is
     called after each step k. A robot that falls or stops is a result (its status and reason);
     an integrator failure or an exception inside the simulation ends the run with status
@@ -378,7 +379,7 @@ def walk(
         if loop.supervisor is not None:
             raise ValueError("w cannot be fixed when the PI supervisor sets it")
         loop.controller.get_w_input_port().FixValue(loop.controller.GetMyMutableContextFromRoot(context), [w])
-    accuracy = accuracy if accuracy is not None else getattr(loop.plant, "default_accuracy", DEFAULT_ACCURACY)
+    accuracy = accuracy if accuracy is not None else default_accuracy(loop)
     if integrator is None and loop.controller.sampled is not None:
         integrator = getattr(loop.plant, "sampled_integrator", None)
     integrator = integrator or getattr(loop.plant, "default_integrator", DEFAULT_INTEGRATOR)
@@ -435,6 +436,16 @@ def walk(
         logs,
         stats,
     )
+
+
+def default_accuracy(loop: ClosedLoop) -> float:
+    """The integrator accuracy `walk` uses for `loop` unless told: the plant's measured default, or
+    its ``finite_time_accuracy`` (where it has one) under the finite-time stabiliser in continuous time."""
+    controller = loop.controller
+    finite_time = isinstance(controller.stabiliser, FiniteTime) and controller.sampled is None
+    if finite_time and hasattr(loop.plant, "finite_time_accuracy"):
+        return loop.plant.finite_time_accuracy
+    return getattr(loop.plant, "default_accuracy", DEFAULT_ACCURACY)
 
 
 def _evaluator(loop: ClosedLoop, curves, hip_force_at, models):
@@ -592,6 +603,7 @@ __all__ = [
     "StepResult",
     "WalkResult",
     "build_closed_loop",
+    "default_accuracy",
     "fixed_point_state",
     "pre_impact_states",
     "walk",

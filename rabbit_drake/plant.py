@@ -158,9 +158,16 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
     """
 
     # How `closed_loop.walk` integrates this plant unless told otherwise (chosen by measurement:
-    # benchmarks/closed_loop_speed.py): the rate error stays below 1e-6 m/s on every step.
+    # benchmarks/closed_loop_speed.py): the rate error stays below 1e-6 m/s on every step (9.8e-7
+    # at most over 40 steps of the shipped gaits, with PD).
     default_integrator = "rk5"
     default_accuracy = 1e-5
+    # The finite-time stabiliser in continuous time: its feedback is not Lipschitz on Z (fractional
+    # powers of y and y'), where error control misjudges the step, so at 1e-5 the rate drifts from
+    # the zero dynamics' by up to 6.8e-5 m/s over 20 steps of the shipped gaits (and experiment B's
+    # rate without PI by 1.3e-4); 5e-8 keeps every step within 1e-6 (9.2e-7 at most over 40 steps),
+    # at 2.6x the evaluations.
+    finite_time_accuracy = 5e-8
     # With a digital controller the integrator steps at most one period at a time: a third-order
     # method is then accurate to far below the default accuracy, at half the cost.
     sampled_integrator = "rk3"

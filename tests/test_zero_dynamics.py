@@ -179,3 +179,43 @@ def test_finite_time_controller_converges_to_z(gait):
     y, ydot, _, _ = loop.controller.terms(x[:NQ], x[NQ:])
     assert np.abs(y).max() < 1e-5 and np.abs(ydot).max() < 1e-4
     assert result.steps[-1].rate == pytest.approx(zd.rate(zd.zeta_star), abs=5e-3)
+
+
+@pytest.mark.parametrize(
+    ("name", "stabiliser", "steps"),
+    [("wgk2003-0.30", "pd", 20), ("wgk2003-0.50", "pd", 10), ("wgk2003-0.50", "finite-time", 10)],
+)
+def test_the_default_accuracy_holds_every_steps_rate_to_1e6(name, stabiliser, steps):
+    """From the fixed point the closed loop stays on its periodic orbit, so each step's rate is the
+    zero dynamics' but for the integration error, which builds up over the steps (the orbit
+    attracts at delta_zero^2 per step). At `walk`'s default accuracy, 1e-5 with PD and the plant's
+    finite_time_accuracy with the finite-time stabiliser, every step is within 1e-6 m/s (measured
+    at most 9.8e-7 over 40 steps of the shipped gaits; the finite-time stabiliser at 1e-5 drifts
+    by 3.6e-5 in these 10 steps)."""
+    from rabbit_drake.plant import RabbitPlant
+    from rabbit_drake.scenario import Scenario, run_scenario
+
+    zd = ZeroDynamics.of(load_gait(name))
+    walked = run_scenario(Scenario(gait=name, steps=steps, stabiliser=stabiliser)).walk
+    assert walked.status == "walking" and len(walked.steps) == steps
+    expected = RabbitPlant.default_accuracy if stabiliser == "pd" else RabbitPlant.finite_time_accuracy
+    assert walked.stats["accuracy"] == expected
+    assert max(abs(step.rate - float(zd.rate(zd.zeta_star))) for step in walked.steps) < 1e-6
+
+
+def test_default_accuracy_is_the_finite_time_one_only_for_continuous_control_on_rigid_ground(gait):
+    """A digital controller holds its torques between samples (a smooth vector field in each
+    integrator step) and the compliant ground has its own measured default: both keep the
+    plant's default accuracy with the finite-time stabiliser too."""
+    from rabbit_drake.closed_loop import default_accuracy
+    from rabbit_drake.compliant import CompliantRabbit
+    from rabbit_drake.controller import PD, FiniteTime, SampledData
+    from rabbit_drake.plant import RabbitPlant
+
+    assert default_accuracy(build_closed_loop(gait, stabiliser=PD())) == RabbitPlant.default_accuracy
+    assert default_accuracy(build_closed_loop(gait, stabiliser=FiniteTime())) == RabbitPlant.finite_time_accuracy
+    digital = build_closed_loop(gait, stabiliser=FiniteTime(), sampled=SampledData(1e-3))
+    assert default_accuracy(digital) == RabbitPlant.default_accuracy
+    compliant = build_closed_loop(load_gait("wgk2003-0.30"), stabiliser=FiniteTime(), ground="compliant")
+    assert default_accuracy(compliant) == CompliantRabbit.default_accuracy
+    assert RabbitPlant.finite_time_accuracy < RabbitPlant.default_accuracy
