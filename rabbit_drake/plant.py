@@ -166,7 +166,7 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
     # powers of y and y'), where error control misjudges the step, so at 1e-5 the rate drifts from
     # the zero dynamics' by up to 6.8e-5 m/s over 20 steps of the shipped gaits (and experiment B's
     # rate without PI by 1.3e-4); 5e-8 keeps every step within 1e-6 (9.2e-7 at most over 40 steps),
-    # at 2.6x the evaluations.
+    # at 2.6-3.9x the evaluations (the most from the fixed point, the least in experiments A and B).
     finite_time_accuracy = 5e-8
     # With a digital controller the integrator steps at most one period at a time: a third-order
     # method is then accurate to far below the default accuracy, at half the cost.

@@ -117,8 +117,9 @@ def test_each_impact_is_approached_in_two_steps_and_isolated(stabiliser):
     """`simulation.advance` lands within Drake's isolation window from the step before the impact
     (once its quadratic prediction is good to a fraction of the window), so the millisecond before
     each impact holds two integrator step ends and the impact itself; the guard at every impact is
-    zero to the event tolerance (the swing foot's height, m)."""
-    result = run_scenario(Scenario(steps=6, stabiliser=stabiliser)).walk
+    zero to the event tolerance (the swing foot's height, m). Both at accuracy 1e-5: at its own
+    default, 5e-8, the finite-time loop's shorter steps (2.7 ms) sometimes leave one more first."""
+    result = run_scenario(Scenario(steps=6, stabiliser=stabiliser, accuracy=1e-5)).walk
     assert result.status == "walking"
     t, _ = result.logs["state"]
     for step in result.steps:

@@ -212,8 +212,9 @@ def test_default_accuracy_is_the_finite_time_one_only_for_continuous_control_on_
     from rabbit_drake.controller import PD, FiniteTime, SampledData
     from rabbit_drake.plant import RabbitPlant
 
-    assert default_accuracy(build_closed_loop(gait, stabiliser=PD())) == RabbitPlant.default_accuracy
-    assert default_accuracy(build_closed_loop(gait, stabiliser=FiniteTime())) == RabbitPlant.finite_time_accuracy
+    pd, finite_time = (build_closed_loop(gait, stabiliser=s) for s in (PD(), FiniteTime()))
+    assert default_accuracy(pd) == RabbitPlant.default_accuracy
+    assert default_accuracy(finite_time) == RabbitPlant.finite_time_accuracy
     digital = build_closed_loop(gait, stabiliser=FiniteTime(), sampled=SampledData(1e-3))
     assert default_accuracy(digital) == RabbitPlant.default_accuracy
     compliant = build_closed_loop(load_gait("wgk2003-0.30"), stabiliser=FiniteTime(), ground="compliant")
