@@ -163,8 +163,8 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
     default_integrator = "rk5"
     default_accuracy = 1e-5
     # The finite-time stabiliser in continuous time: its feedback is not Lipschitz on Z (fractional
-    # powers of y and y'), where error control misjudges the step, so at 1e-5 the rate drifts from
-    # the zero dynamics' by up to 6.8e-5 m/s over 20 steps of the shipped gaits (and experiment B's
+    # powers of y and y'), and there the same accuracy leaves a larger error: at 1e-5 the rate drifts
+    # from the zero dynamics' by up to 6.8e-5 m/s over 20 steps of the shipped gaits (experiment B's
     # rate without PI by 1.3e-4); 5e-8 keeps every step within 1e-6 (9.2e-7 at most over 40 steps),
     # at 2.6-3.9x the evaluations (the most from the fixed point, the least in experiments A and B).
     finite_time_accuracy = 5e-8
