@@ -306,11 +306,11 @@ class HzdController(LeafSystem):
             # computed from one context, which would hold the torques of the previous sample).
             self.DeclarePeriodicUnrestrictedUpdateEvent(sampled.period, 0.0, self._sample)
             # At an impact the legs are relabelled (q+ = R q-): the held torques stay on the same
-            # physical motors, and the previous reading is relabelled for the next difference.
-            self.DeclarePerStepDiscreteUpdateEvent(self._follow_relabelling)
-            # The applied torques relabelled for the walker's step now: from an impact on, before the
-            # per-step relabelling stores them (the plant's check at that instant reads them). Cached
-            # on the discrete state and the step record, so computed once per sample and per impact.
+            # physical motors, and the previous reading is relabelled for the next difference. The
+            # port and the next sample read the state relabelled for the walker's step now
+            # (`_relabelled`), and the sample stores it so: the torques are relabelled from the
+            # impact on (the plant's check at that instant reads them). Cached on the discrete
+            # state and the step record, so computed once per sample and per impact.
             self.DeclareVectorOutputPort(
                 "u",
                 NU,
@@ -497,15 +497,6 @@ class HzdController(LeafSystem):
             applied = applied[legs]
         xd[L["steps"]] = steps
         return xd, applied
-
-    def _follow_relabelling(self, context, discrete_state):
-        steps = self._step_count(context)
-        if steps == int(context.get_discrete_state(0).GetAtIndex(self._layout["steps"])):
-            return EventStatus.DidNothing()
-        xd, applied = self._relabelled(context, steps)
-        discrete_state.get_mutable_vector(0).SetFromVector(xd)
-        discrete_state.get_mutable_vector(1).SetFromVector(applied)
-        return EventStatus.Succeeded()
 
     def _sample(self, context, state):
         discrete_state = state.get_mutable_discrete_state()
