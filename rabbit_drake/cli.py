@@ -673,6 +673,10 @@ def print_steps(result, pi: bool) -> None:
             line += f"{sp:>10}{d['w']:>9.4f}{d['e']:>9.4f}"
         print(line)
     print(f"status: {status_line(result)}")
+    stats = result.stats
+    evaluations = stats.get("derivative_evaluations")
+    work = "" if evaluations is None else f", {evaluations} derivative evaluations"
+    print(f"integrated with {stats['integrator']} at accuracy {stats['accuracy']:g}{work}")
 
 
 MESHCAT_HELP = (

@@ -341,6 +341,7 @@ class WalkResult:
             "status": self.status,
             "reason": self.reason,
             "duration": self.duration,
+            "integration": dict(self.stats),
             "steps": [s.to_dict() for s in self.steps],
         }
 

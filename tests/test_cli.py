@@ -11,6 +11,7 @@ import pytest
 
 from rabbit_drake.cli import SIGPIPE_EXIT, join_negative_values, main, make_parser
 from rabbit_drake.gaits import load_gait
+from rabbit_drake.plant import RabbitPlant
 from rabbit_drake.step_map import linearise, reachable_rates, spectral_radius
 from rabbit_drake.virtual_constraints import default_delta_alpha
 from rabbit_drake.zero_dynamics import ZeroDynamics
@@ -57,11 +58,25 @@ def test_simulate_json(capsys):
     ):
         assert key in data["steps"][0]
     assert abs(data["steps"][1]["rate"] - 0.5) < 1e-4
+    # What integrated it: the plant's defaults (PD), and the work they took.
+    integration = data["integration"]
+    assert (integration["integrator"], integration["accuracy"]) == ("rk5", RabbitPlant.default_accuracy)
+    assert integration["derivative_evaluations"] > integration["steps_taken"] > 0
 
 
 def test_simulate_table(capsys):
     code, out, _ = run(capsys, "simulate", "--gait", "as_built-0.50", "--steps", "1")
     assert code == 0 and "rate m/s" in out and "status: walking" in out
+    assert "integrated with rk5 at accuracy 1e-05, " in out
+
+
+def test_simulate_reports_the_finite_time_stabilisers_own_accuracy(capsys):
+    args = ("simulate", "--gait", "wgk2003-0.50", "--steps", "1", "--stabiliser", "finite-time", "--json")
+    code, out, _ = run(capsys, *args)
+    assert code == 0
+    assert json.loads(out)["integration"]["accuracy"] == RabbitPlant.finite_time_accuracy
+    code, out, _ = run(capsys, *args, "--accuracy", "1e-5")
+    assert code == 0 and json.loads(out)["integration"]["accuracy"] == 1e-5
 
 
 @pytest.mark.parametrize(
