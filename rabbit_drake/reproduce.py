@@ -21,7 +21,8 @@ no value, never NaN):
   ``steady_rate`` (float: mean of the last 5 steps of a run that kept walking, 0 otherwise),
   ``final_rate``, ``peak_torque`` (float | null), ``within_rabbit_torque_limit`` (bool: peak
   torque <= 150 N m), ``saturated_time`` (float, s with a torque at the limit), ``tracking``
-  ([segment], empty without PI),
+  ([segment], empty without PI), ``integration`` ({``integrator``: str, ``accuracy``: float,
+  ``derivative_evaluations``, ``steps_taken``: int}: what integrated the run),
   ``csv`` (file name), ``steps`` ([step]: the fields of `closed_loop.StepResult`).
 - ``envelopes`` (with ``--beyond`` only): {kind: envelope} for ``speed-range``, ``hip-force``,
   ``mismatch`` and ``push`` of the paper's gait and gains (`rabbit_drake.envelopes`), each with
@@ -143,6 +144,7 @@ def run_entry(
         "within_rabbit_torque_limit": bool(peak_torque(result) <= RABBIT_TORQUE_LIMIT + 1e-9),
         "saturated_time": float(sum(s.saturated_time for s in result.steps)),
         "tracking": tracking(experiment, result) if gains is not None else [],
+        "integration": dict(result.stats),
         "csv": csv,
         "steps": [s.to_dict() for s in result.steps],
     }

@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 
 from rabbit_drake.cli import main
+from rabbit_drake.compliant import CompliantRabbit
+from rabbit_drake.plant import RabbitPlant
 from rabbit_drake.reproduce import REPORT_SCHEMA_VERSION, report_markdown
 
 
@@ -31,8 +33,13 @@ def test_report_follows_its_schema(report):
             assert paper[field] is None or isinstance(paper[field], float), (key, field)
         assert isinstance(paper["with_pi"], str) and isinstance(paper["without_pi"], str)
         assert {"with_pi", "without_pi"} <= set(entry["runs"])
+        # The runs' own default accuracies: the finite-time stabiliser's on rigid ground (every
+        # step's rate within 1e-6 of the zero dynamics'), the compliant ground's for C.
+        accuracy = CompliantRabbit.default_accuracy if key == "C" else RabbitPlant.finite_time_accuracy
         for label, run in entry["runs"].items():
             assert (run["gains"] is None) == (label == "without_pi")
+            assert (run["integration"]["integrator"], run["integration"]["accuracy"]) == ("rk5", accuracy)
+            assert run["integration"]["derivative_evaluations"] > run["integration"]["steps_taken"] > 0
             assert (run["tracking"] == []) == (label == "without_pi")
             walked = {s["step"] for s in run["steps"]}
             assert run["steps_walked"] == len(walked)
