@@ -285,6 +285,9 @@ class RunResult:
             "max_friction_ratio": extreme([s.max_friction_ratio for s in steps], max),
             "saturated_time": float(sum(s.saturated_time for s in steps)),
             "duration": self.walk.duration,
+            # What integrated the run (`accuracy` None in the scenario: the default for its stabiliser).
+            "integrator_used": self.walk.stats.get("integrator"),
+            "accuracy_used": self.walk.stats.get("accuracy"),
         }
 
 

@@ -49,6 +49,8 @@ ROW_FIGURES = (
     "max_friction_ratio",
     "saturated_time",
     "duration",
+    "integrator_used",
+    "accuracy_used",
 )
 STEP_COLUMNS = (
     "step",

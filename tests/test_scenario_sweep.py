@@ -9,6 +9,7 @@ from rabbit_drake.cli import main
 from rabbit_drake.closed_loop import HipForce, PiSettings, build_closed_loop, walk
 from rabbit_drake.controller import FiniteTime
 from rabbit_drake.gaits import load_gait
+from rabbit_drake.plant import RabbitPlant
 from rabbit_drake.scenario import Scenario, run_scenario
 from rabbit_drake.supervisor import PiGains, SetpointSchedule
 from rabbit_drake.sweep import SweepSpec, read_table, run_sweep, steps_path, sweep_to_file
@@ -112,6 +113,10 @@ def test_sweep_rows_are_the_same_serially_on_a_pool_and_on_dask():
     assert serial.steps == pool.steps == dask.steps
     assert [r["status"] for r in serial.rows] == ["walking"] * 3
     assert serial.rows[0]["run_id"] == scenarios[0].key()
+    # Each row says what integrated it: the plant's defaults, continuous and digital.
+    continuous = (RabbitPlant.default_integrator, RabbitPlant.default_accuracy)
+    digital = (RabbitPlant.sampled_integrator, RabbitPlant.default_accuracy)
+    assert [(r["integrator_used"], r["accuracy_used"]) for r in serial.rows] == [continuous] * 2 + [digital]
 
 
 def test_a_scenario_given_twice_runs_once_and_has_its_row_twice(monkeypatch):
