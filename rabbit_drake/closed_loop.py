@@ -442,6 +442,8 @@ def walk(
 def default_accuracy(loop: ClosedLoop) -> float:
     """The integrator accuracy `walk` uses for `loop` unless told: the plant's measured default, or
     its ``finite_time_accuracy`` (where it has one) under the finite-time stabiliser in continuous time."""
+    if not isinstance(loop, ClosedLoop):
+        raise ValueError(f"loop must be a ClosedLoop (build_closed_loop), got {type(loop).__name__}")
     controller = loop.controller
     finite_time = isinstance(controller.stabiliser, FiniteTime) and controller.sampled is None
     if finite_time and hasattr(loop.plant, "finite_time_accuracy"):

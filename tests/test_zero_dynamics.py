@@ -220,3 +220,5 @@ def test_default_accuracy_is_the_finite_time_one_only_for_continuous_control_on_
     compliant = build_closed_loop(load_gait("wgk2003-0.30"), stabiliser=FiniteTime(), ground="compliant")
     assert default_accuracy(compliant) == CompliantRabbit.default_accuracy
     assert RabbitPlant.finite_time_accuracy < RabbitPlant.default_accuracy
+    with pytest.raises(ValueError, match="loop must be a ClosedLoop"):
+        default_accuracy(gait)
