@@ -13,6 +13,17 @@ HZD rate, the steady rate (mean of the last 5 steps). Ratios: each baseline run 
 fastest package run of the same stabiliser at equal or smaller rate error (speed = baseline time /
 package time, from the medians; > 1 means the package is faster).
 
+Floor: what pydrake allows at most. Each package run's derivative evaluations at the floor cost of
+one (`evaluation_floor`: Drake's and pybind11's cost for the loop's three Python callbacks with
+trivial calculations, plus the MultibodyPlant and LAPACK calls of one evaluation; the law's numpy
+and every other line of the package's Python cost nothing) and its integrator steps at the floor
+cost of one (`run_budget.stepping_floor`: three witnesses, the per-step update, the loggers and the
+monitor, all trivial), with nothing else (no diagram building, no per-step figures): the speed no
+implementation of this architecture in pydrake can pass, and, against each baseline run, the
+largest ratio that leaves (issue 9: a target out of reach in pydrake is shown by its floor). A
+second column adds the law's numpy alone (`HzdController.law` on a given support solve): the least
+Python an implementation that computes the law in numpy runs.
+
 `--before REF` also measures the package as it is at git ref REF (exported to a temporary
 directory and run in a worker process, its runs interleaved with the others): a before/after
 table in one run, with each package run's speed-up over its `before` twin.
@@ -40,7 +51,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import evaluation_floor  # noqa: E402
+import numpy as np  # noqa: E402
 import plain_baseline  # noqa: E402
+import run_budget  # noqa: E402
 
 from rabbit_drake.gaits import load_gait  # noqa: E402
 from rabbit_drake.scenario import Scenario, run_scenario  # noqa: E402
@@ -69,6 +83,7 @@ def package_run(scenario: Scenario):
             "cpu": cpu,
             "integrator": walk.stats["integrator"],
             "accuracy": walk.stats["accuracy"],
+            "integrator_steps": walk.stats.get("steps_taken"),
         }
 
     return run
@@ -235,12 +250,14 @@ def measure(args) -> dict:
             "us_per_evaluation_cpu": 1e6 * cpu / first["evaluations"],
             "repeatable": repeatable,
             "rates": first["rates"],
+            "integrator_steps": first.get("integrator_steps"),
         }
         if kind == "compliant":
             row["steady_rate"] = statistics.fmean(first["rates"][-5:])
         else:
             row["max_rate_error"] = max(abs(r - hzd) for r in first["rates"])
         table.append(row)
+    floor = measure_floor(args.repeats, table)
     return {
         "machine": {
             "loadavg_at_start": load,
@@ -256,17 +273,42 @@ def measure(args) -> dict:
         "before": None if before is None else {"ref": before.ref, "commit": before.commit},
         "rows": table,
         "ratios": ratios(table),
+        "floor": floor,
+        "ratios_at_floor": ratios(table, cost="floor_cpu"),
         "ratios_before": ratios(table, "before") if before is not None else [],
         "speedups": speedups(table),
     }
 
 
-def ratios(table: list[dict], code: str = "this") -> list[dict]:
+def measure_floor(repeats: int, table: list[dict]) -> dict:
+    """The floor costs (CPU us per evaluation, per integrator step; the best of `repeats` rounds), and
+    each rigid package run's floor: ``floor_cpu`` (s), ``sim_per_cpu_at_floor`` and
+    ``sim_per_cpu_at_floor_with_law`` added to its row."""
+    measure = evaluation_floor.rigid_floor(evaluation_floor.rigid_states(400, np.random.default_rng(0)))
+    frame, calls, law = (min(v) for v in zip(*(measure(1) for _ in range(repeats))))
+    default = next(r for r in table if r["run"] == "package pd, defaults")
+    per_step = run_budget.stepping_floor(default["sim_time"], default["integrator_steps"], repeats)
+    for r in table:
+        if r["kind"] == "package" and r["integrator_steps"] is not None:
+            evaluations = r["evaluations_per_step"] * r["steps"]
+            r["floor_cpu"] = 1e-6 * (evaluations * (frame + calls) + r["integrator_steps"] * per_step)
+            r["sim_per_cpu_at_floor"] = r["sim_time"] / r["floor_cpu"]
+            r["sim_per_cpu_at_floor_with_law"] = r["sim_time"] / (r["floor_cpu"] + 1e-6 * evaluations * law)
+    return {
+        "us_per_evaluation": frame + calls,
+        "us_callbacks": frame,
+        "us_plant_and_lapack": calls,
+        "us_law": law,
+        "us_per_integrator_step": per_step,
+    }
+
+
+def ratios(table: list[dict], code: str = "this", cost: str = "cpu") -> list[dict]:
     """Each baseline run against the fastest package run (same stabiliser) with rate error <= its own.
 
     speed = baseline time / package time (> 1: the package is faster), CPU and wall; evaluations per
     step and CPU us per evaluation are package / baseline. `code`: this checkout's package runs or
-    the `before` ones.
+    the `before` ones. `cost` "floor_cpu": the package runs at their floor (`measure_floor`), CPU only.
     """
     out = []
     for b in (r for r in table if r["kind"] == "baseline"):
@@ -277,14 +319,15 @@ def ratios(table: list[dict], code: str = "this") -> list[dict]:
             and p["code"] == code
             and p["stabiliser"] == b["stabiliser"]
             and p["max_rate_error"] <= b["max_rate_error"]
+            and cost in p
         ]
         entry = {"baseline": b["run"], "package": None}
         if peers:
-            p = min(peers, key=lambda r: r["cpu"])
+            p = min(peers, key=lambda r: r[cost])
             entry.update(
                 package=p["run"],
-                speed_cpu=b["cpu"] / p["cpu"],
-                speed_wall=b["wall"] / p["wall"],
+                speed_cpu=b["cpu"] / p[cost],
+                speed_wall=b["wall"] / p["wall"] if cost == "cpu" else None,
                 evaluations=p["evaluations_per_step"] / b["evaluations_per_step"],
                 us_per_evaluation_cpu=p["us_per_evaluation_cpu"] / b["us_per_evaluation_cpu"],
             )
@@ -359,6 +402,7 @@ def print_report(data: dict) -> None:
                 f"{r['baseline']:<46}{r['package']:<{w}}{r['speed_cpu']:>10.2f}{r['speed_wall']:>11.2f}"
                 f"{r['evaluations']:>7.2f}{r['us_per_evaluation_cpu']:>12.2f}"
             )
+    print_floor(data, w)
     if data.get("speedups"):
         b = data["before"]
         print(f"\nthis checkout / {b['ref']} ({b['commit'][:10]}): CPU time before / now, and now / before")
@@ -369,6 +413,39 @@ def print_report(data: dict) -> None:
             print(
                 f"{r['run']:<46}{r['speed_cpu']:>13.2f}{r['evaluations']:>7.2f}{r['us_per_evaluation_cpu']:>12.2f}"
             )
+
+
+def print_floor(data: dict, w: int) -> None:
+    f = data["floor"]
+    print(
+        f"\nat pydrake's floor: {f['us_per_evaluation']:.1f} CPU us per evaluation ({f['us_callbacks']:.1f} "
+        f"callbacks + {f['us_plant_and_lapack']:.1f} MultibodyPlant and LAPACK), "
+        f"{f['us_per_integrator_step']:.1f} per integrator step, nothing else; the law's numpy alone "
+        f"{f['us_law']:.1f} per evaluation"
+    )
+    head = (
+        f"{'package run':<{w}}{'evaluations':>12}{'int. steps':>11}{'sim s/CPU s':>12}{'at floor':>10}"
+        f"{'at floor with the law':>23}"
+    )
+    print(head)
+    print("-" * len(head))
+    for r in data["rows"]:
+        if "floor_cpu" in r:
+            evaluations = round(r["evaluations_per_step"] * r["steps"])
+            print(
+                f"{r['run']:<{w}}{evaluations:>12}{r['integrator_steps']:>11}{r['sim_per_cpu']:>12.1f}"
+                f"{r['sim_per_cpu_at_floor']:>10.1f}{r['sim_per_cpu_at_floor_with_law']:>23.1f}"
+            )
+    print(
+        "\nthe package at its floor / baseline (CPU): the most any implementation of this architecture gives"
+    )
+    head = f"{'baseline run':<46}{'package run at its floor':<{w}}{'speed CPU':>10}"
+    print(head)
+    print("-" * len(head))
+    for r in data["ratios_at_floor"]:
+        package = "(no package run is as accurate)" if r["package"] is None else r["package"]
+        speed = "" if r["package"] is None else f"{r['speed_cpu']:>10.2f}"
+        print(f"{r['baseline']:<46}{package:<{w}}{speed}")
 
 
 def profile(steps: int, top: int = 15) -> None:
