@@ -25,7 +25,8 @@ floating plant's forward dynamics and the controller's own support solve on the 
 Each section ends with an upper bound on the speed of a default run: its derivative evaluations
 per simulated second (measured on a short walk) at the floor's cost, with nothing else (no
 witnesses, loggers or per-step work). Where that bound is below a target, the target is out of
-reach in pydrake for this architecture.
+reach in pydrake for this architecture. A second bound adds the laws the loop computes in Python
+(the controller's law alone; for the compliant ground also the contact law, as in the loop).
 
 CPU time (time.process_time), the best of --repeats rounds of --states states each.
 
@@ -330,7 +331,8 @@ def rigid_rows(args, rng) -> tuple[list, float, float]:
         ("  in the loop: HzdController.law", no_solve - neither),
         ("  in the loop: the rest beyond the skeleton (ports' numpy, bookkeeping)", neither - frame),
     ]
-    return rows, frame + dynamics, evaluations_per_second(build_closed_loop(gait), 10)
+    laws = (("the law's numpy alone", law),)
+    return rows, frame + dynamics, evaluations_per_second(build_closed_loop(gait), 10), laws
 
 
 def fixed_point_context(loop):
@@ -432,7 +434,13 @@ def compliant_rows(args) -> tuple[list, float, float]:
         ("  in the loop: HzdController.law", no_solve - neither),
         ("  in the loop: the rest beyond the skeleton and the plant calls", rest),
     ]
-    return rows, frame + calls_us, evaluations_per_second(build_closed_loop(gait, ground="compliant"), 2)
+    laws = (("the contact law's Python in the loop", package - no_contact), ("the law's numpy alone", law))
+    return (
+        rows,
+        frame + calls_us,
+        evaluations_per_second(build_closed_loop(gait, ground="compliant"), 2),
+        laws,
+    )
 
 
 def main(argv=None) -> None:
@@ -443,7 +451,7 @@ def main(argv=None) -> None:
     rng = np.random.default_rng(0)
     print(f"CPU us per evaluation, best of {args.repeats} x {args.states} states")
     for section, target in ((rigid_rows(args, rng), 50), (compliant_rows(args), 10)):
-        rows, floor, per_second = section
+        rows, floor, per_second, laws = section
         for name, us in rows:
             print(f"{name:<72}{us:8.1f}")
         bound = 1e6 / (per_second * floor)
@@ -451,6 +459,9 @@ def main(argv=None) -> None:
             f"  a default run: {per_second:.0f} evaluations per simulated second; at the floor, the "
             f"evaluations alone run at {bound:.1f}x real time (target {target}x)"
         )
+        # The laws are computation the loop cannot do without: with them at their cost as measured.
+        with_laws = 1e6 / (per_second * (floor + sum(us for _, us in laws)))
+        print(f"  and with {' and '.join(name for name, _ in laws)} added: {with_laws:.1f}x real time")
 
 
 if __name__ == "__main__":
