@@ -301,7 +301,7 @@ def rigid_floor(states):
     return measure
 
 
-def rigid_rows(args, rng) -> tuple[list, float, float]:
+def rigid_rows(args, rng) -> tuple[list, float, float, tuple]:
     gait = load_gait(GAIT)
     states = rigid_states(args.states, rng)
     loop = build_closed_loop(gait)
@@ -359,7 +359,7 @@ def compliant_states(loop, gait, seconds: float = 0.6) -> list:
     return states
 
 
-def compliant_rows(args) -> tuple[list, float, float]:
+def compliant_rows(args) -> tuple[list, float, float, tuple]:
     gait = load_gait(COMPLIANT_GAIT)
     loop = build_closed_loop(gait, ground="compliant")
     states = compliant_states(loop, gait)
