@@ -99,9 +99,14 @@ class Before:
 
     def __init__(self, ref: str):
         self.ref = ref
-        self.commit = subprocess.run(
-            ["git", "-C", str(REPO), "rev-parse", ref], capture_output=True, text=True, check=True
-        ).stdout.strip()
+        found = subprocess.run(
+            ["git", "-C", str(REPO), "rev-parse", "--verify", "--quiet", f"{ref}^{{commit}}"],
+            capture_output=True,
+            text=True,
+        )
+        if found.returncode != 0:
+            raise SystemExit(f"closed_loop_speed: error: --before {ref!r} is not a commit of {REPO}")
+        self.commit = found.stdout.strip()
         self._dir = tempfile.TemporaryDirectory(prefix="closed_loop_speed_before_")
         archive = subprocess.run(
             ["git", "-C", str(REPO), "archive", self.commit, "rabbit_drake"], capture_output=True, check=True
@@ -389,19 +394,7 @@ def print_report(data: dict) -> None:
         b = data["before"]
         titles.append(("ratios_before", f"the same for the package at {b['ref']} ({b['commit'][:10]})"))
     for key, title in titles:
-        print(f"\n{title}")
-        head = f"{'baseline run':<46}{'package run':<{w}}{'speed CPU':>10}{'speed wall':>11}"
-        head += f"{'evals':>7}{'CPU us/eval':>12}"
-        print(head)
-        print("-" * len(head))
-        for r in data[key]:
-            if r["package"] is None:
-                print(f"{r['baseline']:<46}{'(no package run is as accurate)':<{w}}")
-                continue
-            print(
-                f"{r['baseline']:<46}{r['package']:<{w}}{r['speed_cpu']:>10.2f}{r['speed_wall']:>11.2f}"
-                f"{r['evaluations']:>7.2f}{r['us_per_evaluation_cpu']:>12.2f}"
-            )
+        print_ratios(title, "package run", data[key], w)
     print_floor(data, w)
     if data.get("speedups"):
         b = data["before"]
@@ -436,16 +429,30 @@ def print_floor(data: dict, w: int) -> None:
                 f"{r['run']:<{w}}{evaluations:>12}{r['integrator_steps']:>11}{r['sim_per_cpu']:>12.1f}"
                 f"{r['sim_per_cpu_at_floor']:>10.1f}{r['sim_per_cpu_at_floor_with_law']:>23.1f}"
             )
-    print(
-        "\nthe package at its floor / baseline (CPU): the most any implementation of this architecture gives"
+    title = (
+        "the package at its floor / baseline (CPU): the most any implementation of this architecture gives"
     )
-    head = f"{'baseline run':<46}{'package run at its floor':<{w}}{'speed CPU':>10}"
+    print_ratios(title, "package run at its floor", data["ratios_at_floor"], w, cpu_only=True)
+
+
+def print_ratios(
+    title: str, package_column: str, entries: list[dict], w: int, cpu_only: bool = False
+) -> None:
+    """A table of `ratios` entries; `cpu_only` for those of the package at its floor (CPU speed only)."""
+    print(f"\n{title}")
+    head = f"{'baseline run':<46}{package_column:<{w}}{'speed CPU':>10}"
+    if not cpu_only:
+        head += f"{'speed wall':>11}{'evals':>7}{'CPU us/eval':>12}"
     print(head)
     print("-" * len(head))
-    for r in data["ratios_at_floor"]:
-        package = "(no package run is as accurate)" if r["package"] is None else r["package"]
-        speed = "" if r["package"] is None else f"{r['speed_cpu']:>10.2f}"
-        print(f"{r['baseline']:<46}{package:<{w}}{speed}")
+    for r in entries:
+        if r["package"] is None:
+            print(f"{r['baseline']:<46}{'(no package run is as accurate)':<{w}}")
+            continue
+        line = f"{r['baseline']:<46}{r['package']:<{w}}{r['speed_cpu']:>10.2f}"
+        if not cpu_only:
+            line += f"{r['speed_wall']:>11.2f}{r['evaluations']:>7.2f}{r['us_per_evaluation_cpu']:>12.2f}"
+        print(line)
 
 
 def profile(steps: int, top: int = 15) -> None:

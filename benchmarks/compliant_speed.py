@@ -63,6 +63,8 @@ def main() -> None:
     parser.add_argument("--accuracy", type=float, default=None, help="default: walk()'s")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
+    if args.steps < 5 or args.repeat < 1:
+        parser.error("--steps must be >= 5 (the steady rate averages 5 steps) and --repeat >= 1")
     rows = []
     for integrator in args.integrators.split(","):
         runs = [run(integrator, args.steps, args.accuracy) for _ in range(args.repeat)]

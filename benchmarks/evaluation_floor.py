@@ -448,6 +448,8 @@ def main(argv=None) -> None:
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--states", type=int, default=400)
     args = parser.parse_args(argv)
+    if args.repeats < 1 or args.states < 1:
+        parser.error("--repeats and --states must be >= 1")
     rng = np.random.default_rng(0)
     print(f"CPU us per evaluation, best of {args.repeats} x {args.states} states")
     for section, target in ((rigid_rows(args, rng), 50), (compliant_rows(args), 10)):

@@ -22,6 +22,8 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
+    if args.runs < 1 or args.steps < 1 or args.workers < 1:
+        parser.error("--runs, --steps and --workers must be >= 1")
     spec = SweepSpec(
         Scenario(steps=args.steps, kp=5.0, ki=2.0),
         random={"mismatch_torso": (0.9, 1.1), "mismatch_tibia": (0.9, 1.1)},
