@@ -142,7 +142,8 @@ def stepping_floor(duration: float, integrator_steps: int, repeats: int) -> floa
     """CPU us per integrator step of Drake's and pybind11's per-step work with the package's machinery
     (three witnesses at both ends of each step, the per-step update, the loggers of the state, the
     torques, the stance force, the accelerations and the step record, a monitor), all trivial:
-    the skeleton simulated with it minus without it, over as many steps as the default run takes."""
+    the skeleton simulated with it minus without it (the fastest of `repeats` rounds of each), over as
+    many steps as the default run takes."""
 
     def simulated(machinery: bool) -> tuple[float, int]:
         builder = DiagramBuilder()
@@ -165,11 +166,13 @@ def stepping_floor(duration: float, integrator_steps: int, repeats: int) -> floa
         simulator.AdvanceTo(duration)
         return time.process_time() - start, simulator.get_integrator().get_num_steps_taken()
 
-    best = float("inf")
+    # The fastest of each, then their difference: the fastest difference of pairs is biased low by
+    # the noise of both, and can come out negative.
+    with_it, without = float("inf"), float("inf")
     for _ in range(repeats):
-        (with_it, steps), (without, _) = simulated(True), simulated(False)
-        best = min(best, 1e6 * (with_it - without) / steps)
-    return best
+        (seconds, steps), (bare, _) = simulated(True), simulated(False)
+        with_it, without = min(with_it, seconds), min(without, bare)
+    return 1e6 * (with_it - without) / steps
 
 
 def scan_accuracy() -> list[tuple[str, float, int, float]]:
