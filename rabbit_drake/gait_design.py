@@ -491,6 +491,13 @@ def coefficient_bounds(order: int) -> tuple[np.ndarray, np.ndarray]:
     return lower, upper
 
 
+# SNOPT's stopping tolerances. A design is reproducible to these, not bit for bit: newer numpy,
+# scipy or drake move the last bits of each evaluation, and SNOPT then stops at a point a little
+# elsewhere inside them (2e-11 in alpha between the libraries of two days, measured 2026-12-24).
+OPTIMALITY_TOLERANCE = 1e-5
+FEASIBILITY_TOLERANCE = 1e-7
+
+
 class _Solve:
     """One SNOPT solve of the design programme; `torque_limit` is the limit enforced at the nodes."""
 
@@ -511,8 +518,8 @@ class _Solve:
         solver = SnoptSolver()
         sid = solver.solver_id()
         options.SetOption(sid, "Major iterations limit", spec.max_iterations)
-        options.SetOption(sid, "Major optimality tolerance", 1e-5)
-        options.SetOption(sid, "Major feasibility tolerance", 1e-7)
+        options.SetOption(sid, "Major optimality tolerance", OPTIMALITY_TOLERANCE)
+        options.SetOption(sid, "Major feasibility tolerance", FEASIBILITY_TOLERANCE)
         options.SetOption(sid, "Iterations limit", 100000)
         started = time.perf_counter()
         try:

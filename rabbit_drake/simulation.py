@@ -111,6 +111,8 @@ def advance(
     """
     context = simulator.get_mutable_context()
     integrator = simulator.get_integrator()
+    # A monitor's termination names the system it ends (drake >= 1.5x refuses None).
+    system = simulator.get_system()
     horizon = integrator.get_maximum_step_size() if horizon is None else horizon
     tolerance = _ISOLATION_PER_ACCURACY * context.get_accuracy()
     approaching = False
@@ -122,14 +124,14 @@ def advance(
         if stop is not None:
             reason = stop(root_context)
             if reason is not None:
-                return EventStatus.ReachedTermination(None, _STOP_PREFIX + reason)
+                return EventStatus.ReachedTermination(system, _STOP_PREFIX + reason)
         if (
             time_to_event is not None
             and not approaching
             and root_context.get_time() > quiet_until
             and time_to_event(root_context) < horizon
         ):
-            return EventStatus.ReachedTermination(None, _APPROACH)
+            return EventStatus.ReachedTermination(system, _APPROACH)
         return EventStatus.DidNothing()
 
     simulator.set_monitor(monitor)

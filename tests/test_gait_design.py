@@ -9,6 +9,8 @@ from rabbit_drake.closed_loop import build_closed_loop, walk
 from rabbit_drake.gait_design import (
     COST_SCALE,
     COSTS,
+    FEASIBILITY_TOLERANCE,
+    OPTIMALITY_TOLERANCE,
     POWER_SMOOTHING,
     DesignSpec,
     GaitDesignError,
@@ -83,8 +85,12 @@ def test_design_at_0_2_reaches_from_the_original_shipped_gaits():
     assert r["peak_torque"] <= 150 and r["max_friction_ratio"] <= 0.595 + 1e-6
     assert "wgk2003-0.30" in r["design"]["route"]
     result.gait.check_impact_invariance()
-    # Deterministic: the route gaits.SHIPPED documents for wgk2003-0.20 gives that file bit for bit.
-    assert np.array_equal(result.gait.alpha, load_gait("wgk2003-0.20").alpha)
+    # Reproducible: the route gaits.SHIPPED documents for wgk2003-0.20 gives that file, to SNOPT's
+    # tolerances (other numpy, scipy or drake releases move the last bits of every evaluation).
+    shipped = load_gait("wgk2003-0.20")
+    np.testing.assert_allclose(result.gait.alpha, shipped.alpha, rtol=0, atol=FEASIBILITY_TOLERANCE)
+    cost = r["design"]["cost_value"]
+    assert cost == pytest.approx(shipped.report["design"]["cost_value"], rel=OPTIMALITY_TOLERANCE)
 
 
 def test_family_of_three_speeds_designs_and_walks():
