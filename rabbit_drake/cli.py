@@ -392,21 +392,19 @@ def run_with_progress(args, scenario, trajectory: bool = False, meshcat=None):
 
 
 def _warn_unreachable_setpoints(gait, schedule) -> None:
-    """A warning for each set-point outside the rates of the gait's periodic orbits over w."""
-    from .step_map import REACH_FRICTION, REACH_TORQUE_LIMIT, REACH_W_MAX, reachable_rates
+    """A warning for each set-point outside the gait's predicted speed band (`speed_band.speed_band`)."""
+    from .speed_band import speed_band
 
-    reach = reachable_rates(gait)
-    limits = (
-        f"|w| <= {REACH_W_MAX:g} rad along delta_alpha, torques <= {REACH_TORQUE_LIMIT:g} N m, "
-        f"friction ratio <= {REACH_FRICTION:g}"
-    )
-    span = (
-        f"this gait has no periodic orbit within {limits}"
-        if reach is None
-        else f"its periodic orbits within {limits} walk at {reach.low:.3f} to {reach.high:.3f} m/s"
-    )
+    try:
+        band = speed_band(gait)
+        span = (
+            f"the periodic orbits that w can move this gait to walk at {band.rate_low:.3f} to "
+            f"{band.rate_high:.3f} m/s (below: {band.limit_low}; above: {band.limit_high})"
+        )
+    except ValueError as err:
+        band, span = None, str(err)
     for step, value in schedule.changes:
-        if reach is None or not (reach.low - 1e-9 <= value <= reach.high + 1e-9):
+        if band is None or not (band.rate_low - 1e-9 <= value <= band.rate_high + 1e-9):
             warn(
                 f"set-point {value:g} m/s (from step {step}) is out of reach: {span}; the robot cannot "
                 "settle there and will slow to a stop, fall or the run will fail"

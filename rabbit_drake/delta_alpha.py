@@ -34,7 +34,8 @@ from pydrake.solvers import MathematicalProgram, Solve
 from .autodiff import split
 from .gait_design import coefficient_bounds
 from .model import NU, RabbitModel
-from .step_map import admissible_orbit, linearise, recommend_gains, seeded_zero_dynamics
+from .speed_band import SpeedBand, speed_band  # noqa: F401 - importable from here as before
+from .step_map import linearise, recommend_gains, seeded_zero_dynamics
 from .virtual_constraints import Gait, default_delta_alpha, validate_delta_alpha
 from .zero_dynamics import ZeroDynamics
 
@@ -168,84 +169,6 @@ def optimise_delta_alpha(
 
 
 # ----------------------------------------------------------------------- speed band
-@dataclass(frozen=True)
-class SpeedBand:
-    """The rates of the periodic orbits of alpha + w delta_alpha over the w, from w = 0 out, at which
-    they stay gaits the robot can walk (`step_map.admissible_orbit`): the band the PI supervisor
-    can reach. The edges say which condition ends the band on each side."""
-
-    w_low: float
-    w_high: float
-    rate_low: float
-    rate_high: float
-    limit_low: str
-    limit_high: str
-    samples: tuple[tuple[float, float], ...] = ()  # (w, rate) of the valid w visited, by w
-
-    @property
-    def width(self) -> float:
-        return self.rate_high - self.rate_low
-
-    def to_dict(self) -> dict:
-        out = {k: v for k, v in self.__dict__.items() if k != "samples"}
-        return {**out, "width": self.width, "samples": [list(p) for p in self.samples]}
-
-
-def speed_band(
-    gait: Gait,
-    delta_alpha=None,
-    model: RabbitModel | None = None,
-    w_step: float = 0.01,
-    w_max: float = 3.0,
-) -> SpeedBand:
-    """The predicted speed band of `delta_alpha` (default: the gait's), from the zero dynamics alone.
-
-    w steps by `w_step / max|delta_alpha|` from 0 each way until the orbit is
-    no longer admissible (or |w| max|delta_alpha| reaches w_max); each edge is
-    then refined by bisection. Unlike `step_map.reachable_rates` (a scan of a
-    fixed w range) the band is the stretch connected to w = 0, which the
-    supervisor can move through step by step.
-    """
-    model = model if model is not None else RabbitModel(gait.params)
-    d = validate_delta_alpha(gait.delta_alpha if delta_alpha is None else delta_alpha, gait.order)
-    rate0, why = admissible_orbit(gait, 0.0, d, model)
-    if rate0 is None:
-        raise ValueError(f"gait {gait.name!r} is not a gait the robot can walk itself: {why}")
-    h = w_step / np.abs(d).max()
-    samples = {0.0: rate0}
-    edges = []
-    for sign in (-1.0, 1.0):
-        good, bad, reason = 0.0, None, f"|w| max|delta_alpha| reached {w_max:g} rad"
-        for j in range(1, int(round(w_max / w_step)) + 1):
-            rate, why = admissible_orbit(gait, sign * j * h, d, model)
-            if rate is None:
-                bad, reason = sign * j * h, why
-                break
-            good = sign * j * h
-            samples[good] = rate
-        if bad is not None:
-            for _ in range(20):
-                mid = 0.5 * (good + bad)
-                rate, why = admissible_orbit(gait, mid, d, model)
-                if rate is None:
-                    bad, reason = mid, why
-                else:
-                    good = mid
-                    samples[good] = rate
-        edges.append((float(good), reason))
-    (w_lo, why_lo), (w_hi, why_hi) = edges
-    rates = list(samples.values())
-    return SpeedBand(
-        w_low=w_lo,
-        w_high=w_hi,
-        rate_low=float(min(rates)),
-        rate_high=float(max(rates)),
-        limit_low=why_lo,
-        limit_high=why_hi,
-        samples=tuple((float(w), float(samples[w])) for w in sorted(samples)),
-    )
-
-
 # ----------------------------------------------------------------------- comparison
 def experiment_a_response(gait: Gait, gains=None) -> dict:
     """Experiment A (3 N backward hip force and PI from step 2, finite-time stabiliser) on this gait.

@@ -25,7 +25,7 @@ from .gaits import load_gait
 from .model import RabbitModel
 from .params import RABBIT_TORQUE_LIMIT
 from .scenario import Scenario
-from .step_map import admissible_orbit
+from .speed_band import admissible_orbit, speed_band
 from .sweep import SweepSpec, Workers, run_sweep
 from .zero_dynamics import ZeroDynamics
 
@@ -126,9 +126,7 @@ _COMPUTE = object()  # a band argument not given: compute it
 
 
 def _speed_band(gait_name: str, delta_alpha=None):
-    """`delta_alpha.speed_band` of the gait (None: the gait itself is not admissible)."""
-    from .delta_alpha import speed_band
-
+    """`speed_band.speed_band` of the gait (None: the gait itself is not admissible)."""
     try:
         return speed_band(load_gait(gait_name), delta_alpha)
     except ValueError:
@@ -137,7 +135,7 @@ def _speed_band(gait_name: str, delta_alpha=None):
 
 def predicted_speed_band(gait_name: str, delta_alpha=None, band=_COMPUTE) -> tuple[float, float] | None:
     """The fixed-point rates eta*(w) of the admissible orbits connected to w = 0
-    (`delta_alpha.speed_band`, edges refined by bisection on w), along the gait's delta_alpha.
+    (`speed_band.speed_band`, edges refined by bisection on w), along the gait's delta_alpha.
     `band`: that speed band when already computed."""
     band = _speed_band(gait_name, delta_alpha) if band is _COMPUTE else band
     return None if band is None else (band.rate_low, band.rate_high)

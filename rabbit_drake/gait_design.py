@@ -29,6 +29,7 @@ from pydrake.solvers import MathematicalProgram, SnoptSolver, SolverOptions
 
 from .autodiff import matmul, value
 from .model import H0, NQ, NU, R, RabbitModel, c
+from .orbit import converged_orbit
 from .params import RABBIT_FRICTION, RabbitParams
 from .virtual_constraints import DEFAULT_ORDER, Gait, complete_alpha
 from .zero_dynamics import ZeroDynamics, chebyshev_rule
@@ -629,27 +630,24 @@ def design_gait(
     return DesignResult(gait.with_report(report), report, wall, evaluations)
 
 
-def gait_report(
-    gait: Gait, spec: DesignSpec | None = None, model: RabbitModel | None = None, nodes: int = 64
-) -> dict:
-    """Figures of merit of a gait on its periodic orbit, at high quadrature accuracy."""
+def gait_report(gait: Gait, spec: DesignSpec | None = None, model: RabbitModel | None = None) -> dict:
+    """Figures of merit of a gait on its periodic orbit, converged (`orbit.converged_orbit`): the
+    extrema located between the quadrature nodes, the step time by adaptive quadrature."""
     model = model if model is not None else RabbitModel(gait.params)
     spec = spec if spec is not None else DesignSpec(speed=1.0, params=gait.params, order=gait.order)
-    zd = ZeroDynamics.of(gait, model, nodes=nodes)
+    zd, orbit = converged_orbit(gait, model, swing_clearance=spec.swing_clearance)
     d2 = float(zd.delta_zero_sq)
     report = {
         "delta_zero_sq": d2,
         "has_stable_orbit": zd.has_stable_orbit,
         "violations": [],
     }
-    if not zd.has_fixed_point:
+    if orbit is None:
         report["violations"].append(f"no periodic orbit (delta_zero^2 = {d2:.4f})")
         return report
     zeta_star = float(zd.zeta_star)
     prof = zd.along_step(d2 * zeta_star)
-    F_T, F_N = prof.stance_force
     I_T, I_N = zd.impact_unit[NQ + 2 :]
-    s = zd.s
     positive_work = float(_positive_work(zd, prof))
     p = gait.params
     report.update(
@@ -657,21 +655,20 @@ def gait_report(
             "zeta_star": zeta_star,
             "V_max": float(zd.V_max),
             "step_length": float(zd.step_length),
-            "step_time": float(prof.step_time),
-            "rate": float(zd.step_length / prof.step_time),
-            "peak_torque": float(np.abs(prof.u).max()),
-            "min_normal_force": float(F_N.min()),
-            "max_friction_ratio": float(np.max(np.abs(F_T) / F_N)),
+            "step_time": orbit.step_time,
+            "rate": orbit.rate,
+            "peak_torque": orbit.peak_torque.value,
+            "min_normal_force": orbit.min_normal_force.value,
+            "max_friction_ratio": orbit.max_friction_ratio.value,
             "impact_friction_ratio": float(abs(I_T) / I_N),
-            "min_swing_clearance_margin": float(
-                np.min((prof.swing_foot[1] - 4 * spec.swing_clearance * s * (1 - s))[1:-1])
-            ),
-            "min_swing_height_ratio": float(np.min(prof.swing_foot[1][1:-1] / (s * (1 - s))[1:-1])),
+            "min_swing_clearance_margin": orbit.min_swing_clearance_margin.value,
+            "min_swing_height_ratio": orbit.min_swing_height_ratio.value,
             "torque_integral_per_m": float(prof.torque_integral / zd.step_length),
             "positive_work_per_m": positive_work / float(zd.step_length),
             "cost_of_transport": positive_work / float(zd.step_length) / (p.total_mass * p.gravity),
             "basin_ratio": float(zd.V_max) / (d2 * zeta_star),
             "torso_angle_at_impact": float(zd.q_minus[NQ - 1]),
+            "quadrature_nodes": orbit.nodes,
         }
     )
     v = report["violations"]

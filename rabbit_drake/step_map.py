@@ -19,7 +19,13 @@ from .closed_loop import build_closed_loop, pre_impact_states, walk
 from .controller import PD, FiniteTime
 from .impact import rigid_impact
 from .model import NQ, NU, RabbitModel
-from .params import RABBIT_FRICTION, RABBIT_TORQUE_LIMIT
+from .speed_band import (  # noqa: F401 - their home is speed_band; importable from here as before
+    REACH_FRICTION,
+    REACH_TORQUE_LIMIT,
+    ReachableRates,
+    admissible_orbit,
+    reachable_rates,
+)
 from .supervisor import PiGains
 from .sweep import check_workers, map_forked
 from .virtual_constraints import Gait, pre_impact_configuration, validate_delta_alpha
@@ -190,82 +196,6 @@ def check_gains(lin: StepMapLinearisation, gains: PiGains) -> float:
             stacklevel=2,
         )
     return radius
-
-
-# ------------------------------------------------------------ reachable rates
-REACH_W_MAX = 1.5  # rad: the scan of w along delta_alpha
-REACH_TORQUE_LIMIT = RABBIT_TORQUE_LIMIT  # N m
-REACH_FRICTION = RABBIT_FRICTION  # stance-foot friction coefficient of the gait designs
-
-
-@dataclass(frozen=True)
-class ReachableRates:
-    """The span of fixed-point rates eta*(w) of alpha + w delta_alpha, and the w that give its ends."""
-
-    low: float
-    high: float
-    w_low: float
-    w_high: float
-
-
-def admissible_orbit(gait: Gait, w: float, delta_alpha, model: RabbitModel) -> tuple[float | None, str]:
-    """(eta*, "") if alpha + w delta_alpha has a periodic orbit that the robot can walk, else (None, why).
-
-    The orbit must exist (a fixed point of the restricted Poincare map, eq. 14), theta must increase
-    along the step (the zero dynamics stay regular) and the knees must not hyperextend (q41, q42 <= 0,
-    which a delta_alpha moving knee coefficients can break); its motion on Z must need torques within
-    REACH_TORQUE_LIMIT, a positive normal force inside the friction cone REACH_FRICTION, keep the
-    swing foot above ground, and end in a valid impact (the impact on S cap Z does not move with w,
-    eq. 13, but is checked all the same).
-    """
-    zd = ZeroDynamics.of(gait, model, w=w, delta_alpha=delta_alpha)
-    if not zd.has_fixed_point:
-        return None, "no periodic orbit"
-    if not np.all(zd.gamma0_dPhi < 0):
-        return None, "theta stops increasing (the zero dynamics become singular)"
-    if np.max(zd.Phi[2:NU]) > 1e-6:
-        return None, "a knee hyperextends"
-    prof = zd.along_step(zd.delta_zero_sq * zd.zeta_star)
-    F_T, F_N = prof.stance_force
-    impact = zd.impact_unit
-    I_T, I_N = impact[NQ + 2 :]
-    for bad, why in (
-        (np.abs(prof.u).max() > REACH_TORQUE_LIMIT, f"torque above {REACH_TORQUE_LIMIT:g} N m"),
-        (not np.all(F_N > 0), "normal force <= 0"),
-        (not np.all(np.abs(F_T) <= REACH_FRICTION * F_N), f"friction ratio above {REACH_FRICTION:g}"),
-        (not np.all(prof.swing_foot[1][1:-1] > 0), "swing foot below the ground"),
-        (not (I_N > 0 and abs(I_T) <= REACH_FRICTION * I_N and impact[NQ + 1] > 0), "invalid impact"),
-    ):
-        if bad:
-            return None, why
-    return float(zd.rate(zd.zeta_star)), ""
-
-
-def reachable_rates(
-    gait: Gait,
-    delta_alpha=None,
-    model: RabbitModel | None = None,
-    w_max: float = REACH_W_MAX,
-    samples: int = 61,
-) -> ReachableRates | None:
-    """Rates of the periodic orbits the PI supervisor can move the gait to (paper section III).
-
-    Scans w in [-w_max, w_max] on the zero dynamics of alpha + w delta_alpha
-    (eq. 12; default delta_alpha: the gait's) and keeps the w whose orbit is
-    admissible (`admissible_orbit`). The rate at a kept w is eta* = rate(zeta*)
-    (eq. 11). None if no w is kept.
-    """
-    model = model if model is not None else RabbitModel(gait.params)
-    delta_alpha = validate_delta_alpha(gait.delta_alpha if delta_alpha is None else delta_alpha, gait.order)
-    kept = []
-    for w in np.linspace(-w_max, w_max, samples):
-        rate, _ = admissible_orbit(gait, float(w), delta_alpha, model)
-        if rate is not None:
-            kept.append((rate, float(w)))
-    if not kept:
-        return None
-    (low, w_low), (high, w_high) = min(kept), max(kept)
-    return ReachableRates(low, high, w_low, w_high)
 
 
 # ------------------------------------------------------------ full-model checks

@@ -19,7 +19,7 @@ from .model import NQ
 from .params import RabbitParams
 
 
-class WalkStatus(str, enum.Enum):
+class WalkStatus(enum.StrEnum):
     """How a run ended. Termination reasons start with the status value and a colon."""
 
     WALKING = "walking"  # the requested number of steps or time was reached

@@ -15,6 +15,8 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.fft
+import scipy.integrate
 from numpy.polynomial import chebyshev
 
 from .autodiff import as_autodiff, is_autodiff, matmul, value
@@ -35,6 +37,46 @@ def chebyshev_rule(n: int) -> tuple[np.ndarray, np.ndarray]:
     integrated = chebyshev.chebint(to_coefficients, lbnd=-1, axis=0)
     Q = 0.5 * chebyshev.chebval(t, integrated).T  # ds = dt / 2
     return (t + 1) / 2, Q
+
+
+def chebyshev_coefficients(values) -> np.ndarray:
+    """Chebyshev coefficients (in t = 2 s - 1) of the interpolant through values at `chebyshev_rule`'s nodes.
+
+    `values` has the nodes along its last axis; `chebyshev.chebval(2 s - 1, coefficients.T)` then
+    evaluates the interpolant anywhere in [0, 1] (a discrete cosine transform, exact at the nodes).
+    """
+    values = np.asarray(values, dtype=float)
+    n = values.shape[-1] - 1
+    # The nodes ascend in t = -cos(pi k / n); the transform wants them at cos(pi k / n).
+    coefficients = scipy.fft.dct(values[..., ::-1], type=1, axis=-1) / n
+    coefficients[..., [0, n]] /= 2
+    return coefficients
+
+
+def chebyshev_tail(coefficients) -> float:
+    """The size of a Chebyshev series' last quarter of coefficients relative to its largest: an estimate
+    of the interpolant's relative error (the coefficients of a smooth function fall geometrically)."""
+    coefficients = np.atleast_2d(np.abs(coefficients))
+    n = coefficients.shape[-1]
+    scale = coefficients.max(axis=-1)
+    tail = coefficients[:, n - max(2, n // 4) :].max(axis=-1)
+    return float(np.max(tail / np.where(scale > 0, scale, 1.0)))
+
+
+@dataclass(frozen=True)
+class Motion:
+    """The motion on Z at given phases s of a step started at zeta+ (floats; `ZeroDynamics.motion`)."""
+
+    s: np.ndarray
+    theta: np.ndarray
+    theta_dot: np.ndarray
+    q: np.ndarray  # 5 x points
+    qdot: np.ndarray
+    qddot: np.ndarray
+    u: np.ndarray  # 4 x points, feed-forward torques on Z
+    stance_force: np.ndarray  # 2 x points, (F_T, F_N)
+    swing_foot: np.ndarray  # 2 x points, (p2h, p2v)
+    gamma0_dPhi: np.ndarray  # gamma0(q) dPhi/dtheta = 1 / kappa1 (negative while theta increases)
 
 
 @dataclass(frozen=True)
@@ -121,14 +163,79 @@ class ZeroDynamics:
 
     @property
     def V_max(self):
-        """max of V_zero over the step (at the nodes; refined by interpolation for floats)."""
+        """max of V_zero over the step: for floats exact on its interpolant (roots of its derivative),
+        for AutoDiffXd the largest node value."""
         j = int(np.argmax(value(self.V_zero)))
         if is_autodiff(self.V_zero):
             return self.V_zero[j]
-        s_fine = np.linspace(0.0, 1.0, 2001)
-        t_nodes = 2 * self.s - 1
-        coeffs = chebyshev.chebfit(t_nodes, self.V_zero, len(self.s) - 1)
-        return max(float(self.V_zero[j]), float(chebyshev.chebval(2 * s_fine - 1, coeffs).max()))
+        return self._V_peak[1]
+
+    @functools.cached_property
+    def _V_peak(self) -> tuple[float, float]:
+        """(s, V_zero) at the maximum of V_zero's interpolant over [0, 1]."""
+        coefficients = self._V_zero_series
+        roots = chebyshev.chebroots(chebyshev.chebder(coefficients))
+        t = [-1.0, 1.0] + [r.real for r in roots if abs(r.imag) < 1e-9 and -1 <= r.real <= 1]
+        t = np.array(t)
+        values = chebyshev.chebval(t, coefficients)
+        j = int(np.argmax(values))
+        return (float(t[j] + 1) / 2, float(max(values[j], np.max(self.V_zero))))
+
+    # ------------------------------------------------ anywhere along the step (floats)
+    @functools.cached_property
+    def _V_zero_series(self) -> np.ndarray:
+        """Chebyshev coefficients of V_zero's interpolant through the nodes (floats)."""
+        return chebyshev_coefficients(self._floats(self.V_zero))
+
+    @functools.cached_property
+    def _kappa1_series(self) -> np.ndarray:
+        return chebyshev_coefficients(self._floats(self.kappa1))
+
+    @staticmethod
+    def _floats(x) -> np.ndarray:
+        if is_autodiff(x):
+            raise TypeError("the zero dynamics anywhere along the step is for floats, not AutoDiffXd")
+        return np.asarray(x, dtype=float)
+
+    @property
+    def interpolation_error(self) -> float:
+        """Estimated relative error of the interpolants of V_zero and kappa1 between the nodes
+        (`chebyshev_tail`); below 1e-12 they, and everything computed from them, are converged."""
+        return max(chebyshev_tail(self._V_zero_series), chebyshev_tail(self._kappa1_series))
+
+    def V_zero_at(self, s) -> np.ndarray:
+        """V_zero at phases s in [0, 1] (its interpolant through the nodes)."""
+        return chebyshev.chebval(2 * np.asarray(s, dtype=float) - 1, self._V_zero_series)
+
+    def kappa1_at(self, s) -> np.ndarray:
+        """kappa1 at phases s in [0, 1] (its interpolant through the nodes)."""
+        return chebyshev.chebval(2 * np.asarray(s, dtype=float) - 1, self._kappa1_series)
+
+    def converged_step_time(self, zeta_plus: float) -> float:
+        """T(zeta+) = integral dtheta / theta' by adaptive quadrature over the interpolants of kappa1
+        and V_zero (floats). Where zeta+ is just above max V_zero, 1/theta' peaks sharply at the
+        maximum and a node rule is far off (wgk2003-0.50 at w = -0.322: 32 nodes give a rate of
+        0.1561 m/s, 1024 nodes 0.12240); this is converged to about 1e-12 relative."""
+        zeta_plus = float(zeta_plus)
+        s_peak, V_peak = self._V_peak
+        if not zeta_plus > V_peak:
+            raise ValueError(
+                f"zeta+ = {zeta_plus:.6g} is too small: the robot stops before the end of the step "
+                f"(max V_zero = {V_peak:.6g})"
+            )
+
+        def inverse_theta_dot(s):
+            return 1.0 / (-self.kappa1_at(s) * np.sqrt(2 * (zeta_plus - self.V_zero_at(s))))
+
+        points = [s_peak] if 0 < s_peak < 1 else None
+        integral, _ = scipy.integrate.quad(
+            inverse_theta_dot, 0.0, 1.0, points=points, epsabs=0.0, epsrel=1e-13, limit=400
+        )
+        return float(self.dtheta) * integral
+
+    def converged_rate(self, zeta_minus: float) -> float:
+        """The rate of the step after zeta- with `converged_step_time` (paper eq. 11)."""
+        return float(self.step_length) / self.converged_step_time(float(self.delta_zero_sq) * zeta_minus)
 
     @property
     def zeta_star(self):
@@ -225,24 +332,14 @@ class ZeroDynamics:
         return self.q_plus, self.qdot_plus_unit * theta_dot
 
     def along_step(self, zeta_plus, zeta_floor: float | None = None) -> StepProfile:
-        """The motion on Z from zeta+, with the torques and ground reaction it needs."""
+        """The motion on Z from zeta+ at the nodes, with the torques and ground reaction it needs."""
         theta_dot = self.theta_dot(zeta_plus, zeta_floor)
-        m = self.model.params.total_mass
-        g = np.array([0.0, -self.model.params.gravity])
-        qdot, qddot, u, forces, feet = [], [], [], [], []
-        for j, t in enumerate(self._terms):
-            td2 = theta_dot[j] ** 2
-            gamma0 = t.D[NQ - 1]
-            # Unactuated row of D q'' + C q' + G = B u gives theta''.
-            theta_ddot = (
-                -(td2 * (gamma0 @ self.d2Phi[:, j] + t.Cv[NQ - 1]) + t.G[NQ - 1]) / self.gamma0_dPhi[j]
+        qdot, qddot, u, forces = zip(
+            *(
+                self._dynamics_on_Z(t, self.dPhi[:, j], self.d2Phi[:, j], self.gamma0_dPhi[j], theta_dot[j])
+                for j, t in enumerate(self._terms)
             )
-            qdd = self.dPhi[:, j] * theta_ddot + self.d2Phi[:, j] * td2
-            qdot.append(self.dPhi[:, j] * theta_dot[j])
-            qddot.append(qdd)
-            u.append((t.D @ qdd + td2 * t.Cv + t.G)[:NU])
-            forces.append(m * (t.J_com @ qdd + td2 * t.com_bias) - m * g)
-            feet.append(t.swing_foot)
+        )
         u = np.array(u).T
         time = self.dtheta * matmul(self._Q, 1.0 / theta_dot)
         torque_integral = self.dtheta * (self._Q[-1] @ (np.sum(u * u, axis=0) / theta_dot))
@@ -254,7 +351,58 @@ class ZeroDynamics:
             np.array(qddot).T,
             u,
             np.array(forces).T,
-            np.array(feet).T,
+            np.array([t.swing_foot for t in self._terms]).T,
             time[-1],
             torque_integral,
+        )
+
+    def _dynamics_on_Z(self, terms, dPhi, d2Phi, gamma0_dPhi, theta_dot):
+        """(q', q'', u, (F_T, F_N)) at one point of Z where the model's `terms` were evaluated."""
+        m = self.model.params.total_mass
+        g = np.array([0.0, -self.model.params.gravity])
+        td2 = theta_dot**2
+        # Unactuated row of D q'' + C q' + G = B u gives theta''.
+        theta_ddot = -(td2 * (terms.D[NQ - 1] @ d2Phi + terms.Cv[NQ - 1]) + terms.G[NQ - 1]) / gamma0_dPhi
+        qdd = dPhi * theta_ddot + d2Phi * td2
+        u = (terms.D @ qdd + td2 * terms.Cv + terms.G)[:NU]
+        force = m * (terms.J_com @ qdd + td2 * terms.com_bias) - m * g
+        return dPhi * theta_dot, qdd, u, force
+
+    def motion(self, s, zeta_plus: float) -> Motion:
+        """The motion on Z at any phases s in [0, 1] of the step from zeta+ (floats): the model at
+        q = Phi(theta(s)), theta' from the interpolant of V_zero (`V_zero_at`)."""
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        if s.ndim != 1 or not np.all((s >= 0) & (s <= 1)):
+            raise ValueError(f"s must be phases in [0, 1], got {s}")
+        zeta = float(zeta_plus) - self.V_zero_at(s)
+        if not np.all(zeta > 0):
+            raise ValueError(
+                f"zeta+ = {float(zeta_plus):.6g} is too small: the robot stops before the end of the step"
+            )
+        dtheta = float(self.dtheta)
+        theta = float(self.theta_plus) + dtheta * s
+        hd, dhd, d2hd = Bezier(self._floats(self.alpha))(s)
+        Phi = H_inv @ np.vstack([hd, theta[None, :]])
+        dPhi = H_inv @ np.vstack([dhd / dtheta, np.ones((1, len(s)))])
+        d2Phi = H_inv @ np.vstack([d2hd / dtheta**2, np.zeros((1, len(s)))])
+        terms = [self.model.support_terms(Phi[:, j], dPhi[:, j]) for j in range(len(s))]
+        gamma0_dPhi = np.array([t.D[NQ - 1] @ dPhi[:, j] for j, t in enumerate(terms)])
+        theta_dot = -np.sqrt(2 * zeta) / gamma0_dPhi  # theta' = kappa1 xi2 with xi2 = -sqrt(2 zeta)
+        qdot, qddot, u, forces = zip(
+            *(
+                self._dynamics_on_Z(t, dPhi[:, j], d2Phi[:, j], gamma0_dPhi[j], theta_dot[j])
+                for j, t in enumerate(terms)
+            )
+        )
+        return Motion(
+            s,
+            theta,
+            theta_dot,
+            Phi,
+            np.array(qdot).T,
+            np.array(qddot).T,
+            np.array(u).T,
+            np.array(forces).T,
+            np.array([t.swing_foot for t in terms]).T,
+            gamma0_dPhi,
         )

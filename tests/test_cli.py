@@ -256,13 +256,13 @@ def test_reachable_rates_come_from_the_zero_dynamics():
     assert reach.low < 0.4 and 0.6 < reach.high < 0.9  # the designed 0.5 m/s well inside
     da = default_delta_alpha(gait.order)
     for w, rate in ((reach.w_low, reach.low), (reach.w_high, reach.high)):
-        zd = ZeroDynamics.of(gait, w=w, delta_alpha=da)
-        assert zd.has_fixed_point and float(zd.rate(zd.zeta_star)) == pytest.approx(rate, rel=1e-12)
-    # One scan step beyond the fastest orbit kept, the motion on Z breaks a limit (friction or torque).
-    zd = ZeroDynamics.of(gait, w=reach.w_high + 0.05, delta_alpha=da)
-    prof = zd.along_step(zd.delta_zero_sq * zd.zeta_star)
-    F_T, F_N = prof.stance_force
-    assert np.abs(prof.u).max() > 150 or np.max(np.abs(F_T) / F_N) > 0.6
+        zd = ZeroDynamics.of(gait, w=w, delta_alpha=da, nodes=64)
+        assert zd.has_fixed_point and zd.converged_rate(float(zd.zeta_star)) == pytest.approx(rate, rel=1e-9)
+    # Just beyond the fastest orbit kept, the stance foot needs friction above 0.6 (dense sampling).
+    for w, beyond in ((reach.w_high, False), (reach.w_high + 1e-6, True)):
+        zd = ZeroDynamics.of(gait, w=w, delta_alpha=da, nodes=64)
+        F_T, F_N = zd.motion(np.linspace(0, 1, 4001), float(zd.delta_zero_sq * zd.zeta_star)).stance_force
+        assert (np.max(np.abs(F_T) / F_N) > 0.6) == beyond
 
 
 def test_unreachable_setpoint_warns_and_a_failed_integration_says_so(capsys):

@@ -85,8 +85,12 @@ def test_speed_band_edges_are_where_validity_ends(gait):
     assert np.all(np.diff(rate) > 0)  # the rate rises with w along this band
     zd = ZeroDynamics.of(gait, w=-0.315, delta_alpha=gait.delta_alpha)
     assert float(zd.rate(zd.zeta_star)) == pytest.approx(0.21, abs=0.01)
-    outside = ZeroDynamics.of(gait, w=band.w_low - 1e-3, delta_alpha=gait.delta_alpha)
-    assert not outside.has_fixed_point and band.limit_low.startswith("no periodic orbit")
+    # Below, the band ends where a step takes the walker's 3 s; orbits exist a little further out.
+    assert band.limit_low.startswith("step time above 3 s")
+    assert band.rate_low == pytest.approx(float(zd.step_length) / 3.0, abs=1e-6)
+    assert band.w_exists_low < band.w_low
+    for w, exists in ((band.w_exists_low + 1e-7, True), (band.w_exists_low - 1e-6, False)):
+        assert ZeroDynamics.of(gait, w=w, delta_alpha=gait.delta_alpha).has_fixed_point == exists
 
 
 def test_gait_file_with_custom_delta_alpha_round_trips_and_drives_the_supervisor(gait, tmp_path):
