@@ -36,6 +36,7 @@ REACH_TOLERANCE = 1e-3  # m/s: a set-point is reached when the last steps are th
 HOLD_TOLERANCE = 0.01  # m/s: a rate held against a force, or recovered after a push
 RECOVERY_STEPS = 15
 PAPER_GAINS = (5.0, 2.0)
+LINEARISATION_NODES = 64  # the shipped gaits' interpolants are converged to 1e-12 at 64 nodes
 
 
 class Runner:
@@ -142,12 +143,13 @@ def predicted_speed_band(gait_name: str, delta_alpha=None, band=_COMPUTE) -> tup
 
 
 def gain_stable_band(
-    gait_name: str, gains, delta_alpha=None, points: int = 31, tolerance: float = 1e-3, band=_COMPUTE
+    gait_name: str, gains, delta_alpha=None, points: int = 31, tolerance: float = 1e-5, band=_COMPUTE
 ) -> tuple[float, float] | None:
     """The fixed-point rates eta*(w) at which the PI gains stabilise the linearised step map of
     alpha + w delta_alpha (closed-loop spectral radius of eqs. 15 and 19 below 1), within the
     admissible band of `predicted_speed_band` (`band`, when already computed): the PI cannot
-    hold a speed outside it."""
+    hold a speed outside it. The edges to `tolerance` in w (1e-5: the rates to 1e-5 m/s), the
+    linearisation on LINEARISATION_NODES nodes (converged, `orbit.INTERPOLATION_TOLERANCE`)."""
     from .step_map import linearise, spectral_radius
     from .virtual_constraints import Gait
 
@@ -171,7 +173,7 @@ def gain_stable_band(
             gait.name,
             delta_alpha=delta_alpha,
         )
-        lin = linearise(shifted, delta_alpha, model)
+        lin = linearise(shifted, delta_alpha, model, nodes=LINEARISATION_NODES)
         return rate if spectral_radius(lin, gains[0], gains[1]) < 1 else None
 
     if rate_if_stable(0.0) is None:
@@ -201,6 +203,19 @@ def ramp(start: float, end: float, steps: int) -> str:
     return ",".join(f"{k}:{v:.6f}" for k, v in enumerate(values, start=1))
 
 
+def missed(row: dict, setpoint: float) -> str:
+    """Why a speed-range run did not reach `setpoint`: the check that ended it, or how far its last
+    steps stayed from the set-point."""
+    if not passed(row):
+        return why(row)
+    off = max(abs(row["last_rate_min"] - setpoint), abs(row["last_rate_max"] - setpoint))
+    return (
+        f"walked every step with every check holding, but the last steps' rates "
+        f"{row['last_rate_min']:.4f}-{row['last_rate_max']:.4f} m/s stay up to {off:.2g} m/s from the "
+        f"set-point (more than {REACH_TOLERANCE:g})"
+    )
+
+
 @_with_runner
 def speed_range(
     gait: str = "wgk2003-0.50",
@@ -210,6 +225,7 @@ def speed_range(
     points: int = 9,
     tolerance: float = 0.005,
     ramp_steps: int = 20,
+    steps: int = STEPS,
     runner: Runner | None = None,
 ) -> dict:
     """The set-points event-based PI reaches from the gait's fixed point, simulated and predicted.
@@ -217,15 +233,18 @@ def speed_range(
     The set-point moves linearly from the gait's rate to the target over the first `ramp_steps`
     steps (1: a step change), so that the question is where PI can hold the walk rather than
     how large a jump its first correction survives. A set-point is reached when the last steps
-    of STEPS are within REACH_TOLERANCE of it and the run passed (`passed`). A grid of `points`
+    of `steps` are within REACH_TOLERANCE of it and the run passed (`passed`). A grid of `points`
     set-points around the predicted band, then bisection at both edges to `tolerance` m/s.
+    ``edges`` says, at each end, the last set-point reached, the first missed and why (`missed`).
     """
+    if not 1 <= ramp_steps < steps:
+        raise ValueError(f"ramp_steps must be in [1, steps), got {ramp_steps} with steps = {steps}")
     band = _speed_band(gait)
     predicted = predicted_speed_band(gait, band=band)
     stable = gain_stable_band(gait, gains, band=band)
     own = orbit_rate(gait)
     low, high = predicted if predicted is not None else (own, own)
-    base = Scenario(gait=gait, steps=STEPS, kp=gains[0], ki=gains[1], stabiliser=stabiliser)
+    base = Scenario(gait=gait, steps=steps, kp=gains[0], ki=gains[1], stabiliser=stabiliser)
     tried = {}
 
     def scenario(v: float) -> Scenario:
@@ -241,7 +260,7 @@ def speed_range(
 
     run(sorted({*np.linspace(max(0.05, low - 0.1), high + 0.1, points).round(6), round(own, 6)}))
     inside = [v for v in sorted(tried) if reached(v)]
-    simulated = None
+    simulated, edges = None, {}
     if inside:
         lo, hi = inside[0], inside[-1]
         brackets = {}
@@ -257,23 +276,30 @@ def speed_range(
             tried[v] = row
             return reached(v)
 
-        edges = bisect(runner, brackets, lambda _, v: scenario(v), passes, tolerance)
-        simulated = [edges["low"][0] if "low" in edges else lo, edges["high"][0] if "high" in edges else hi]
+        found = bisect(runner, brackets, lambda _, v: scenario(v), passes, tolerance)
+        simulated = [found["low"][0] if "low" in found else lo, found["high"][0] if "high" in found else hi]
+        for side, (last, first) in found.items():
+            # The schedule carries the target to 6 decimals: that is the run's key in `tried`.
+            row = tried[min(tried, key=lambda v, first=first: abs(v - first))]
+            edges[side] = {"last_reached": last, "first_missed": first, "reason": missed(row, first)}
     return {
         "kind": "speed-range",
         "gait": gait,
         "gains": list(gains),
         "stabiliser": stabiliser,
         "ramp_steps": ramp_steps,
+        "steps": steps,
         "simulated": simulated,
+        "edges": edges,
         "predicted": None if predicted is None else [float(predicted[0]), float(predicted[1])],
+        "predicted_limits": None if band is None else {"low": band.limit_low, "high": band.limit_high},
         "predicted_gain_stable": None if stable is None else [float(stable[0]), float(stable[1])],
         "points": [
             {
                 "setpoint": v,
                 "reached": reached(v),
                 "steady_rate": tried[v]["steady_rate"],
-                "reason": why(tried[v]),
+                "reason": missed(tried[v], v) if not reached(v) else why(tried[v]),
             }
             for v in sorted(tried)
         ],

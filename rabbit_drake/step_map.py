@@ -57,14 +57,18 @@ def _zero_dynamics_with_fixed_point(gait: Gait, model: RabbitModel) -> ZeroDynam
     return ZeroDynamics.of(gait, model).require_fixed_point(gait.name, "nothing to linearise")
 
 
-def linearise(gait: Gait, delta_alpha=None, model: RabbitModel | None = None) -> StepMapLinearisation:
-    """a11, b1, a21, b2 of eq. (16) by AutoDiffXd with respect to (zeta-, w); delta_alpha: the gait's."""
+def linearise(
+    gait: Gait, delta_alpha=None, model: RabbitModel | None = None, nodes: int = DEFAULT_NODES
+) -> StepMapLinearisation:
+    """a11, b1, a21, b2 of eq. (16) by AutoDiffXd with respect to (zeta-, w); delta_alpha: the gait's.
+    `nodes`: of the quadrature (32 hold the shipped gaits' rates to 1e-10; near the existence boundary
+    of an orbit more are needed, see `orbit`)."""
     model = model if model is not None else RabbitModel(gait.params)
     delta_alpha = validate_delta_alpha(gait.delta_alpha if delta_alpha is None else delta_alpha, gait.order)
     zd0 = _zero_dynamics_with_fixed_point(gait, model)
     zeta_star = float(zd0.zeta_star)
     z, w = InitializeAutoDiff(np.array([zeta_star, 0.0])).flatten()
-    zd = ZeroDynamics(model, gait.alpha + w * delta_alpha, gait.theta_plus, gait.theta_minus)
+    zd = ZeroDynamics(model, gait.alpha + w * delta_alpha, gait.theta_plus, gait.theta_minus, nodes)
     (rho_value, eta_value), grad = split(np.array([zd.rho(z), zd.rate(z)]))
     return StepMapLinearisation(
         zeta_star=zeta_star,

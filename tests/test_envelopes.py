@@ -72,10 +72,11 @@ def test_speed_range_edges_and_prediction():
     kept = [r for r in rates if r is not None]
     assert band[0] <= min(kept) + 1e-9 and max(kept) <= band[1] + 1e-9
 
-    def rule(s):  # reaches set-points in [0.33, 0.77] exactly
+    def rule(s):  # reaches set-points in [0.33, 0.77]; slips above, settles too slowly below
         target = float(s.setpoint.rsplit(":", 1)[-1])
-        ok = 0.33 <= target <= 0.77
-        return row(s, "walking", rate=target if ok else 0.5 * (target + 0.5))
+        if target > 0.77:
+            return row(s, "foot_slipped", rate=0.0)
+        return row(s, "walking", rate=target if target >= 0.33 else 0.5 * (target + 0.5))
 
     result = speed_range("wgk2003-0.50", runner=Fake(rule), tolerance=0.005)
     # Below about 0.29 m/s the paper's gains no longer stabilise the linearised step map.
@@ -85,6 +86,15 @@ def test_speed_range_edges_and_prediction():
     assert 0.33 <= low <= 0.335 and 0.765 <= high <= 0.77
     assert result["predicted"] == pytest.approx(list(band))
     assert {p["reached"] for p in result["points"]} == {True, False}
+    # Each edge says what ended it: the check that failed, or how far the rate stayed from the target.
+    edges = result["edges"]
+    assert edges["high"]["last_reached"] <= 0.77 < edges["high"]["first_missed"]
+    assert edges["high"]["reason"] == "foot_slipped: synthetic"
+    assert edges["low"]["first_missed"] < 0.33 <= edges["low"]["last_reached"]
+    assert "stay up to" in edges["low"]["reason"] and "more than 0.001" in edges["low"]["reason"]
+    assert result["predicted_limits"]["high"].startswith("friction ratio above 0.6")
+    with pytest.raises(ValueError, match="ramp_steps must be in"):
+        speed_range("wgk2003-0.50", runner=Fake(rule), ramp_steps=40, steps=40)
 
 
 def test_mismatch_statistics():
