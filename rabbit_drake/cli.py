@@ -583,6 +583,7 @@ def _family_names(params: str, speeds: list[float]) -> list[str]:
 
 def _design_family(args) -> int:
     from .design_figures import family_figure
+    from .files import write_text
     from .gait_design import design_family, parse_speeds, print_progress
 
     if args.out_dir is None or args.out is not None:
@@ -608,7 +609,7 @@ def _design_family(args) -> int:
             entry["name"], entry["file"] = name, str(path)
         table.append(entry)
     text = family_table(table)
-    (out / "summary.txt").write_text(text + "\n")
+    write_text(out / "summary.txt", text + "\n")
     keys = ["speed", "designed", "name", "rate", "delta_zero_sq", "step_length", "step_time", "peak_torque"]
     keys += ["stable", "cost", "cost_value", "route", "wall_time_s", "file", "reason"]
     write_table(out / "summary.csv", table, keys)
@@ -628,7 +629,7 @@ def _design_family(args) -> int:
         },
         "rows": [{k: r[k] for k in keys} for r in table],
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     figure = family_figure(
         table, out / "family.png", f"{spec.params.name}: gaits designed for {spec.cost} cost, against speed"
     )

@@ -8,7 +8,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from .files import read_json
+from .files import read_json, write_text
 
 LINKS = ("torso", "femur", "tibia")
 _LINK_FIELDS = ("mass", "length", "inertia", "com")
@@ -188,8 +188,7 @@ class RabbitParams:
             text = json.dumps(self.to_json(), indent=2) + "\n"
         else:
             raise ParamsFileError(f"{path}: unknown parameter file type {path.suffix!r}; use .json or .urdf")
-        path.write_text(text)
-        return path
+        return write_text(path, text)
 
     @classmethod
     def from_urdf(cls, path, gravity: float = 9.81) -> RabbitParams:

@@ -55,6 +55,7 @@ from .experiments import (
     run_experiment,
     steady_rate,
 )
+from .files import replacing, write_text
 from .gaits import load_gait
 from .step_map import linearise, recommend_gains, spectral_radius
 from .supervisor import PiGains
@@ -78,7 +79,7 @@ LABELS = {
 
 def write_csv(path: Path, result: WalkResult) -> Path:
     names = [f.name for f in fields(StepResult)]
-    with path.open("w", newline="") as f:
+    with replacing(path) as tmp, tmp.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=names)
         writer.writeheader()
         for step in result.steps:
@@ -263,8 +264,8 @@ def reproduce(
         report["envelopes"] = beyond_the_paper(out, progress, runner)
     report["wall_time_s"] = round(time.perf_counter() - started, 1)
     report = json_ready(report)
-    (out / "report.json").write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
-    (out / "report.md").write_text(report_markdown(report))
+    write_text(out / "report.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
+    write_text(out / "report.md", report_markdown(report))
     progress(f"wrote {out}/report.md, report.json, fig2.png and per-run CSVs in {report['wall_time_s']} s")
     return report
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from .closed_loop import HipForce, HipPush, PiSettings, WalkResult, build_closed_loop, walk
 from .controller import PD, FiniteTime, SampledData
-from .files import read_json
+from .files import read_json, write_text
 from .simulation import INTEGRATORS
 from .supervisor import PiGains, SetpointSchedule
 from .virtual_constraints import Gait
@@ -200,9 +200,7 @@ class Scenario:
             raise ValueError(f"{source}: {err}") from None
 
     def save(self, path) -> Path:
-        path = Path(path)
-        path.write_text(json.dumps(self.to_json(), indent=2) + "\n")
-        return path
+        return write_text(path, json.dumps(self.to_json(), indent=2) + "\n")
 
     @classmethod
     def load(cls, path) -> Scenario:

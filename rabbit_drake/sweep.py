@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import read_json
+from .files import read_json, replacing
 from .progress import ProgressBar
 from .scenario import Scenario, field_names, run_scenario
 
@@ -457,22 +457,24 @@ def _check_table_path(path) -> Path:
 
 
 def write_table(path, records: list[dict], columns: list[str]) -> Path:
-    """Records as a Parquet or CSV table (by the file's extension), columns in the given order."""
+    """Records as a Parquet or CSV table (by the file's extension), columns in the given order; the
+    file is whole or as it was (`files.replacing`)."""
     path = _check_table_path(path)
-    if path.suffix == ".parquet":
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+    with replacing(path) as tmp:
+        if path.suffix == ".parquet":
+            import pyarrow as pa
+            import pyarrow.parquet as pq
 
-        data = {c: [r.get(c) for r in records] for c in columns}
-        pq.write_table(pa.table(data), path)
-    else:
-        import csv
+            data = {c: [r.get(c) for r in records] for c in columns}
+            pq.write_table(pa.table(data), tmp)
+        else:
+            import csv
 
-        with path.open("w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=columns)
-            writer.writeheader()
-            for r in records:
-                writer.writerow({c: "" if r.get(c) is None else r.get(c) for c in columns})
+            with tmp.open("w", newline="") as f:
+                writer = csv.DictWriter(f, fieldnames=columns)
+                writer.writeheader()
+                for r in records:
+                    writer.writerow({c: "" if r.get(c) is None else r.get(c) for c in columns})
     return path
 
 

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .files import replacing
 from .model import NQ, NU
 from .walking import StepRecord
 
@@ -248,21 +249,21 @@ def write_trajectory(path, result, metadata: dict | None = None, *, w: float | N
     traj = result if isinstance(result, Trajectory) else trajectory(result, w=w)
     meta = {**traj.metadata, **(metadata or {})}
     columns = traj.columns()
-    path = Path(path)
-    if kind == "csv":
-        _write_csv(path, columns, meta)
-    elif kind == "npz":
-        names = [name for name, _, _ in COLUMNS]
-        with path.open("wb") as f:
-            np.savez(
-                f,
-                **columns,
-                _columns=np.array(names),
-                _units=np.array([UNITS[n] for n in names]),
-                _metadata=np.array(json.dumps(meta)),
-            )
-    else:
-        _write_parquet(path, columns, meta)
+    with replacing(path) as tmp:  # a file of the whole run or none (the old one stays)
+        if kind == "csv":
+            _write_csv(tmp, columns, meta)
+        elif kind == "npz":
+            names = [name for name, _, _ in COLUMNS]
+            with tmp.open("wb") as f:
+                np.savez(
+                    f,
+                    **columns,
+                    _columns=np.array(names),
+                    _units=np.array([UNITS[n] for n in names]),
+                    _metadata=np.array(json.dumps(meta)),
+                )
+        else:
+            _write_parquet(tmp, columns, meta)
     return Trajectory.from_columns(columns, meta)
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from .autodiff import is_autodiff, matmul, value
-from .files import read_json
+from .files import read_json, write_text
 from .impact import impact_velocity_map
 from .model import H0, NQ, NU, H_inv, R, RabbitModel, c
 from .params import RabbitParams
@@ -286,9 +286,7 @@ class Gait:
         }
 
     def save(self, path) -> Path:
-        path = Path(path)
-        path.write_text(json.dumps(self.to_json(), indent=2) + "\n")
-        return path
+        return write_text(path, json.dumps(self.to_json(), indent=2) + "\n")
 
     @classmethod
     def from_json(cls, data, source: str = "gait") -> Gait:
