@@ -977,10 +977,8 @@ def cmd_sweep(args) -> int:
     out = check_output_file("--out", args.out)
     if out.suffix not in (".parquet", ".csv"):
         raise CliError(f"--out {out}: give a .parquet or .csv file")
-    scenarios = spec.scenarios()
-    result = sweep_to_file(
-        scenarios, out, scheduler=args.scheduler, workers=args.workers, progress=not args.quiet
-    )
+    # Each finished run is kept at once; a Ctrl-C says how many (files.Interrupted).
+    result = sweep_to_file(spec, out, scheduler=args.scheduler, workers=args.workers, progress=not args.quiet)
     counts = {}
     for row in result.rows:
         counts[row["status"]] = counts.get(row["status"], 0) + 1

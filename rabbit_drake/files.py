@@ -11,6 +11,14 @@ from collections.abc import Iterator
 from pathlib import Path
 
 
+class Interrupted(KeyboardInterrupt):
+    """A Ctrl-C, with what the interrupted work kept (a sentence for its user: `kept`)."""
+
+    def __init__(self, kept: str):
+        super().__init__(kept)
+        self.kept = kept
+
+
 def read_json(path, kind: str, error: type[Exception] = ValueError):
     """The JSON content of the `kind` file at `path` ("gait", "scenario", ...), or `error` saying why not."""
     path = Path(path)

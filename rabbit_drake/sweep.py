@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import hashlib
 import itertools
+import json
 import math
 import multiprocessing
 import os
@@ -29,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import read_json, replacing
+from .files import Interrupted, read_json, replacing
 from .progress import ProgressBar
 from .scenario import Scenario, field_names, run_scenario
 
@@ -442,6 +444,23 @@ def steps_path(path) -> Path:
     return path.with_name(f"{path.stem}.steps{path.suffix}")
 
 
+def journal_path(path) -> Path:
+    """Where a sweep into `path` keeps each run as it finishes: runs.parquet -> runs.parquet.journal.jsonl."""
+    path = Path(path)
+    return path.with_name(f"{path.name}.journal.jsonl")
+
+
+def sweep_hash(sweep) -> str:
+    """The identity of a sweep, kept in its table's `sweep_hash` column: the hash of a SweepSpec's
+    canonical JSON, or of the set of run ids of a list of Scenarios."""
+    if isinstance(sweep, SweepSpec):
+        data = sweep.to_json()
+    else:
+        data = {"runs": sorted({s.key() for s in sweep})}
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
 def _check_table_path(path) -> Path:
     path = Path(path)
     if path.suffix not in (".parquet", ".csv"):
@@ -478,6 +497,10 @@ def write_table(path, records: list[dict], columns: list[str]) -> Path:
     return path
 
 
+# Identifiers (hex digits): text in a CSV table even when they read as a number ("1234e567...").
+TEXT_COLUMNS = ("run_id", "sweep_hash")
+
+
 def read_table(path) -> list[dict]:
     """A table written by `write_table`, as records (CSV values parsed back to numbers and None)."""
     path = _check_table_path(path)
@@ -498,35 +521,134 @@ def read_table(path) -> list[dict]:
         return text
 
     with path.open(newline="") as f:
-        return [{k: value(v) for k, v in row.items()} for row in csv.DictReader(f)]
+        return [
+            {k: (v or None) if k in TEXT_COLUMNS else value(v) for k, v in row.items()}
+            for row in csv.DictReader(f)
+        ]
 
 
-ROW_COLUMNS = ["run_id", *field_names(), *ROW_FIGURES]
+ROW_COLUMNS = ["run_id", *field_names(), *ROW_FIGURES, "sweep_hash"]
 STEP_TABLE_COLUMNS = ["run_id", *STEP_COLUMNS]
+
+
+def _another_sweep(where: Path, what: str, out: Path) -> ValueError:
+    return ValueError(f"{where} holds {what}: give another --out (nothing was run; {out.name} is unchanged)")
+
+
+def _runs_kept(out: Path, tag: str, ids: set) -> dict:
+    """run id -> (row, steps) of the runs of sweep `tag` (run ids `ids`) in `out`, its per-step table
+    and its journal; ValueError if any of them holds a row of another sweep (rows without a hash,
+    from an earlier version, are this sweep's if their run ids are among its runs)."""
+    runs = {}
+    table, steps = out, steps_path(out)
+    rows = read_table(table) if table.exists() else []
+    if rows and "run_id" not in rows[0]:
+        raise ValueError(f"{table} is not a sweep's table (no run_id column): give another --out")
+    for row in rows:
+        other = row.get("sweep_hash")
+        if other is not None and other != tag:
+            what = f"the rows of another sweep (sweep_hash {other}; this one's is {tag})"
+            raise _another_sweep(table, what, out)
+    strangers = [row for row in rows if row["run_id"] not in ids]
+    if strangers:
+        raise _another_sweep(
+            table,
+            f"rows of another sweep (written without a sweep_hash; {len(strangers)} of its {len(rows)} runs "
+            f"are not runs of this sweep, {tag})",
+            out,
+        )
+    step_rows = read_table(steps) if steps.exists() else []
+    if any(step.get("run_id") not in ids for step in step_rows):
+        raise _another_sweep(steps, f"steps of runs that are not this sweep's ({tag})", out)
+    by_run = {}
+    for step in step_rows:
+        by_run.setdefault(step["run_id"], []).append(step)
+    for row in rows:
+        runs[row["run_id"]] = (row, by_run.get(row["run_id"], []))
+    journal = journal_path(out)
+    if journal.exists():
+        lines = journal.read_text(encoding="utf-8").splitlines()
+        for i, line in enumerate(lines):
+            try:
+                entry = json.loads(line)
+                other, row, run_steps = entry["sweep_hash"], entry["row"], entry["steps"]
+                if not (isinstance(row, dict) and isinstance(run_steps, list)):
+                    raise TypeError
+            except (ValueError, KeyError, TypeError):
+                if i == len(lines) - 1:
+                    break  # the line a killed sweep was writing: that run runs again
+                raise ValueError(f"{journal}: line {i + 1} is not a run of a sweep; remove it") from None
+            if other != tag or row.get("run_id") not in ids:
+                raise _another_sweep(
+                    journal, f"runs of another sweep (sweep_hash {other}; this one's is {tag})", out
+                )
+            runs[row["run_id"]] = (row, run_steps)
+    return runs
+
+
+def _write_sweep(out: Path, tag: str, order: list, runs: dict) -> None:
+    """The runs done (run id -> (row, steps)), in the sweep's order, as `out` and its per-step table."""
+    keys = [key for key in order if key in runs]
+    write_table(out, [{**runs[key][0], "sweep_hash": tag} for key in keys], ROW_COLUMNS)
+    write_table(steps_path(out), [step for key in keys for step in runs[key][1]], STEP_TABLE_COLUMNS)
+
+
+def _merge_interrupted(out: Path, tag: str, order: list) -> str:
+    """The journal of an interrupted sweep merged into its tables; what they now keep, in words."""
+    journal = journal_path(out)
+    again = "run the same command again to resume"
+    try:
+        runs = _runs_kept(out, tag, set(order))
+        if journal.exists():
+            _write_sweep(out, tag, order, runs)
+            journal.unlink()
+    except KeyboardInterrupt:  # a second Ctrl-C: the journal still has every finished run
+        return f"the finished runs are kept in {journal}; {again}"
+    kept = sum(key in runs for key in order)
+    if not kept:
+        return "no run had finished; nothing written"
+    return f"{kept} of {len(order)} runs kept in {out}; {again}"
 
 
 def sweep_to_file(
     spec_or_scenarios, out, *, scheduler="processes", workers=None, progress=True
 ) -> SweepResult:
-    """Run a sweep into `out` (.parquet or .csv) and its per-step table; skip runs already there."""
+    """Run a sweep into `out` (.parquet or .csv) and its per-step table; skip runs already there.
+
+    Each run is appended to a journal beside `out` (`journal_path`, one JSON line of its row and
+    steps) as it finishes, since Parquet cannot append; the journal is merged into the tables at
+    the end, on a Ctrl-C (`files.Interrupted` then says how many runs were kept) and by the next
+    call (after a kill), and removed once merged. Every row carries the sweep's `sweep_hash`: a
+    table or journal of another sweep is refused with a ValueError and left as it is.
+    """
     out = _check_table_path(out)
     scenarios = (
         spec_or_scenarios.scenarios() if isinstance(spec_or_scenarios, SweepSpec) else list(spec_or_scenarios)
     )
-    done = {}
-    if out.exists():
-        old_rows = read_table(out)
-        old_steps = read_table(steps_path(out)) if steps_path(out).exists() else []
-        by_run = {}
-        for step in old_steps:
-            by_run.setdefault(step["run_id"], []).append(step)
-        for row in old_rows:
-            done[row["run_id"]] = (row, by_run.get(row["run_id"], []))
-    result = run_sweep(scenarios, scheduler=scheduler, workers=workers, progress=progress, done=done)
-    unique = list({row["run_id"]: row for row in result.rows}.values())
-    result = SweepResult(unique, result.steps)
-    write_table(out, result.rows, ROW_COLUMNS)
-    write_table(steps_path(out), result.steps, STEP_TABLE_COLUMNS)
+    tag = sweep_hash(spec_or_scenarios if isinstance(spec_or_scenarios, SweepSpec) else scenarios)
+    order = list(dict.fromkeys(s.key() for s in scenarios))
+    ids = set(order)
+    journal = journal_path(out)
+    done = _runs_kept(out, tag, ids)
+
+    def keep(row, steps):
+        with journal.open("a", encoding="utf-8") as f:
+            f.write(json.dumps({"sweep_hash": tag, "row": row, "steps": steps}) + "\n")
+
+    try:
+        if journal.exists():  # left by a sweep that was killed: its runs go into the tables first
+            _write_sweep(out, tag, order, done)
+            journal.unlink()
+        result = run_sweep(
+            scenarios, scheduler=scheduler, workers=workers, progress=progress, done=done, on_result=keep
+        )
+        rows = [{**row, "sweep_hash": tag} for row in {row["run_id"]: row for row in result.rows}.values()]
+        result = SweepResult(rows, result.steps)
+        write_table(out, result.rows, ROW_COLUMNS)
+        write_table(steps_path(out), result.steps, STEP_TABLE_COLUMNS)
+        journal.unlink(missing_ok=True)
+    except KeyboardInterrupt:
+        raise Interrupted(_merge_interrupted(out, tag, order)) from None
     return result
 
 
@@ -535,11 +657,13 @@ __all__ = [
     "SweepSpec",
     "Workers",
     "check_workers",
+    "journal_path",
     "map_forked",
     "read_table",
     "run_one",
     "run_sweep",
     "steps_path",
+    "sweep_hash",
     "sweep_to_file",
     "write_table",
 ]

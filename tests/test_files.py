@@ -1,11 +1,25 @@
-"""No data lost: a write that stops half-way leaves the old file whole."""
+"""No data lost: a write that stops half-way leaves the old file whole, and a sweep never writes over
+another sweep's rows."""
+
+import json
 
 import numpy as np
 import pytest
 
+from rabbit_drake.cli import main
 from rabbit_drake.files import replacing, write_text
 from rabbit_drake.scenario import Scenario
-from rabbit_drake.sweep import write_table
+from rabbit_drake.sweep import (
+    ROW_COLUMNS,
+    SweepSpec,
+    journal_path,
+    read_table,
+    run_one,
+    steps_path,
+    sweep_hash,
+    sweep_to_file,
+    write_table,
+)
 
 
 class DiskFull(OSError):
@@ -139,3 +153,102 @@ def test_a_write_failing_half_way_leaves_the_previous_file_intact(tmp_path, monk
     assert _left_behind(tmp_path) == []
     write(2)  # and it does write when nothing fails
     assert path.read_bytes() != before and _left_behind(tmp_path) == []
+
+
+def _counting(monkeypatch):
+    """The runs `sweep.run_one` does from now on (scenario dicts), in a list."""
+    import rabbit_drake.sweep as sweep
+
+    calls = []
+
+    def counted(data):
+        calls.append(data)
+        return run_one(data)
+
+    monkeypatch.setattr(sweep, "run_one", counted)
+    return calls
+
+
+def test_a_sweep_refuses_another_sweeps_file_and_leaves_it_unchanged(tmp_path, monkeypatch, capsys):
+    a = SweepSpec(Scenario(steps=1), grid={"force_x": [0.0, -1.0]})
+    # Another sweep, though every run of `a` is one of its runs.
+    b = SweepSpec(Scenario(steps=1), grid={"force_x": [0.0, -1.0, -2.0]})
+    for name in ("runs.csv", "runs.parquet"):
+        out = tmp_path / name
+        sweep_to_file(a, out, scheduler="serial", progress=False)
+        assert [r["sweep_hash"] for r in read_table(out)] == [sweep_hash(a)] * 2
+        before = out.read_bytes(), steps_path(out).read_bytes()
+        calls = _counting(monkeypatch)
+        with pytest.raises(ValueError) as refused:
+            sweep_to_file(b, out, scheduler="serial", progress=False)
+        monkeypatch.undo()
+        message = str(refused.value)
+        assert sweep_hash(a) in message and sweep_hash(b) in message and "another --out" in message
+        assert "\n" not in message and calls == []
+        assert (out.read_bytes(), steps_path(out).read_bytes()) == before
+        # The same sweep again runs nothing and keeps its rows.
+        calls = _counting(monkeypatch)
+        assert sweep_to_file(a, out, scheduler="serial", progress=False).rows == read_table(out)
+        monkeypatch.undo()
+        assert calls == []
+    spec = tmp_path / "b.json"
+    spec.write_text(json.dumps(b.to_json()))
+    before = out.read_bytes()
+    assert main(["sweep", str(spec), "--out", str(out), "--scheduler", "serial", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rabbit-drake sweep: error: ") and err.count("\n") == 1
+    assert sweep_hash(a) in err and sweep_hash(b) in err and out.read_bytes() == before
+
+
+def test_rows_without_a_sweep_hash_resume_when_their_runs_are_the_sweeps(tmp_path, monkeypatch):
+    """Rows an earlier version wrote (no sweep_hash column) are the sweep's if their run ids are."""
+    from rabbit_drake.sweep import STEP_TABLE_COLUMNS
+
+    spec = SweepSpec(Scenario(steps=1), grid={"force_x": [0.0, -1.0]})
+    legacy = [c for c in ROW_COLUMNS if c != "sweep_hash"]
+    out = tmp_path / "runs.csv"
+    row, steps = run_one(spec.scenarios()[0].to_dict())
+    write_table(out, [row], legacy)
+    write_table(steps_path(out), steps, STEP_TABLE_COLUMNS)
+    calls = _counting(monkeypatch)
+    result = sweep_to_file(spec, out, scheduler="serial", progress=False)
+    monkeypatch.undo()
+    assert [c["force_x"] for c in calls] == [-1.0]  # the run already there is kept, not run again
+    assert [r["run_id"] for r in read_table(out)] == [s.key() for s in spec.scenarios()]
+    assert [r["sweep_hash"] for r in result.rows] == [sweep_hash(spec)] * 2
+    # Rows of an earlier version that are not this sweep's runs: refused, and the file unchanged.
+    stranger, _ = run_one(Scenario(steps=1, force_x=-3.0).to_dict())
+    write_table(out, [row, stranger], legacy)
+    before = out.read_bytes()
+    with pytest.raises(ValueError, match="without a sweep_hash; 1 of its 2 runs are not runs of this sweep"):
+        sweep_to_file(spec, out, scheduler="serial", progress=False)
+    assert out.read_bytes() == before
+
+
+def test_a_killed_sweeps_journal_is_merged_by_the_rerun(tmp_path, monkeypatch):
+    spec = SweepSpec(Scenario(steps=1), grid={"force_x": [0.0, -1.0, -2.0]})
+    out = tmp_path / "runs.parquet"
+    journal = journal_path(out)
+    assert journal.name == "runs.parquet.journal.jsonl"
+    lines = [
+        json.dumps({"sweep_hash": sweep_hash(spec), "row": row, "steps": steps})
+        for row, steps in (run_one(s.to_dict()) for s in spec.scenarios()[:2])
+    ]
+    # Killed while appending its second run: the first line whole, the second cut short; no table yet.
+    journal.write_text(lines[0] + "\n" + lines[1][:50])
+    calls = _counting(monkeypatch)
+    result = sweep_to_file(spec, out, scheduler="serial", progress=False)
+    monkeypatch.undo()
+    assert [c["force_x"] for c in calls] == [-1.0, -2.0]
+    assert not journal.exists()
+    rows = read_table(out)
+    assert [r["run_id"] for r in rows] == [s.key() for s in spec.scenarios()] and rows == result.rows
+    assert {k: v for k, v in rows[0].items() if k != "sweep_hash"} == json.loads(lines[0])["row"]
+    assert len(read_table(steps_path(out))) == 3
+    # A journal of another sweep beside the table: refused, and nothing changed.
+    other = SweepSpec(Scenario(steps=1), grid={"force_x": [0.0]})
+    journal.write_text(lines[0].replace(sweep_hash(spec), sweep_hash(other)) + "\n")
+    before = out.read_bytes(), journal.read_bytes()
+    with pytest.raises(ValueError, match=f"journal.jsonl holds runs of another sweep .*{sweep_hash(other)}"):
+        sweep_to_file(spec, out, scheduler="serial", progress=False)
+    assert (out.read_bytes(), journal.read_bytes()) == before

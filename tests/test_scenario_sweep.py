@@ -143,13 +143,15 @@ def test_sweep_to_file_writes_tables_and_skips_runs_done(tmp_path, monkeypatch):
         assert rows[1]["force_x"] == -2.0 and rows[0]["status"] == "walking"
         assert len(read_table(steps_path(out))) == 2
         calls = []
-        more = runs + [Scenario(steps=1, force_x=-1.0)]
         monkeypatch.setattr(sweep, "run_one", _counting(calls))
-        again = sweep_to_file(more, out, scheduler="serial", progress=False)
+        # The table of a sweep stopped after its first run: the rerun runs the other one only.
+        sweep.write_table(out, rows[:1], sweep.ROW_COLUMNS)
+        again = sweep_to_file(runs, out, scheduler="serial", progress=False)
         monkeypatch.undo()
-        assert len(calls) == 1  # only the new run ran
-        assert [r["run_id"] for r in again.rows] == [s.key() for s in more]
+        assert len(calls) == 1
+        assert [r["run_id"] for r in again.rows] == [s.key() for s in runs]
         assert np.isclose(again.rows[0]["final_rate"], first.rows[0]["final_rate"])
+        assert read_table(out) == again.rows and len(read_table(steps_path(out))) == 2
 
 
 def _counting(calls):
