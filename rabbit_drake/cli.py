@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .compliant import CompliantRabbit
+from .files import Interrupted
 from .params import RABBIT_FRICTION, RabbitParams
 from .plant import RabbitPlant
 
@@ -153,6 +154,18 @@ def _parsed(option: str, parse, text: str | None):
         return parse(text)
     except ValueError as err:
         raise CliError(f"{option}: {err}") from None
+
+
+@contextlib.contextmanager
+def keeps_on_interrupt(kept: str):
+    """A Ctrl-C in the block ends the command saying `kept` (what it leaves written, in words),
+    unless a deeper part already said (`files.Interrupted`)."""
+    try:
+        yield
+    except Interrupted:
+        raise
+    except KeyboardInterrupt:
+        raise Interrupted(kept) from None
 
 
 def warn(message: str) -> None:
@@ -382,10 +395,12 @@ def run_with_progress(args, scenario, trajectory: bool = False, meshcat=None):
     from .scenario import run_scenario
 
     bar = ProgressBar(scenario.steps, "steps") if args.progress or sys.stderr.isatty() else None
+    saved = f"; {args.save_scenario} (the scenario) was written" if args.save_scenario else ""
     try:
-        return run_scenario(
-            scenario, trajectory=trajectory, progress=bar.update if bar else None, meshcat=meshcat
-        )
+        with keeps_on_interrupt(f"the run was stopped, no results written{saved}"):
+            return run_scenario(
+                scenario, trajectory=trajectory, progress=bar.update if bar else None, meshcat=meshcat
+            )
     finally:
         if bar is not None:
             bar.close()
@@ -446,7 +461,8 @@ def cmd_plot(args) -> int:
     if not 16 <= nodes <= 512:
         raise CliError(f"--nodes must be in [16, 512], got {nodes}")
     out = check_output_dir("--out", args.out)
-    paths = gait_figures.plot_gait(gait, out, nodes=nodes, **settings)
+    with keeps_on_interrupt(f"the figures drawn so far are in {out}"):
+        paths = gait_figures.plot_gait(gait, out, nodes=nodes, **settings)
     for name, path in paths.items():
         print(f"wrote {path}: {gait_figures.FILES[name]}")
     return 0
@@ -530,10 +546,11 @@ def cmd_design(args) -> int:
     seeds = _design_seeds(args)
     progress = None if args.quiet else print_progress
     name = args.name or out.stem
-    if seeds == []:
-        result = design_gait(spec, name=name, progress=progress)
-    else:
-        result = design_speed(spec, seeds, name=name, progress=progress)
+    with keeps_on_interrupt(f"the SNOPT solve was stopped; {out} not written"):
+        if seeds == []:
+            result = design_gait(spec, name=name, progress=progress)
+        else:
+            result = design_speed(spec, seeds, name=name, progress=progress)
     result.gait.save(out)
     r = result.report
     if args.json:
@@ -597,8 +614,9 @@ def _design_family(args) -> int:
     from .sweep import Workers, write_table
 
     progress = None if args.quiet else print_progress
-    with Workers(args.scheduler, args.workers) as workers:
-        rows = design_family(speeds, spec, seeds, progress=progress, map_rows=workers.map)
+    with keeps_on_interrupt(f"the designs were stopped; nothing written in {out}"):
+        with Workers(args.scheduler, args.workers) as workers:
+            rows = design_family(speeds, spec, seeds, progress=progress, map_rows=workers.map)
     table = []
     for row, name in zip(rows, _family_names(spec.params.name, speeds)):
         entry = row.to_dict()
@@ -946,7 +964,8 @@ def cmd_diagram(args) -> int:
     from .diagrams import write_diagrams
 
     out = check_output_dir("--out", args.out)
-    files = write_diagrams(out)
+    with keeps_on_interrupt(f"the diagrams drawn so far are in {out}"):
+        files = write_diagrams(out)
     for path in files.dot + files.svg:
         print(f"wrote {path}")
     print(files.message)
@@ -958,7 +977,11 @@ def cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
     out = check_output_dir("--out", args.out)
-    with Runner(args.scheduler, args.workers, progress=False) as runner:
+    stopped = f"the experiments were stopped; {out / 'report.json'} and report.md not written"
+    with (
+        keeps_on_interrupt(f"{stopped}; run the same command again"),
+        Runner(args.scheduler, args.workers, progress=False) as runner,
+    ):
         report = reproduce(
             out,
             progress=lambda m: print(m, flush=True),
@@ -1012,8 +1035,9 @@ def cmd_envelope(args) -> int:
         if args.samples < 1:
             raise CliError(f"--samples must be >= 1, got {args.samples}")
         options["samples"] = args.samples
-    with Runner(args.scheduler, args.workers, progress=not args.quiet) as runner:
-        result = envelope(args.kind, args.gait, runner=runner, **options)
+    with keeps_on_interrupt("the envelope's runs were stopped; nothing written"):
+        with Runner(args.scheduler, args.workers, progress=not args.quiet) as runner:
+            result = envelope(args.kind, args.gait, runner=runner, **options)
     if args.figure:
         draw = {
             "speed-range": lambda: figures.speed_range_figure(args.figure, result),
@@ -1268,11 +1292,25 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 SIGPIPE_EXIT = 141  # 128 + SIGPIPE: what the shell reports for a Unix tool whose reader went away
+INTERRUPTED_EXIT = 130  # 128 + SIGINT: what the shell reports for a command stopped by Ctrl-C
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = make_parser()
-    args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
+    """Run a command: its exit status; a Ctrl-C ends any command in one line on stderr, status 130."""
+    command = None
+    try:
+        parser = make_parser()
+        args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
+        command = args.command
+        return _run(args)
+    except KeyboardInterrupt as err:
+        # What it kept is said by the command (keeps_on_interrupt) or the sweep (files.Interrupted).
+        kept = err.kept if isinstance(err, Interrupted) else "nothing written"
+        print(f"rabbit-drake{' ' + command if command else ''}: interrupted: {kept}", file=sys.stderr)
+        return INTERRUPTED_EXIT
+
+
+def _run(args) -> int:
     from .gait_design import GaitDesignError
 
     try:

@@ -16,10 +16,13 @@ constraint that binds. `design_family` designs one gait per speed.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import math
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -498,6 +501,31 @@ OPTIMALITY_TOLERANCE = 1e-5
 FEASIBILITY_TOLERANCE = 1e-7
 
 
+@contextlib.contextmanager
+def _noting_interrupts(noted: list):
+    """A Ctrl-C in the block appended to `noted` before it raises KeyboardInterrupt as ever.
+
+    It is raised in a Python cost or constraint, where Drake's SNOPT interface catches it, stops the
+    solve and raises RuntimeError("Exception while evaluating SNOPT costs and constraints:
+    'KeyboardInterrupt ..."); `noted` tells that error from a point where the gait is undefined.
+    The handler chains to the one in place; none is installed where SIGINT has no Python handler
+    (ignored: a pool's worker) or cannot have one (a thread other than the main one)."""
+    previous = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or not callable(previous):
+        yield
+        return
+
+    def note(signum, frame):
+        noted.append(signum)
+        previous(signum, frame)
+
+    signal.signal(signal.SIGINT, note)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 class _Solve:
     """One SNOPT solve of the design programme; `torque_limit` is the limit enforced at the nodes."""
 
@@ -522,9 +550,13 @@ class _Solve:
         options.SetOption(sid, "Major feasibility tolerance", FEASIBILITY_TOLERANCE)
         options.SetOption(sid, "Iterations limit", 100000)
         started = time.perf_counter()
+        interrupts = []
         try:
-            result = solver.Solve(prog, None, options)
+            with _noting_interrupts(interrupts):
+                result = solver.Solve(prog, None, options)
         except RuntimeError as err:
+            if interrupts:
+                raise KeyboardInterrupt from None  # the user's Ctrl-C, which SNOPT reported as an error
             raise GaitDesignError(
                 f"no gait found at {spec.speed:g} m/s for {spec.params.name}: the optimiser stopped at a "
                 f"point where the gait is undefined ({str(err).splitlines()[0][:200]})",

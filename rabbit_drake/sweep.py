@@ -12,11 +12,15 @@ Schedulers:
   ``cluster`` extra: dask and distributed);
 - ``"tcp://HOST:PORT"``: a running Dask distributed scheduler. Start its workers with one
   thread each (``dask worker tcp://HOST:PORT --nthreads 1``) and this package installed.
+
+A Ctrl-C interrupts this process only: the local workers ignore SIGINT (a terminal sends it to
+every process of its group), and the pool is stopped at once, running runs killed.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import dataclasses
 import hashlib
 import itertools
@@ -24,7 +28,9 @@ import json
 import math
 import multiprocessing
 import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -205,6 +211,68 @@ def _worker_init() -> None:
     os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 
+@contextlib.contextmanager
+def _sigint_held(spawn: bool = True):
+    """A Ctrl-C held back while this thread starts worker processes (a pool starts them as work is
+    submitted), and raised when the block ends.
+
+    SIGINT is blocked in this thread, so the workers inherit it blocked and `_ignore_sigint` (their
+    initializer) ignores it before unblocking it: one that is booting gets no Ctrl-C. SIGINT still
+    reaches this process through its other threads: its Python handler only notes it meanwhile,
+    since a KeyboardInterrupt while a worker's start-up data is written leaves the worker without
+    it, to print a traceback."""
+    if not hasattr(signal, "pthread_sigmask"):  # Windows
+        yield
+        return
+    if spawn:
+        # Started by the first spawned process, multiprocessing's resource tracker unblocks SIGINT in
+        # the thread that starts it (after blocking it for itself): start it before the block.
+        from multiprocessing import resource_tracker
+
+        resource_tracker.ensure_running()
+    noted, handler = [], None
+    if threading.current_thread() is threading.main_thread():
+        handler = signal.signal(signal.SIGINT, lambda signum, frame: noted.append(frame))
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        if handler is not None:
+            signal.signal(signal.SIGINT, handler)
+            if noted and callable(handler):
+                handler(signal.SIGINT, noted[0])  # the Ctrl-C of the meantime (KeyboardInterrupt)
+            elif noted and handler == signal.SIG_DFL:
+                signal.raise_signal(signal.SIGINT)
+
+
+def _ignore_sigint() -> None:
+    """A worker's initializer: a Ctrl-C is for the process that started it, which then stops it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+def _stop_process_pool(pool: concurrent.futures.ProcessPoolExecutor) -> None:
+    """Shut `pool` down now: runs not started are cancelled and running ones killed (a run takes up
+    to seconds; an interrupted caller waits for none)."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(1.0)
+
+
+def _kill_dask_workers(cluster) -> None:
+    """The worker processes of a Dask LocalCluster killed, not restarted: a worker in a run answers
+    no request to close, and its nanny waits 4 s before killing it."""
+    for nanny in list(getattr(cluster, "workers", {}).values()):
+        with contextlib.suppress(Exception):
+            nanny.close_gracefully()  # the nanny restarts no worker that exits after this
+            os.kill(nanny.pid, signal.SIGKILL)
+
+
 @dataclass(frozen=True)
 class SweepResult:
     rows: list[dict]
@@ -234,6 +302,7 @@ _FORKED_FUNCTION = {}
 
 
 def _set_forked_function(function) -> None:
+    _ignore_sigint()
     _FORKED_FUNCTION["f"] = function
 
 
@@ -261,21 +330,31 @@ def map_forked(function, items, workers: int, meanwhile: Callable[[], None] | No
         if meanwhile is not None:
             meanwhile()
         return [function(item) for item in items]
-    with concurrent.futures.ProcessPoolExecutor(
+    pool = concurrent.futures.ProcessPoolExecutor(
         workers,
         mp_context=multiprocessing.get_context("fork"),
         initializer=_set_forked_function,
         initargs=(function,),
-    ) as pool:
-        results = pool.map(_call_forked_function, items)
+    )
+    try:
+        with _sigint_held(spawn=False):
+            results = pool.map(_call_forked_function, items)
         if meanwhile is not None:
             meanwhile()
-        return list(results)
+        results = list(results)
+    except BaseException:  # a Ctrl-C or a failure: wait for no running item
+        _stop_process_pool(pool)
+        raise
+    pool.shutdown()
+    return results
 
 
 class Workers:
     """Where runs go: this process, a local process pool or a Dask cluster, started once and reused
-    (an envelope's bisection rounds share one pool). Use as a context manager, or `close()`."""
+    (an envelope's bisection rounds share one pool). Use as a context manager, or `close()`.
+
+    When `map` or `run` raises (a Ctrl-C in this process, a run that failed), the runs still queued
+    are cancelled and the local processes stopped at once; the next call starts new ones."""
 
     def __init__(self, scheduler: str = "processes", workers: int | None = None):
         self.scheduler = _scheduler_name(scheduler)
@@ -292,16 +371,33 @@ class Workers:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def close(self) -> None:
+    def close(self, now: bool = False) -> None:
+        """Stop the workers; `now`: without waiting for running runs (killed: local processes)."""
         if self._pool is not None:
-            self._pool.shutdown()
+            if now:
+                _stop_process_pool(self._pool)
+            else:
+                self._pool.shutdown()
             self._pool = None
-        if self._client is not None:
-            self._client.close()
-            self._client = None
-        if self._cluster is not None:
-            self._cluster.close()
-            self._cluster = None
+        if self._client is None and self._cluster is None:
+            return
+        import logging
+
+        log = logging.getLogger("distributed")
+        level = log.level
+        if now:  # the connections a kill breaks are logged with tracebacks; the user stopped it all
+            log.setLevel(logging.CRITICAL)
+        try:
+            if now and self._cluster is not None:
+                _kill_dask_workers(self._cluster)
+            if self._client is not None:
+                self._client.close()
+                self._client = None
+            if self._cluster is not None:
+                self._cluster.close()
+                self._cluster = None
+        finally:
+            log.setLevel(level)
 
     def describe(self) -> str:
         """'2 worker processes', 'this process' or the Dask scheduler, for progress lines."""
@@ -320,10 +416,17 @@ class Workers:
             or len(items) < 2
         ):
             return [function(item) for item in items]
-        if self.scheduler == "processes":
-            return list(self._process_pool().map(function, items))
-        client = self._dask()
-        return client.gather(client.map(function, items, pure=False))
+        try:
+            if self.scheduler == "processes":
+                pool = self._process_pool()
+                with _sigint_held():
+                    results = pool.map(function, items)
+                return list(results)
+            client = self._dask()
+            return client.gather(client.map(function, items, pure=False))
+        except BaseException:
+            self.close(now=True)
+            raise
 
     def _process_pool(self):
         if self._pool is None:
@@ -331,6 +434,7 @@ class Workers:
             self._pool = concurrent.futures.ProcessPoolExecutor(
                 max_workers=self.workers or os.cpu_count() or 1,
                 mp_context=multiprocessing.get_context("spawn"),
+                initializer=_ignore_sigint,
             )
         return self._pool
 
@@ -341,21 +445,27 @@ class Workers:
         if self.scheduler == "serial" or (self.scheduler == "processes" and self.workers == 1):
             for key, data in todo.items():
                 finished(key, run_one(data))
-        elif self.scheduler == "processes":
-            pool = self._process_pool()
-            futures = {pool.submit(run_one, data): key for key, data in todo.items()}
-            for future in concurrent.futures.as_completed(futures):
-                finished(futures[future], future.result())
-        else:
-            from distributed import as_completed
+            return
+        try:
+            if self.scheduler == "processes":
+                pool = self._process_pool()
+                with _sigint_held():
+                    futures = {pool.submit(run_one, data): key for key, data in todo.items()}
+                for future in concurrent.futures.as_completed(futures):
+                    finished(futures[future], future.result())
+            else:
+                from distributed import as_completed
 
-            client = self._dask()
-            futures = {
-                client.submit(run_one, data, key=f"rabbit-drake-{key}", pure=False): key
-                for key, data in todo.items()
-            }
-            for future in as_completed(futures):
-                finished(futures[future], future.result())
+                client = self._dask()
+                futures = {
+                    client.submit(run_one, data, key=f"rabbit-drake-{key}", pure=False): key
+                    for key, data in todo.items()
+                }
+                for future in as_completed(futures):
+                    finished(futures[future], future.result())
+        except BaseException:
+            self.close(now=True)
+            raise
 
     def _dask(self):
         if self._client is None:
@@ -368,12 +478,14 @@ class Workers:
                 ) from None
             if self.scheduler == "dask-local":
                 _worker_init()
-                self._cluster = LocalCluster(
-                    n_workers=self.workers or os.cpu_count() or 1,
-                    threads_per_worker=1,
-                    processes=True,
-                    dashboard_address=None,
-                )
+                # The cluster's thread starts its processes: with SIGINT blocked, as they inherit.
+                with _sigint_held():
+                    self._cluster = LocalCluster(
+                        n_workers=self.workers or os.cpu_count() or 1,
+                        threads_per_worker=1,
+                        processes=True,
+                        dashboard_address=None,
+                    )
                 self._client = Client(self._cluster)
             else:
                 self._client = Client(self.scheduler)
