@@ -12,24 +12,32 @@ Schedulers:
   ``cluster`` extra: dask and distributed);
 - ``"tcp://HOST:PORT"``: a running Dask distributed scheduler. Start its workers with one
   thread each (``dask worker tcp://HOST:PORT --nthreads 1``) and this package installed.
+
+A Ctrl-C interrupts this process only: the local workers ignore SIGINT (a terminal sends it to
+every process of its group), and the pool is stopped at once, running runs killed.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import dataclasses
+import hashlib
 import itertools
+import json
 import math
 import multiprocessing
 import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .files import read_json
+from .files import Interrupted, read_json, replacing
 from .progress import ProgressBar
 from .scenario import Scenario, field_names, run_scenario
 
@@ -203,6 +211,68 @@ def _worker_init() -> None:
     os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 
+@contextlib.contextmanager
+def _sigint_held(spawn: bool = True):
+    """A Ctrl-C held back while this thread starts worker processes (a pool starts them as work is
+    submitted), and raised when the block ends.
+
+    SIGINT is blocked in this thread, so the workers inherit it blocked and `_ignore_sigint` (their
+    initializer) ignores it before unblocking it: one that is booting gets no Ctrl-C. SIGINT still
+    reaches this process through its other threads: its Python handler only notes it meanwhile,
+    since a KeyboardInterrupt while a worker's start-up data is written leaves the worker without
+    it, to print a traceback."""
+    if not hasattr(signal, "pthread_sigmask"):  # Windows
+        yield
+        return
+    if spawn:
+        # Started by the first spawned process, multiprocessing's resource tracker unblocks SIGINT in
+        # the thread that starts it (after blocking it for itself): start it before the block.
+        from multiprocessing import resource_tracker
+
+        resource_tracker.ensure_running()
+    noted, handler = [], None
+    if threading.current_thread() is threading.main_thread():
+        handler = signal.signal(signal.SIGINT, lambda signum, frame: noted.append(frame))
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        if handler is not None:
+            signal.signal(signal.SIGINT, handler)
+            if noted and callable(handler):
+                handler(signal.SIGINT, noted[0])  # the Ctrl-C of the meantime (KeyboardInterrupt)
+            elif noted and handler == signal.SIG_DFL:
+                signal.raise_signal(signal.SIGINT)
+
+
+def _ignore_sigint() -> None:
+    """A worker's initializer: a Ctrl-C is for the process that started it, which then stops it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+def _stop_process_pool(pool: concurrent.futures.ProcessPoolExecutor) -> None:
+    """Shut `pool` down now: runs not started are cancelled and running ones killed (a run takes up
+    to seconds; an interrupted caller waits for none)."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(1.0)
+
+
+def _kill_dask_workers(cluster) -> None:
+    """The worker processes of a Dask LocalCluster killed, not restarted: a worker in a run answers
+    no request to close, and its nanny waits 4 s before killing it."""
+    for nanny in list(getattr(cluster, "workers", {}).values()):
+        with contextlib.suppress(Exception):
+            nanny.close_gracefully()  # the nanny restarts no worker that exits after this
+            os.kill(nanny.pid, signal.SIGKILL)
+
+
 @dataclass(frozen=True)
 class SweepResult:
     rows: list[dict]
@@ -232,6 +302,7 @@ _FORKED_FUNCTION = {}
 
 
 def _set_forked_function(function) -> None:
+    _ignore_sigint()
     _FORKED_FUNCTION["f"] = function
 
 
@@ -259,21 +330,31 @@ def map_forked(function, items, workers: int, meanwhile: Callable[[], None] | No
         if meanwhile is not None:
             meanwhile()
         return [function(item) for item in items]
-    with concurrent.futures.ProcessPoolExecutor(
+    pool = concurrent.futures.ProcessPoolExecutor(
         workers,
         mp_context=multiprocessing.get_context("fork"),
         initializer=_set_forked_function,
         initargs=(function,),
-    ) as pool:
-        results = pool.map(_call_forked_function, items)
+    )
+    try:
+        with _sigint_held(spawn=False):
+            results = pool.map(_call_forked_function, items)
         if meanwhile is not None:
             meanwhile()
-        return list(results)
+        results = list(results)
+    except BaseException:  # a Ctrl-C or a failure: wait for no running item
+        _stop_process_pool(pool)
+        raise
+    pool.shutdown()
+    return results
 
 
 class Workers:
     """Where runs go: this process, a local process pool or a Dask cluster, started once and reused
-    (an envelope's bisection rounds share one pool). Use as a context manager, or `close()`."""
+    (an envelope's bisection rounds share one pool). Use as a context manager, or `close()`.
+
+    When `map` or `run` raises (a Ctrl-C in this process, a run that failed), the runs still queued
+    are cancelled and the local processes stopped at once; the next call starts new ones."""
 
     def __init__(self, scheduler: str = "processes", workers: int | None = None):
         self.scheduler = _scheduler_name(scheduler)
@@ -290,16 +371,33 @@ class Workers:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def close(self) -> None:
+    def close(self, now: bool = False) -> None:
+        """Stop the workers; `now`: without waiting for running runs (killed: local processes)."""
         if self._pool is not None:
-            self._pool.shutdown()
+            if now:
+                _stop_process_pool(self._pool)
+            else:
+                self._pool.shutdown()
             self._pool = None
-        if self._client is not None:
-            self._client.close()
-            self._client = None
-        if self._cluster is not None:
-            self._cluster.close()
-            self._cluster = None
+        if self._client is None and self._cluster is None:
+            return
+        import logging
+
+        log = logging.getLogger("distributed")
+        level = log.level
+        if now:  # the connections a kill breaks are logged with tracebacks; the user stopped it all
+            log.setLevel(logging.CRITICAL)
+        try:
+            if now and self._cluster is not None:
+                _kill_dask_workers(self._cluster)
+            if self._client is not None:
+                self._client.close()
+                self._client = None
+            if self._cluster is not None:
+                self._cluster.close()
+                self._cluster = None
+        finally:
+            log.setLevel(level)
 
     def describe(self) -> str:
         """'2 worker processes', 'this process' or the Dask scheduler, for progress lines."""
@@ -318,10 +416,17 @@ class Workers:
             or len(items) < 2
         ):
             return [function(item) for item in items]
-        if self.scheduler == "processes":
-            return list(self._process_pool().map(function, items))
-        client = self._dask()
-        return client.gather(client.map(function, items, pure=False))
+        try:
+            if self.scheduler == "processes":
+                pool = self._process_pool()
+                with _sigint_held():
+                    results = pool.map(function, items)
+                return list(results)
+            client = self._dask()
+            return client.gather(client.map(function, items, pure=False))
+        except BaseException:
+            self.close(now=True)
+            raise
 
     def _process_pool(self):
         if self._pool is None:
@@ -329,6 +434,7 @@ class Workers:
             self._pool = concurrent.futures.ProcessPoolExecutor(
                 max_workers=self.workers or os.cpu_count() or 1,
                 mp_context=multiprocessing.get_context("spawn"),
+                initializer=_ignore_sigint,
             )
         return self._pool
 
@@ -339,21 +445,27 @@ class Workers:
         if self.scheduler == "serial" or (self.scheduler == "processes" and self.workers == 1):
             for key, data in todo.items():
                 finished(key, run_one(data))
-        elif self.scheduler == "processes":
-            pool = self._process_pool()
-            futures = {pool.submit(run_one, data): key for key, data in todo.items()}
-            for future in concurrent.futures.as_completed(futures):
-                finished(futures[future], future.result())
-        else:
-            from distributed import as_completed
+            return
+        try:
+            if self.scheduler == "processes":
+                pool = self._process_pool()
+                with _sigint_held():
+                    futures = {pool.submit(run_one, data): key for key, data in todo.items()}
+                for future in concurrent.futures.as_completed(futures):
+                    finished(futures[future], future.result())
+            else:
+                from distributed import as_completed
 
-            client = self._dask()
-            futures = {
-                client.submit(run_one, data, key=f"rabbit-drake-{key}", pure=False): key
-                for key, data in todo.items()
-            }
-            for future in as_completed(futures):
-                finished(futures[future], future.result())
+                client = self._dask()
+                futures = {
+                    client.submit(run_one, data, key=f"rabbit-drake-{key}", pure=False): key
+                    for key, data in todo.items()
+                }
+                for future in as_completed(futures):
+                    finished(futures[future], future.result())
+        except BaseException:
+            self.close(now=True)
+            raise
 
     def _dask(self):
         if self._client is None:
@@ -366,12 +478,14 @@ class Workers:
                 ) from None
             if self.scheduler == "dask-local":
                 _worker_init()
-                self._cluster = LocalCluster(
-                    n_workers=self.workers or os.cpu_count() or 1,
-                    threads_per_worker=1,
-                    processes=True,
-                    dashboard_address=None,
-                )
+                # The cluster's thread starts its processes: with SIGINT blocked, as they inherit.
+                with _sigint_held():
+                    self._cluster = LocalCluster(
+                        n_workers=self.workers or os.cpu_count() or 1,
+                        threads_per_worker=1,
+                        processes=True,
+                        dashboard_address=None,
+                    )
                 self._client = Client(self._cluster)
             else:
                 self._client = Client(self.scheduler)
@@ -442,6 +556,23 @@ def steps_path(path) -> Path:
     return path.with_name(f"{path.stem}.steps{path.suffix}")
 
 
+def journal_path(path) -> Path:
+    """Where a sweep into `path` keeps each run as it finishes: runs.parquet -> runs.parquet.journal.jsonl."""
+    path = Path(path)
+    return path.with_name(f"{path.name}.journal.jsonl")
+
+
+def sweep_hash(sweep) -> str:
+    """The identity of a sweep, kept in its table's `sweep_hash` column: the hash of a SweepSpec's
+    canonical JSON, or of the set of run ids of a list of Scenarios."""
+    if isinstance(sweep, SweepSpec):
+        data = sweep.to_json()
+    else:
+        data = {"runs": sorted({s.key() for s in sweep})}
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
 def _check_table_path(path) -> Path:
     path = Path(path)
     if path.suffix not in (".parquet", ".csv"):
@@ -457,23 +588,29 @@ def _check_table_path(path) -> Path:
 
 
 def write_table(path, records: list[dict], columns: list[str]) -> Path:
-    """Records as a Parquet or CSV table (by the file's extension), columns in the given order."""
+    """Records as a Parquet or CSV table (by the file's extension), columns in the given order; the
+    file is whole or as it was (`files.replacing`)."""
     path = _check_table_path(path)
-    if path.suffix == ".parquet":
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+    with replacing(path) as tmp:
+        if path.suffix == ".parquet":
+            import pyarrow as pa
+            import pyarrow.parquet as pq
 
-        data = {c: [r.get(c) for r in records] for c in columns}
-        pq.write_table(pa.table(data), path)
-    else:
-        import csv
+            data = {c: [r.get(c) for r in records] for c in columns}
+            pq.write_table(pa.table(data), tmp)
+        else:
+            import csv
 
-        with path.open("w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=columns)
-            writer.writeheader()
-            for r in records:
-                writer.writerow({c: "" if r.get(c) is None else r.get(c) for c in columns})
+            with tmp.open("w", newline="") as f:
+                writer = csv.DictWriter(f, fieldnames=columns)
+                writer.writeheader()
+                for r in records:
+                    writer.writerow({c: "" if r.get(c) is None else r.get(c) for c in columns})
     return path
+
+
+# Identifiers (hex digits): text in a CSV table even when they read as a number ("1234e567...").
+TEXT_COLUMNS = ("run_id", "sweep_hash")
 
 
 def read_table(path) -> list[dict]:
@@ -496,35 +633,134 @@ def read_table(path) -> list[dict]:
         return text
 
     with path.open(newline="") as f:
-        return [{k: value(v) for k, v in row.items()} for row in csv.DictReader(f)]
+        return [
+            {k: (v or None) if k in TEXT_COLUMNS else value(v) for k, v in row.items()}
+            for row in csv.DictReader(f)
+        ]
 
 
-ROW_COLUMNS = ["run_id", *field_names(), *ROW_FIGURES]
+ROW_COLUMNS = ["run_id", *field_names(), *ROW_FIGURES, "sweep_hash"]
 STEP_TABLE_COLUMNS = ["run_id", *STEP_COLUMNS]
+
+
+def _another_sweep(where: Path, what: str, out: Path) -> ValueError:
+    return ValueError(f"{where} holds {what}: give another --out (nothing was run; {out.name} is unchanged)")
+
+
+def _runs_kept(out: Path, tag: str, ids: set) -> dict:
+    """run id -> (row, steps) of the runs of sweep `tag` (run ids `ids`) in `out`, its per-step table
+    and its journal; ValueError if any of them holds a row of another sweep (rows without a hash,
+    from an earlier version, are this sweep's if their run ids are among its runs)."""
+    runs = {}
+    table, steps = out, steps_path(out)
+    rows = read_table(table) if table.exists() else []
+    if rows and "run_id" not in rows[0]:
+        raise ValueError(f"{table} is not a sweep's table (no run_id column): give another --out")
+    for row in rows:
+        other = row.get("sweep_hash")
+        if other is not None and other != tag:
+            what = f"the rows of another sweep (sweep_hash {other}; this one's is {tag})"
+            raise _another_sweep(table, what, out)
+    strangers = [row for row in rows if row["run_id"] not in ids]
+    if strangers:
+        raise _another_sweep(
+            table,
+            f"rows of another sweep (written without a sweep_hash; {len(strangers)} of its {len(rows)} runs "
+            f"are not runs of this sweep, {tag})",
+            out,
+        )
+    step_rows = read_table(steps) if steps.exists() else []
+    if any(step.get("run_id") not in ids for step in step_rows):
+        raise _another_sweep(steps, f"steps of runs that are not this sweep's ({tag})", out)
+    by_run = {}
+    for step in step_rows:
+        by_run.setdefault(step["run_id"], []).append(step)
+    for row in rows:
+        runs[row["run_id"]] = (row, by_run.get(row["run_id"], []))
+    journal = journal_path(out)
+    if journal.exists():
+        lines = journal.read_text(encoding="utf-8").splitlines()
+        for i, line in enumerate(lines):
+            try:
+                entry = json.loads(line)
+                other, row, run_steps = entry["sweep_hash"], entry["row"], entry["steps"]
+                if not (isinstance(row, dict) and isinstance(run_steps, list)):
+                    raise TypeError
+            except (ValueError, KeyError, TypeError):
+                if i == len(lines) - 1:
+                    break  # the line a killed sweep was writing: that run runs again
+                raise ValueError(f"{journal}: line {i + 1} is not a run of a sweep; remove it") from None
+            if other != tag or row.get("run_id") not in ids:
+                raise _another_sweep(
+                    journal, f"runs of another sweep (sweep_hash {other}; this one's is {tag})", out
+                )
+            runs[row["run_id"]] = (row, run_steps)
+    return runs
+
+
+def _write_sweep(out: Path, tag: str, order: list, runs: dict) -> None:
+    """The runs done (run id -> (row, steps)), in the sweep's order, as `out` and its per-step table."""
+    keys = [key for key in order if key in runs]
+    write_table(out, [{**runs[key][0], "sweep_hash": tag} for key in keys], ROW_COLUMNS)
+    write_table(steps_path(out), [step for key in keys for step in runs[key][1]], STEP_TABLE_COLUMNS)
+
+
+def _merge_interrupted(out: Path, tag: str, order: list) -> str:
+    """The journal of an interrupted sweep merged into its tables; what they now keep, in words."""
+    journal = journal_path(out)
+    again = "run the same command again to resume"
+    try:
+        runs = _runs_kept(out, tag, set(order))
+        if journal.exists():
+            _write_sweep(out, tag, order, runs)
+            journal.unlink()
+    except KeyboardInterrupt:  # a second Ctrl-C: the journal still has every finished run
+        return f"the finished runs are kept in {journal}; {again}"
+    kept = sum(key in runs for key in order)
+    if not kept:
+        return "no run had finished; nothing written"
+    return f"{kept} of {len(order)} runs kept in {out}; {again}"
 
 
 def sweep_to_file(
     spec_or_scenarios, out, *, scheduler="processes", workers=None, progress=True
 ) -> SweepResult:
-    """Run a sweep into `out` (.parquet or .csv) and its per-step table; skip runs already there."""
+    """Run a sweep into `out` (.parquet or .csv) and its per-step table; skip runs already there.
+
+    Each run is appended to a journal beside `out` (`journal_path`, one JSON line of its row and
+    steps) as it finishes, since Parquet cannot append; the journal is merged into the tables at
+    the end, on a Ctrl-C (`files.Interrupted` then says how many runs were kept) and by the next
+    call (after a kill), and removed once merged. Every row carries the sweep's `sweep_hash`: a
+    table or journal of another sweep is refused with a ValueError and left as it is.
+    """
     out = _check_table_path(out)
     scenarios = (
         spec_or_scenarios.scenarios() if isinstance(spec_or_scenarios, SweepSpec) else list(spec_or_scenarios)
     )
-    done = {}
-    if out.exists():
-        old_rows = read_table(out)
-        old_steps = read_table(steps_path(out)) if steps_path(out).exists() else []
-        by_run = {}
-        for step in old_steps:
-            by_run.setdefault(step["run_id"], []).append(step)
-        for row in old_rows:
-            done[row["run_id"]] = (row, by_run.get(row["run_id"], []))
-    result = run_sweep(scenarios, scheduler=scheduler, workers=workers, progress=progress, done=done)
-    unique = list({row["run_id"]: row for row in result.rows}.values())
-    result = SweepResult(unique, result.steps)
-    write_table(out, result.rows, ROW_COLUMNS)
-    write_table(steps_path(out), result.steps, STEP_TABLE_COLUMNS)
+    tag = sweep_hash(spec_or_scenarios if isinstance(spec_or_scenarios, SweepSpec) else scenarios)
+    order = list(dict.fromkeys(s.key() for s in scenarios))
+    ids = set(order)
+    journal = journal_path(out)
+    done = _runs_kept(out, tag, ids)
+
+    def keep(row, steps):
+        with journal.open("a", encoding="utf-8") as f:
+            f.write(json.dumps({"sweep_hash": tag, "row": row, "steps": steps}) + "\n")
+
+    try:
+        if journal.exists():  # left by a sweep that was killed: its runs go into the tables first
+            _write_sweep(out, tag, order, done)
+            journal.unlink()
+        result = run_sweep(
+            scenarios, scheduler=scheduler, workers=workers, progress=progress, done=done, on_result=keep
+        )
+        rows = [{**row, "sweep_hash": tag} for row in {row["run_id"]: row for row in result.rows}.values()]
+        result = SweepResult(rows, result.steps)
+        write_table(out, result.rows, ROW_COLUMNS)
+        write_table(steps_path(out), result.steps, STEP_TABLE_COLUMNS)
+        journal.unlink(missing_ok=True)
+    except KeyboardInterrupt:
+        raise Interrupted(_merge_interrupted(out, tag, order)) from None
     return result
 
 
@@ -533,11 +769,13 @@ __all__ = [
     "SweepSpec",
     "Workers",
     "check_workers",
+    "journal_path",
     "map_forked",
     "read_table",
     "run_one",
     "run_sweep",
     "steps_path",
+    "sweep_hash",
     "sweep_to_file",
     "write_table",
 ]
