@@ -914,9 +914,20 @@ def print_delta_alpha_comparison(c: dict) -> None:
         print(f"    figure: {c['figure']}")
 
 
+def use_file_backend() -> None:
+    """Matplotlib's Agg backend, for a command that goes through pyplot (animate: Drake's planar
+    visualiser draws with it) and writes files: no window, whatever screen there is. A backend the
+    user chose with MPLBACKEND stays. The package's figure modules need none (see `canvas`)."""
+    if not os.environ.get("MPLBACKEND"):
+        import matplotlib
+
+        matplotlib.use("Agg")
+
+
 def cmd_animate(args) -> int:
     from .animation import animate
 
+    use_file_backend()
     if not (args.fps > 0 and args.fps <= 60):
         raise CliError(f"--fps must be in (0, 60], got {args.fps}")
     if Path(args.gif).suffix.lower() != ".gif":

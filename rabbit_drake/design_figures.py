@@ -4,11 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from .canvas import subplots
 
 FAMILY_PANELS = (
     ("delta_zero_sq", r"$\delta_{\rm zero}^2$ (step-to-step contraction)", r"(a) $\delta_{\rm zero}^2$"),
@@ -26,7 +24,7 @@ def family_figure(rows: list[dict], path, title: str = "") -> Path:
     designed = [r for r in rows if r["designed"]]
     failed = [r for r in rows if not r["designed"]]
     speeds = np.array([r["speed"] for r in designed])
-    fig, axes = plt.subplots(2, 2, figsize=(9.0, 6.6), dpi=110, sharex=True)
+    fig, axes = subplots(2, 2, figsize=(9.0, 6.6), dpi=110, sharex=True)
     all_speeds = [r["speed"] for r in rows]
     pad = 0.05 * max(max(all_speeds) - min(all_speeds), 0.1)
     for ax, (key, label, panel) in zip(axes.flat, FAMILY_PANELS):
@@ -57,13 +55,12 @@ def family_figure(rows: list[dict], path, title: str = "") -> Path:
     fig.tight_layout(rect=(0, 0.05, 1, 0.96))
     path = Path(path)
     fig.savefig(path)
-    plt.close(fig)
     return path
 
 
 def delta_alpha_figure(comparison: dict, path) -> Path:
     """The paper's and the optimised delta_alpha: predicted rate against w, and experiment A's rates."""
-    fig, (ax_band, ax_walk) = plt.subplots(1, 2, figsize=(11.0, 4.6), dpi=110)
+    fig, (ax_band, ax_walk) = subplots(1, 2, figsize=(11.0, 4.6), dpi=110)
     styles = {"paper": ("C0", "paper's delta_alpha_3^2 = 1"), "optimised": ("C2", "optimised delta_alpha")}
     for key, (colour, label) in styles.items():
         entry = comparison[key]
@@ -117,5 +114,4 @@ def delta_alpha_figure(comparison: dict, path) -> Path:
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path)
-    plt.close(fig)
     return path

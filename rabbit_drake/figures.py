@@ -1,16 +1,14 @@
-"""Figures: the stabilising PI-gain region, the paper's Fig. 2, torques (matplotlib, Agg)."""
+"""Figures: the stabilising PI-gain region, the paper's Fig. 2, torques (matplotlib, outside pyplot)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.lines import Line2D
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .step_map import StepMapLinearisation, gain_grid, gain_scale  # noqa: E402
+from .canvas import subplots
+from .step_map import StepMapLinearisation, gain_grid, gain_scale
 
 GRID = 401  # points per axis of the gain plot: smooth contours of the spectral radius
 
@@ -49,13 +47,13 @@ def gain_region_figure(
     lowest = float(radius.min())
     bottom = min(np.floor(lowest * 20) / 20, 0.95)
     levels = np.arange(bottom, 1.0 + 1e-9, 0.05)
-    fig, ax = plt.subplots(figsize=(6.6, 6.2), dpi=110)
+    fig, ax = subplots(figsize=(6.6, 6.2), dpi=110)
     ax.set_facecolor("0.85")
     cs = ax.contourf(kp, ki, np.where(radius < 1, radius, np.nan), levels=levels, cmap="viridis")
     ax.contour(kp, ki, radius, levels=levels[1:-1], colors="k", linewidths=0.3, alpha=0.5)
     ax.contour(kp, ki, radius, levels=[1.0], colors="k", linewidths=1.5)
     fig.colorbar(cs, ax=ax, label="closed-loop spectral radius (grey: >= 1, unstable)", ticks=levels[::2])
-    handles = [plt.Line2D([], [], color="k", lw=1.5, label="stability boundary (spectral radius 1)")]
+    handles = [Line2D([], [], color="k", lw=1.5, label="stability boundary (spectral radius 1)")]
     for (label, (p, i)), marker in zip(marks.items(), ["o", "*", "s", "^"]):
         (h,) = ax.plot(
             p,
@@ -77,7 +75,6 @@ def gain_region_figure(
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path)
-    plt.close(fig)
     return path
 
 
@@ -143,22 +140,20 @@ def rate_panel(ax, runs: list[tuple[str, object]], title: str) -> None:
 
 
 def rate_figure(path, runs, title: str) -> Path:
-    fig, ax = plt.subplots(figsize=(6.8, 4.8), dpi=110)
+    fig, ax = subplots(figsize=(6.8, 4.8), dpi=110)
     rate_panel(ax, runs, title)
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)
     return Path(path)
 
 
 def fig2(path, panels: list[tuple[list, str]]) -> Path:
     """The paper's Fig. 2 with one panel per experiment."""
-    fig, axes = plt.subplots(len(panels), 1, figsize=(6.8, 4.4 * len(panels)), dpi=110, squeeze=False)
+    fig, axes = subplots(len(panels), 1, figsize=(6.8, 4.4 * len(panels)), dpi=110, squeeze=False)
     for ax, (runs, title) in zip(axes[:, 0], panels):
         rate_panel(ax, runs, title)
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)
     return Path(path)
 
 
@@ -175,7 +170,7 @@ def torque_figure(path, result, title: str, limit: float = 150.0) -> Path:
     (dotted, in the legend) when the peak exceeds half of it.
     """
     t, u = result.logs["u"]
-    fig, (ax, zoom) = plt.subplots(2, 1, figsize=(7.5, 6.6), dpi=110, gridspec_kw={"height_ratios": [1, 1]})
+    fig, (ax, zoom) = subplots(2, 1, figsize=(7.5, 6.6), dpi=110, gridspec_kw={"height_ratios": [1, 1]})
     impacts = [s.t_impact for s in result.steps]
     for t_imp in impacts:
         ax.axvline(t_imp, color="0.6", lw=0.4, zorder=0)
@@ -209,7 +204,7 @@ def torque_figure(path, result, title: str, limit: float = 150.0) -> Path:
                 a.axhline(sign * limit, color="k", ls=":", lw=1)
     handles, labels = zoom.get_legend_handles_labels()
     if show_limit:
-        handles.append(plt.Line2D([], [], color="k", ls=":", lw=1))
+        handles.append(Line2D([], [], color="k", ls=":", lw=1))
         labels.append(f"actuator limit +-{limit:g} N m")
     zoom.legend(handles, labels, fontsize=8, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.2))
     fig.text(
@@ -217,14 +212,13 @@ def torque_figure(path, result, title: str, limit: float = 150.0) -> Path:
     )
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)
     return Path(path)
 
 
 # ------------------------------------------------------------------ envelopes
 def speed_range_figure(path, result: dict) -> Path:
     """Set-point against the steady rate reached; the simulated and predicted bands."""
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = subplots(figsize=(7, 4.5))
     pts = result["points"]
     x = np.array([p["setpoint"] for p in pts])
     y = np.array([p["steady_rate"] or 0.0 for p in pts])
@@ -260,7 +254,7 @@ def speed_range_figure(path, result: dict) -> Path:
 
 def hip_force_figure(path, result: dict) -> Path:
     """The largest hip forces survived without PI, survived with PI, and held against with PI."""
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    fig, ax = subplots(figsize=(7, 4.2))
     labels = ["backward", "forward"]
     x = np.arange(2)
     bars = (
@@ -288,7 +282,7 @@ def hip_force_figure(path, result: dict) -> Path:
 
 def mismatch_figure(path, result: dict, gait_rate: float) -> Path:
     """Histograms of the steady rate error with and without PI over the Monte Carlo draws."""
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    fig, ax = subplots(figsize=(7, 4.2))
     errors = {}
     for key in ("without_pi", "with_pi"):
         errors[key] = [abs(r["steady_rate"] - gait_rate) for r in result[key]["runs"] if r["passed"]]
@@ -314,7 +308,7 @@ def mismatch_figure(path, result: dict, gait_rate: float) -> Path:
 
 def push_figure(path, result: dict) -> Path:
     """Recovered or not over impulse x phase, without and with PI."""
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), sharey=True)
+    fig, axes = subplots(1, 2, figsize=(10, 4.2), sharey=True)
     impulses, phases = result["impulses"], result["phases"]
     for ax, (key, text) in zip(axes, (("without_pi", "without PI"), ("with_pi", "with PI"))):
         grid = np.zeros((len(impulses), len(phases)))
@@ -342,5 +336,4 @@ def push_figure(path, result: dict) -> Path:
 def _save(fig, path) -> Path:
     path = Path(path)
     fig.savefig(path, dpi=120)
-    plt.close(fig)
     return path

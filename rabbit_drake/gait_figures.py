@@ -15,17 +15,14 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .figures import TORQUE_LABELS  # noqa: E402
-from .model import NQ, H_inv, RabbitModel, c  # noqa: E402
-from .params import RABBIT_FRICTION, RABBIT_TORQUE_LIMIT, RabbitParams  # noqa: E402
-from .virtual_constraints import Bezier, Gait  # noqa: E402
-from .zero_dynamics import ZeroDynamics  # noqa: E402
+from .canvas import subplots
+from .figures import TORQUE_LABELS
+from .model import NQ, H_inv, RabbitModel, c
+from .params import RABBIT_FRICTION, RABBIT_TORQUE_LIMIT, RabbitParams
+from .virtual_constraints import Bezier, Gait
+from .zero_dynamics import ZeroDynamics
 
 TORQUE_LIMIT = RABBIT_TORQUE_LIMIT  # N m
 FRICTION_COEFFICIENT = RABBIT_FRICTION  # the design's stance-foot friction cone
@@ -198,7 +195,7 @@ TIME_LABEL = "time since impact (s)"
 
 def joints_figure(curves: GaitCurves):
     """Joint angles and velocities along the orbit."""
-    fig, (ax_q, ax_v) = plt.subplots(2, 1, figsize=(8.0, 6.0), dpi=110, sharex=True)
+    fig, (ax_q, ax_v) = subplots(2, 1, figsize=(8.0, 6.0), dpi=110, sharex=True)
     for k, label in enumerate(JOINT_LABELS):
         ax_q.plot(curves.time, curves.q[k], lw=1.4, color=f"C{k}", label=label)
         ax_v.plot(curves.time, curves.qdot[k], lw=1.4, color=f"C{k}", label=label)
@@ -212,7 +209,7 @@ def joints_figure(curves: GaitCurves):
 
 def torques_figure(curves: GaitCurves):
     """The feed-forward torques on Z (top, scaled to the data) and as a fraction of the actuator limit."""
-    fig, (ax_u, ax_f) = plt.subplots(
+    fig, (ax_u, ax_f) = subplots(
         2, 1, figsize=(8.0, 6.0), dpi=110, sharex=True, gridspec_kw={"height_ratios": [3, 2]}
     )
     limit = curves.torque_limit
@@ -238,7 +235,7 @@ def torques_figure(curves: GaitCurves):
 
 def ground_reaction_figure(curves: GaitCurves):
     """Ground reaction on the stance foot and the friction ratio against the friction cone."""
-    fig, (ax_f, ax_r) = plt.subplots(2, 1, figsize=(8.0, 6.0), dpi=110, sharex=True)
+    fig, (ax_f, ax_r) = subplots(2, 1, figsize=(8.0, 6.0), dpi=110, sharex=True)
     F_T, F_N = curves.stance_force
     ax_f.plot(curves.time, F_N, lw=1.4, color="C0", label="F_N (normal)")
     ax_f.plot(curves.time, F_T, lw=1.4, color="C1", label="F_T (tangential)")
@@ -271,7 +268,7 @@ def ground_reaction_figure(curves: GaitCurves):
 
 def swing_foot_figure(curves: GaitCurves):
     """Swing-foot height over time and the foot's path in the plane."""
-    fig, (ax_h, ax_p) = plt.subplots(1, 2, figsize=(10.0, 3.8), dpi=110)
+    fig, (ax_h, ax_p) = subplots(1, 2, figsize=(10.0, 3.8), dpi=110)
     x, z = curves.swing_foot
     ax_h.plot(curves.time, z, lw=1.4, color=SWING_COLOUR)
     ax_h.axhline(0, color="0.4", lw=0.7)
@@ -289,7 +286,7 @@ def swing_foot_figure(curves: GaitCurves):
 
 def zero_dynamics_figure(curves: GaitCurves):
     """V_zero(theta) with the orbit's energy level, and the phase portrait on Z with the impact jump."""
-    fig, (ax_v, ax_p) = plt.subplots(1, 2, figsize=(11.0, 4.4), dpi=110)
+    fig, (ax_v, ax_p) = subplots(1, 2, figsize=(11.0, 4.4), dpi=110)
     th = curves.theta
     ax_v.plot(th, curves.V_zero, lw=1.6, color="C0", label="V_zero(theta)")
     ax_v.axhline(curves.V_max, color="C0", ls=":", lw=1.0, label=f"max V_zero = {curves.V_max:.2f}")
@@ -346,7 +343,7 @@ def stick_figures_figure(curves: GaitCurves, poses: int = STICK_POSES):
     xlim = (all_x.min() - 0.1, all_x.max() + 0.1)
     zlim = (-0.08, all_z.max() + 0.08)
     width = (xlim[1] - xlim[0]) / (zlim[1] - zlim[0]) * 3.5
-    fig, axes = plt.subplots(
+    fig, axes = subplots(
         1, poses, figsize=(width * poses + 1.0, 4.6), dpi=110, sharey=True, layout="constrained"
     )
     for j, ax in enumerate(axes):
@@ -409,6 +406,5 @@ def plot_gait(
         fig = draw(curves)
         path = out_dir / f"{name}.png"
         fig.savefig(path)
-        plt.close(fig)
         paths[name] = path
     return paths

@@ -1,6 +1,5 @@
 """A gait pictured: the plotted data are the zero dynamics' and the figures are readable."""
 
-import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
@@ -73,7 +72,6 @@ def test_torque_panel_shows_the_gaits_peak_and_the_labelled_limit(curves):
     assert "torque limit 150 N m" in labels
     (limit,) = [y for label, _, y, _ in _plotted(ax_f) if label.startswith("torque limit")]
     assert np.all(limit == 100.0)  # the limit is 100 % of itself
-    plt.close(fig)
 
 
 def test_friction_cone_is_configurable(tmp_path):
@@ -81,7 +79,6 @@ def test_friction_cone_is_configurable(tmp_path):
     fig = gait_figures.ground_reaction_figure(curves)
     labels = [t.get_text() for t in fig.axes[1].get_legend().get_texts()]
     assert "friction cone, mu = 0.7" in labels
-    plt.close(fig)
     with pytest.raises(ValueError, match="friction_coefficient must be a positive number"):
         gait_curves(load_gait("as_built-0.50"), friction_coefficient=0)
 
@@ -105,7 +102,6 @@ def test_legends_cover_no_data_and_axes_are_labelled(curves):
                     (box.x0 < pts[:, 0]) & (pts[:, 0] < box.x1) & (box.y0 < pts[:, 1]) & (pts[:, 1] < box.y1)
                 )
                 assert not inside.any(), f"{name}: legend covers {label!r}"
-        plt.close(fig)
 
 
 def test_no_periodic_orbit_is_a_clear_error():
