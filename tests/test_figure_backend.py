@@ -47,7 +47,11 @@ def test_importing_the_figure_modules_keeps_the_backend_and_figures_still_save(t
     if how == "environment":
         env["MPLBACKEND"] = "svg"
     proc = subprocess.run(
-        [sys.executable, "-c", SCRIPT, how, str(tmp_path)], env=env, capture_output=True, text=True, timeout=300
+        [sys.executable, "-c", SCRIPT, how, str(tmp_path)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr
     assert (tmp_path / "family.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
