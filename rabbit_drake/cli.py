@@ -686,13 +686,16 @@ MESHCAT_HELP = (
 
 
 def check_trajectory_file(path) -> Path:
-    """--trajectory: a writable file of a known format (pyarrow present for Parquet), before the work."""
-    from .trajectory import TrajectoryFormatError, trajectory_format
+    """--trajectory: a writable file of a known format (pyarrow present for Parquet), and for CSV its
+    sidecar JSON of units and metadata, before the work."""
+    from .trajectory import TrajectoryFormatError, sidecar_path, trajectory_format
 
     try:
-        trajectory_format(path)
+        kind = trajectory_format(path)
     except TrajectoryFormatError as err:
         raise CliError(f"--trajectory {err}") from None
+    if kind == "csv":
+        check_output_file("--trajectory", sidecar_path(path))
     return check_output_file("--trajectory", path)
 
 
@@ -724,12 +727,21 @@ def cmd_simulate(args) -> int:
         data = {"scenario": scenario.to_dict(), **run.walk.to_dict()}
         if written is not None:
             data["trajectory"] = {"file": str(args.trajectory), "samples": len(written)}
+            if Path(args.trajectory).suffix.lower() == ".csv":
+                from .trajectory import sidecar_path
+
+                data["trajectory"]["units_and_metadata"] = str(sidecar_path(args.trajectory))
         print(json.dumps(data, indent=2))
     else:
         print_steps(run.walk, scenario.has_pi)
         if written is not None:
-            where = "header" if Path(args.trajectory).suffix.lower() == ".csv" else "metadata"
-            print(f"wrote {args.trajectory}: {len(written)} samples (columns and units in its {where})")
+            from .trajectory import sidecar_path
+
+            if Path(args.trajectory).suffix.lower() == ".csv":
+                where = f"units and metadata in {sidecar_path(args.trajectory)} beside it"
+            else:
+                where = "columns, units and metadata in the file"
+            print(f"wrote {args.trajectory}: {len(written)} samples ({where})")
     return failed(run.walk)
 
 
@@ -1175,7 +1187,8 @@ def make_parser() -> argparse.ArgumentParser:
         "--trajectory",
         metavar="FILE",
         help="write the whole time series (t, q, q', u, y, y', w, stance foot, ground force, step) to "
-        "FILE: .csv (units in the header), .npz or .parquet (units in the metadata; needs pyarrow)",
+        "FILE: .csv (a plain table; units and metadata in FILE.json beside it), .npz or .parquet (units "
+        "and metadata in the file; Parquet needs pyarrow)",
     )
     p.add_argument("--meshcat", action="store_true", help=MESHCAT_HELP)
     p.set_defaults(func=cmd_simulate)

@@ -6,9 +6,14 @@ not uniform; impacts are sample times) with the state (q, q'), the torques u,
 the outputs y = h(q, alpha + w delta_alpha) of eq. (3) and y', the event-based
 parameter w of eqs. (13)/(18), the stance foot's position in the world, the
 ground force on it and the index of the step in progress. `write_trajectory`
-writes it as CSV (units in the header), NPZ or Parquet (units in the
-metadata), chosen by the file's extension; `read_trajectory` reads any of them
-back. `COLUMNS` lists every column with its unit.
+writes it as CSV, NPZ or Parquet, chosen by the file's extension;
+`read_trajectory` reads any of them back. `COLUMNS` lists every column with its
+unit. A CSV file is plain: its header of column names on the first line, then
+one row per sample, no comment lines, so that any CSV reader takes it with its
+defaults (``pandas.read_csv(path)``); its units, column descriptions and
+metadata are in a JSON file beside it, the CSV's name plus ``.json``
+(``walk.csv`` -> ``walk.csv.json``, `sidecar_path`). NPZ and Parquet files hold
+their units and metadata themselves.
 
 Sample k belongs to step ``step[k]`` = (steps completed at its time) + 1: the
 sample at an impact time t_k is the last of step k (the state just before heel
@@ -59,6 +64,8 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
 )
 UNITS: dict[str, str] = {name: unit for name, unit, _ in COLUMNS}
 FORMATS = {".csv": "csv", ".npz": "npz", ".parquet": "parquet"}
+SIDECAR_FORMAT = "rabbit-drake-trajectory"
+SIDECAR_VERSION = 1
 PARQUET_HINT = "pip install 'rabbit-drake[parquet]' (pyarrow)"
 
 
@@ -237,9 +244,10 @@ def _pyarrow(path):
 def write_trajectory(path, result, metadata: dict | None = None, *, w: float | None = None) -> Trajectory:
     """Writes the time series of `result` (a WalkResult or a Trajectory) to `path`; returns it.
 
-    The format follows the extension (`FORMATS`): CSV with a header row of column names, a
-    ``# units:`` row aligned with it and ``#`` lines of description and metadata (JSON); NPZ
-    with one array per column and ``_columns``, ``_units`` and ``_metadata`` (JSON) arrays;
+    The format follows the extension (`FORMATS`): CSV with a header row of column names and one
+    row per sample, and beside it (`sidecar_path`) a JSON file of its columns in order with their
+    units and descriptions, the units by name and the metadata; NPZ with one array per column
+    and ``_columns``, ``_units`` and ``_metadata`` (JSON) arrays;
     Parquet with each column's unit and description in its field metadata and the units and
     metadata (JSON) in the schema's ``rabbit_drake`` entry. `metadata` (JSON-serialisable) is
     added to the run's; `w` as in `trajectory`.
@@ -266,20 +274,29 @@ def write_trajectory(path, result, metadata: dict | None = None, *, w: float | N
     return Trajectory.from_columns(columns, meta)
 
 
+def sidecar_path(path) -> Path:
+    """The JSON file of a CSV trajectory's units and metadata: walk.csv -> walk.csv.json."""
+    path = Path(path)
+    return path.with_name(path.name + ".json")
+
+
 def _write_csv(path: Path, columns: dict, meta: dict) -> None:
     names = [name for name, _, _ in COLUMNS]
-    lines = [
-        ",".join(names),
-        "# units: " + ",".join(UNITS[n] for n in names),
-        "# rabbit-drake trajectory: one row per sample; the units row above is aligned with the header",
-        *(f"# {name} ({unit}): {text}" for name, unit, text in COLUMNS),
-        "# metadata: " + json.dumps(meta),
-    ]
     floats = np.column_stack([columns[n] for n in names[:-1]])
     with path.open("w", encoding="utf-8", newline="\n") as f:
-        f.write("\n".join(lines) + "\n")
+        f.write(",".join(names) + "\n")
         for row, step in zip(floats, columns["step"]):
             f.write(",".join(repr(float(v)) for v in row) + f",{int(step)}\n")
+    sidecar = {
+        "format": SIDECAR_FORMAT,
+        "version": SIDECAR_VERSION,
+        "file": path.name,
+        "rows": "one per sample, after the header row of column names",
+        "columns": [{"name": name, "unit": unit, "description": text} for name, unit, text in COLUMNS],
+        "units": UNITS,
+        "metadata": meta,
+    }
+    sidecar_path(path).write_text(json.dumps(sidecar, indent=2) + "\n", encoding="utf-8")
 
 
 def _write_parquet(path: Path, columns: dict, meta: dict) -> None:
@@ -298,7 +315,10 @@ def _write_parquet(path: Path, columns: dict, meta: dict) -> None:
 
 
 def read_trajectory(path) -> Trajectory:
-    """Reads a file of `write_trajectory` back (any of its formats), checking every column's unit."""
+    """Reads a file of `write_trajectory` back (any of its formats), checking every column's unit.
+
+    A CSV file needs its sidecar JSON (`sidecar_path`); a CSV of an earlier version, with its units
+    and metadata in ``#`` lines under the header, reads too."""
     kind = trajectory_format(path)
     path = Path(path)
     if kind == "csv":
@@ -322,8 +342,50 @@ def read_trajectory(path) -> Trajectory:
 
 
 def _read_csv(path: Path):
+    """(columns, units, metadata) of a CSV trajectory: units and metadata from its sidecar JSON, or
+    from the ``#`` lines of the files of earlier versions (a ``# units:`` row under the header)."""
     with path.open(encoding="utf-8") as f:
         names = f.readline().strip().split(",")
+        second = f.readline()
+    if second.startswith("#"):  # an earlier version's file: units and metadata in comment lines
+        units, meta = _csv_comments(path, names)
+    else:
+        units, meta = _read_sidecar(path, names)
+    data = np.loadtxt(path, delimiter=",", comments="#", skiprows=1, ndmin=2)
+    columns = {n: data[:, j] for j, n in enumerate(names)}
+    if "step" in columns:
+        columns["step"] = np.rint(columns["step"]).astype(np.int64)
+    return columns, units, meta
+
+
+def _read_sidecar(path: Path, names: list[str]):
+    sidecar = sidecar_path(path)
+    if not sidecar.exists():
+        raise TrajectoryFormatError(
+            f"{path}: its units and metadata file {sidecar.name} is missing (it is written beside the CSV); "
+            "the CSV alone reads with any CSV reader, the columns in rabbit_drake.trajectory.COLUMNS"
+        )
+    try:
+        data = json.loads(sidecar.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise TrajectoryFormatError(
+            f"{sidecar}: not a trajectory's units and metadata file ({err})"
+        ) from None
+    if not isinstance(data, dict) or data.get("format") != SIDECAR_FORMAT:
+        raise TrajectoryFormatError(f"{sidecar}: not a trajectory's units and metadata file")
+    if data.get("version") != SIDECAR_VERSION:
+        raise TrajectoryFormatError(
+            f"{sidecar}: unsupported version {data.get('version')!r}; this package reads {SIDECAR_VERSION}"
+        )
+    order = [c.get("name") for c in data.get("columns", [])]
+    if order != names:
+        raise TrajectoryFormatError(f"{path}: the header's columns are not those of {sidecar.name}")
+    return dict(data.get("units", {})), dict(data.get("metadata", {}))
+
+
+def _csv_comments(path: Path, names: list[str]):
+    with path.open(encoding="utf-8") as f:
+        f.readline()
         units_line = f.readline().strip()
         if not units_line.startswith("# units: "):
             raise TrajectoryFormatError(f"{path}: the second line must be the '# units: ...' row")
@@ -334,11 +396,7 @@ def _read_csv(path: Path):
                 meta = json.loads(line[len("# metadata: ") :])
             if not line.startswith("#"):
                 break
-    data = np.loadtxt(path, delimiter=",", comments="#", skiprows=1, ndmin=2)
-    columns = {n: data[:, j] for j, n in enumerate(names)}
-    if "step" in columns:
-        columns["step"] = np.rint(columns["step"]).astype(np.int64)
-    return columns, units, meta
+    return units, meta
 
 
 __all__ = [
@@ -348,6 +406,7 @@ __all__ = [
     "TrajectoryFormatError",
     "UNITS",
     "read_trajectory",
+    "sidecar_path",
     "trajectory",
     "trajectory_format",
     "write_trajectory",

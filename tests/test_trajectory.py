@@ -16,6 +16,7 @@ from rabbit_drake.trajectory import (
     UNITS,
     TrajectoryFormatError,
     read_trajectory,
+    sidecar_path,
     trajectory,
     trajectory_format,
     write_trajectory,
@@ -60,11 +61,15 @@ def test_each_format_holds_the_columns_with_their_units_exactly(run, tmp_path, s
     write_trajectory(path, result, {"gait": "wgk2003-0.50"})
     if suffix == ".csv":
         lines = path.read_text().splitlines()
-        assert lines[0].split(",") == NAMES
-        assert lines[1] == "# units: " + ",".join(EXPECTED_UNITS)
-        data = np.loadtxt(path, delimiter=",", skiprows=1)  # plain numpy reads it: comments skipped
-        assert data.shape == (len(traj), len(NAMES))
-        units = dict(zip(NAMES, EXPECTED_UNITS))
+        assert lines[0].split(",") == NAMES and len(lines) == len(traj) + 1
+        assert not [line for line in lines if line.startswith("#")]
+        sidecar = json.loads(sidecar_path(path).read_text())
+        assert sidecar_path(path).name == "walk.csv.json" and sidecar["file"] == "walk.csv"
+        assert [c["name"] for c in sidecar["columns"]] == NAMES and sidecar["metadata"][
+            "gait"
+        ] == "wgk2003-0.50"
+        assert [c["unit"] for c in sidecar["columns"]] == EXPECTED_UNITS
+        units = sidecar["units"]
     elif suffix == ".npz":
         with np.load(path, allow_pickle=False) as f:
             assert list(f["_columns"]) == NAMES
@@ -82,6 +87,60 @@ def test_each_format_holds_the_columns_with_their_units_exactly(run, tmp_path, s
     for name, values in traj.columns().items():
         assert np.array_equal(back.columns()[name], values), name  # bit for bit, CSV included
     assert back.metadata["status"] == "walking" and back.metadata["gait"] == "wgk2003-0.50"
+
+
+def test_the_csv_reads_with_any_csv_reader_at_its_defaults(run, tmp_path):
+    """Header on the first line, then the samples: the csv module, numpy and pandas take it as it is."""
+    import csv
+
+    _, result, traj = run
+    path = tmp_path / "walk.csv"
+    write_trajectory(path, result)
+    with path.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0]) == NAMES and len(rows) == len(traj)
+    assert [float(r["t"]) for r in rows] == list(traj.t) and [int(r["step"]) for r in rows] == list(traj.step)
+    table = np.genfromtxt(path, delimiter=",", names=True)
+    assert table.dtype.names == tuple(NAMES) and len(table) == len(traj)
+    np.testing.assert_array_equal(table["F_N"], traj.ground_force[1])
+    try:
+        import pandas
+    except ImportError:
+        pytest.skip("pandas is not installed (the csv module and numpy read the file above)")
+    frame = pandas.read_csv(path)
+    assert list(frame.columns) == NAMES and len(frame) == len(traj)
+    np.testing.assert_array_equal(frame["q1"].to_numpy(), traj.q[4])
+    assert frame["step"].dtype.kind == "i"
+
+
+def test_a_csv_of_the_earlier_format_still_reads_and_a_missing_sidecar_is_clear(run, tmp_path):
+    """The files of earlier versions: a '# units:' row under the header and '#' lines of metadata."""
+    _, result, traj = run
+    columns = traj.columns()
+    old = tmp_path / "old.csv"
+    lines = [
+        ",".join(NAMES),
+        "# units: " + ",".join(EXPECTED_UNITS),
+        "# rabbit-drake trajectory: one row per sample; the units row above is aligned with the header",
+        *(f"# {name} ({unit}): {text}" for name, unit, text in COLUMNS),
+        "# metadata: " + json.dumps({**traj.metadata, "gait": "wgk2003-0.50"}),
+    ]
+    rows = [
+        ",".join(repr(float(columns[n][k])) for n in NAMES[:-1]) + f",{columns['step'][k]}"
+        for k in range(len(traj))
+    ]
+    old.write_text("\n".join(lines + rows) + "\n")
+    back = read_trajectory(old)
+    for name, values in columns.items():
+        assert np.array_equal(back.columns()[name], values), name
+    assert back.metadata["gait"] == "wgk2003-0.50" and back.metadata["status"] == "walking"
+    new = tmp_path / "new.csv"
+    write_trajectory(new, result)
+    sidecar_path(new).unlink()
+    with pytest.raises(
+        TrajectoryFormatError, match=r"new\.csv: its units and metadata file new\.csv\.json is missing"
+    ):
+        read_trajectory(new)
 
 
 def test_step_index_changes_exactly_at_the_impact_times(run):
@@ -186,7 +245,8 @@ def test_cli_writes_the_trajectory_of_the_run_it_prints(capsys, tmp_path):
         ["simulate", "--gait", "wgk2003-0.50", "--steps", "1", "--trajectory", str(tmp_path / "w.csv")]
     )
     out = capsys.readouterr().out
-    assert code == 0 and "units in its header" in out and (tmp_path / "w.csv").exists()
+    assert code == 0 and f"(units and metadata in {tmp_path / 'w.csv.json'} beside it)" in out
+    assert read_trajectory(tmp_path / "w.csv").metadata["gait"] == "wgk2003-0.50"
 
 
 def test_cli_checks_the_trajectory_file_before_the_run(capsys, tmp_path, monkeypatch):

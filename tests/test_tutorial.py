@@ -2,6 +2,7 @@
 
 import base64
 import io
+import json
 from pathlib import Path
 
 import nbformat
@@ -71,6 +72,8 @@ def test_the_tutorial_says_what_the_package_computes(executed):
     assert "rate 0.5000 m/s" in text and "exponentially stable = True" in text
     assert "without PI: stopped" in text and "with PI   : walking after 15 steps" in text
     assert "Meshcat: http://localhost:" in text
-    # The CSV it wrote is the documented trajectory file.
+    # The CSV it wrote is the documented trajectory file, its units in the JSON file beside it.
     header = (where / "tutorial_output" / "walk.csv").read_text().splitlines()[:2]
-    assert header[0].startswith("t,q31,") and header[1].startswith("# units: s,rad,")
+    assert header[0].startswith("t,q31,") and not header[1].startswith("#")
+    sidecar = json.loads((where / "tutorial_output" / "walk.csv.json").read_text())
+    assert [c["unit"] for c in sidecar["columns"][:2]] == ["s", "rad"]
