@@ -279,7 +279,7 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
 
 def scenario_from_args(args):
     """The Scenario the run options describe (a --scenario file, overridden by options given)."""
-    from .scenario import Scenario, ScenarioError
+    from .scenario import Scenario, ScenarioError, check_needs
     from .supervisor import PiGains, SetpointSchedule
 
     base = Scenario.load(args.scenario) if args.scenario else None
@@ -310,8 +310,22 @@ def scenario_from_args(args):
             changes[field] = value
     if args.push is not None:
         changes["push_impulse"] = args.push
+    force = _parse_force(args.force) if args.force is not None else None
+    # What the run will have: the options', else the --scenario file's (a zero force or push is none).
     pi_given = args.pi is not None or (base is not None and base.has_pi)
-    force_given = args.force is not None or (base is not None and (base.force_x or base.force_z))
+    if force is None:
+        force = (base.force_x, base.force_z) if base is not None else (0.0, 0.0)
+    force_given = any(force)
+    push_given = bool(args.push if args.push is not None else base.push_impulse if base is not None else 0)
+    for option, value in (
+        ("--push-phase", args.push_phase),
+        ("--push-step", args.push_step),
+        ("--push-duration", args.push_duration),
+    ):
+        if value is not None and not push_given:
+            raise CliError(
+                f"{option} needs --push P (a push of P != 0 N s): without one it has nothing to place"
+            )
     if args.pi_from_step is not None:
         changes["pi_from_step"] = _parse_from_step(
             "--pi-from-step", args.pi_from_step, "--pi KP,KI", pi_given
@@ -329,21 +343,40 @@ def scenario_from_args(args):
         gains = _parsed("--pi", PiGains.parse, args.pi)
         changes.update(kp=gains.Kp, ki=gains.KI, k3=gains.K3)
     if args.force is not None:
-        changes["force_x"], changes["force_z"] = _parse_force(args.force)
+        changes["force_x"], changes["force_z"] = force
     if args.mismatch is not None:
         factors = _parse_mismatch(args.mismatch)
         changes.update({f"mismatch_{link}": factor for link, factor in factors.items()})
     try:
-        return (base or Scenario(gait=args.gait)).replace(**changes)
+        scenario = (base or Scenario(gait=args.gait)).replace(**changes)
+        check_needs(scenario.to_dict())  # what --save-scenario writes must load again
+        return scenario
     except ScenarioError as err:
-        # "scenario steps: must be >= 1" -> "--steps must be >= 1"
-        options = "/".join(
-            dict.fromkeys(_SCENARIO_OPTIONS.get(f, "--" + f.replace("_", "-")) for f in err.fields)
-        )
-        raise CliError(f"{options} {err.why}") from None
+        raise CliError(scenario_error_text(err)) from None
 
 
-# The run options that set Scenario fields of another name.
+def scenario_error_text(err) -> str:
+    """A ScenarioError in the words of the run options: "scenario steps: must be in [1, 100000], got 0"
+    -> "--steps must be in [1, 100000], got 0"; "scenario kp: ..." -> "--pi KP ..."."""
+    options = "/".join(
+        dict.fromkeys(_SCENARIO_OPTIONS.get(f, "--" + f.replace("_", "-")) for f in err.fields)
+    )
+    if len(err.fields) == 1 and err.fields[0] in _OPTION_PARTS:
+        options += " " + _OPTION_PARTS[err.fields[0]]
+    return f"{options} {err.why}"
+
+
+# The run options that set Scenario fields of another name, and the part of the option each is.
+_OPTION_PARTS = {
+    "kp": "KP",
+    "ki": "KI",
+    "k3": "K3",
+    "force_x": "FX",
+    "force_z": "FZ",
+    "mismatch_torso": "torso",
+    "mismatch_femur": "femur",
+    "mismatch_tibia": "tibia",
+}
 _SCENARIO_OPTIONS = {
     "push_impulse": "--push",
     "kp": "--pi",
@@ -992,10 +1025,52 @@ def cmd_reproduce(args) -> int:
     return 0 if report["experiments"] else 1
 
 
+def _duration(seconds: float) -> str:
+    """'40 s', '12 min', '3.5 h', '2.1 days'."""
+    for unit, size in (("days", 86400.0), ("h", 3600.0), ("min", 60.0)):
+        if seconds >= 2 * size:
+            return f"{seconds / size:.2g} {unit}" if seconds < 10 * size else f"{seconds / size:.0f} {unit}"
+    return f"{seconds:.0f} s"
+
+
+def check_sweep_size(args, spec) -> None:
+    """Refuse, before building its runs, a sweep too large to hold (`sweep.MAX_RUNS`), and without
+    --yes one of more than ASK_ABOVE_RUNS runs or an estimated ASK_ABOVE_SECONDS: the count, and the
+    time estimated from the seconds per step measured by benchmarks/step_seconds.py."""
+    from .sweep import ASK_ABOVE_RUNS, ASK_ABOVE_SECONDS, MAX_RUNS, SECONDS_PER_STEP_MEASURED
+
+    runs = spec.size()
+    shape = " x ".join(
+        [f"{len(v)} {k}" for k, v in spec.grid] + ([f"{spec.samples} draws"] if spec.random else [])
+    )
+    if runs > MAX_RUNS:
+        raise CliError(
+            f"{args.spec}: {runs:,} runs ({shape}): a sweep keeps every run in memory and takes at most "
+            f"{MAX_RUNS:,}; split it into smaller sweeps"
+        )
+    cpu = spec.estimated_cpu_seconds()
+    if args.scheduler == "serial" or args.workers == 1:
+        parallel, where = 1, "in one process"
+    elif args.scheduler.startswith("tcp://"):
+        parallel, where = 1, "of CPU (divided among the cluster's workers)"
+    else:
+        parallel = min(args.workers or os.cpu_count() or 1, max(runs, 1))
+        where = f"on {parallel} worker processes"
+    seconds = cpu / parallel
+    if (runs > ASK_ABOVE_RUNS or seconds > ASK_ABOVE_SECONDS) and not args.yes:
+        raise CliError(
+            f"{args.spec}: {runs:,} runs ({shape}), about {_duration(seconds)} {where} (an estimate, from "
+            f"the CPU seconds per step measured by {SECONDS_PER_STEP_MEASURED}; this machine's load "
+            f"average is {os.getloadavg()[0]:.2f} now, and a busy machine takes longer); give --yes to run "
+            f"more than {ASK_ABOVE_RUNS:,} runs or {_duration(ASK_ABOVE_SECONDS)}"
+        )
+
+
 def cmd_sweep(args) -> int:
     from .sweep import SweepSpec, steps_path, sweep_to_file
 
     spec = SweepSpec.load(args.spec)
+    check_sweep_size(args, spec)
     out = check_output_file("--out", args.out)
     if out.suffix not in (".parquet", ".csv"):
         raise CliError(f"--out {out}: give a .parquet or .csv file")
@@ -1106,6 +1181,7 @@ def check_figure_path(option: str, path) -> Path:
 
 def make_parser() -> argparse.ArgumentParser:
     from .gait_design import COSTS
+    from .sweep import ASK_ABOVE_RUNS, ASK_ABOVE_SECONDS
 
     parser = argparse.ArgumentParser(
         prog="rabbit-drake",
@@ -1212,6 +1288,12 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default="processes", help=f"where the runs go: {schedulers}")
     p.add_argument("--workers", type=int, help="number of worker processes (default: all cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--yes",
+        action="store_true",
+        help=f"run a sweep of more than {ASK_ABOVE_RUNS} runs or an estimated {ASK_ABOVE_SECONDS / 60:g} "
+        "minutes (refused without it)",
+    )
     p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_sweep)
 

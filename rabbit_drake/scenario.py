@@ -60,6 +60,11 @@ class Scenario:
       ``encoder_resolution`` and Gaussian ``sensor_noise`` (rad), seeded by ``seed``.
     - ``start_zeta``: start just after an impact on Delta(S cap Z) with zeta- = start_zeta zeta*.
     - ``accuracy``, ``integrator``: None uses the plant's measured defaults.
+
+    Every field is checked when a Scenario is made (`check_field`): the gait must exist, and each
+    number must be within `field_bound`, the one place the valid values of a run are set (the
+    physical ones from the gait's robot: a hip force within its weight, a set-point below its
+    Froude speed sqrt(g L), ...); the CLI and the sweeps report these errors in their own words.
     """
 
     gait: str = "wgk2003-0.50"
@@ -95,60 +100,14 @@ class Scenario:
         def fail(name, why):
             raise ScenarioError(name, why)
 
-        def number(name, *, optional=False, positive=False, low=None, high=None, integer=False):
-            v = getattr(self, name)
-            if v is None:
-                if optional:
-                    return
-                fail(name, "must be given")
-            kinds = (int,) if integer else (int, float)
-            if isinstance(v, bool) or not isinstance(v, kinds) or not math.isfinite(v):
-                fail(name, f"must be a finite {'integer' if integer else 'number'}, got {v!r}")
-            if positive and v <= 0:
-                fail(name, f"must be positive, got {v!r}")
-            if low is not None and v < low:
-                fail(name, f"must be >= {low}, got {v!r}")
-            if high is not None and v > high:
-                fail(name, f"must be <= {high}, got {v!r}")
-            if not integer:
-                object.__setattr__(self, name, float(v))
-
-        if not isinstance(self.gait, str) or not self.gait:
-            fail("gait", f"must be a shipped gait name or a gait file, got {self.gait!r}")
-        number("steps", integer=True, low=1, high=MAX_STEPS)
-        number("kp", optional=True)
-        number("ki", optional=True)
-        number("k3")
+        check_field("gait", self.gait)
+        for f in fields(self):
+            if f.name != "gait":
+                object.__setattr__(self, f.name, check_field(f.name, getattr(self, f.name), self.gait))
         if (self.kp is None) != (self.ki is None):
             fail("kp/ki", "give both PI gains or neither")
         if self.kp is None and (self.k3 or self.setpoint is not None):
             fail("k3/setpoint", "need the PI gains kp and ki")
-        if self.setpoint is not None:
-            if not isinstance(self.setpoint, str):
-                object.__setattr__(self, "setpoint", _schedule_text(self.setpoint))
-            SetpointSchedule.parse(self.setpoint)  # raises with the reason
-        for name in ("pi_from_step", "force_from_step", "push_step"):
-            number(name, integer=True, low=1)
-        for name in ("force_x", "force_z", "push_impulse"):
-            number(name)
-        number("push_phase")
-        if not 0 < self.push_phase < 1:
-            fail(
-                "push_phase",
-                f"must be strictly between 0 and 1 (a phase inside the step), got {self.push_phase!r}",
-            )
-        for name in ("mismatch_torso", "mismatch_femur", "mismatch_tibia"):
-            number(name, positive=True)
-        if self.ground not in GROUNDS:
-            fail("ground", f"must be one of {', '.join(GROUNDS)}, got {self.ground!r}")
-        if self.stabiliser not in STABILISERS:
-            fail("stabiliser", f"must be one of {', '.join(STABILISERS)}, got {self.stabiliser!r}")
-        number("torque_limit", optional=True, positive=True)
-        number("control_period", optional=True, positive=True, high=0.1)
-        number("control_delay", integer=True, low=0, high=100)
-        number("encoder_resolution", optional=True, positive=True)
-        number("sensor_noise", optional=True, positive=True)
-        number("seed", integer=True, low=0)
         if self.control_period is None and (
             self.control_delay or self.encoder_resolution is not None or self.sensor_noise is not None
         ):
@@ -156,11 +115,6 @@ class Scenario:
                 "control_delay/encoder_resolution/sensor_noise",
                 "need a control_period (a digital controller)",
             )
-        number("start_zeta", positive=True)
-        number("accuracy", optional=True, positive=True, high=0.1)
-        if self.integrator is not None and self.integrator not in INTEGRATORS:
-            fail("integrator", f"must be one of {', '.join(INTEGRATORS)} or None, got {self.integrator!r}")
-        number("push_duration", positive=True, high=1.0)
 
     # ------------------------------------------------------------------ data
     @property
@@ -180,7 +134,11 @@ class Scenario:
         return {"format": SCENARIO_FORMAT, "version": SCENARIO_VERSION, **self.to_dict()}
 
     @classmethod
-    def from_json(cls, data, source: str = "scenario") -> Scenario:
+    def from_json(cls, data, source: str = "scenario", needs: bool = True) -> Scenario:
+        """The Scenario of a JSON object (a scenario file's). A field set to a value that does nothing
+        without another one (push_phase without push_impulse, say) is an error (`check_needs`): the
+        file says one thing and the run would do another. `needs` False leaves that check to the
+        caller (a sweep's base, whose grid may give the other field)."""
         if not isinstance(data, dict):
             raise ValueError(f"{source}: a scenario must be a JSON object")
         if data.get("format") != SCENARIO_FORMAT:
@@ -195,9 +153,12 @@ class Scenario:
         if unknown:
             raise ValueError(f"{source}: unknown scenario fields {sorted(unknown)}; valid: {field_names()}")
         try:
-            return cls(**body)
+            scenario = cls(**body)
+            if needs:
+                check_needs(body)
         except ValueError as err:
             raise ValueError(f"{source}: {err}") from None
+        return scenario
 
     def save(self, path) -> Path:
         path = Path(path)
@@ -216,6 +177,286 @@ class Scenario:
 
 def field_names() -> list[str]:
     return [f.name for f in fields(Scenario)]
+
+
+# ------------------------------------------------------------------ the valid values of each field
+RATE_RESOLUTION = 1e-3  # m/s: the rate error within which a set-point counts as reached (envelopes)
+GAIN_UNIT = "rad per m/s"
+K3_UNIT = "rad per (kg m^2/s)^2"
+SEED_MAX = 2**63 - 1  # the largest seed an int64 column (Parquet, numpy) holds
+MISMATCH_RANGE = (0.1, 10.0)
+
+
+@dataclass(frozen=True)
+class Bound:
+    """The valid values of a numeric field: from `low` to `high` (None: no limit; `open_low`,
+    `open_high`: the end itself excluded), in `unit`, and `why` the limits are where they are."""
+
+    low: float | None = None
+    high: float | None = None
+    unit: str = ""
+    why: str = ""
+    open_low: bool = False
+    open_high: bool = False
+
+    def __contains__(self, v) -> bool:
+        if self.low is not None and (v <= self.low if self.open_low else v < self.low):
+            return False
+        return self.high is None or (v < self.high if self.open_high else v <= self.high)
+
+    def text(self) -> str:
+        """'in [1, 100000]', 'in (0, 313.92] N m', '>= 0': the ends to 6 digits, rounded inwards (a
+        value written as shown is valid)."""
+        unit = f" {self.unit}" if self.unit else ""
+        low, high = _shown(self.low, up=True), _shown(self.high, up=False)
+        if self.low is not None and self.high is not None:
+            left, right = "(" if self.open_low else "[", ")" if self.open_high else "]"
+            return f"in {left}{low}, {high}{right}{unit}"
+        if self.low is not None:
+            return f"{'>' if self.open_low else '>='} {low}{unit}"
+        if self.high is not None:
+            return f"{'<' if self.open_high else '<='} {high}{unit}"
+        return "finite"
+
+
+def _shown(v, up: bool) -> str:
+    """An end of a Bound as text: an integer exactly, a float to 6 significant digits rounded towards
+    the inside of the bound (up for a low end, down for a high one)."""
+    if v is None or isinstance(v, int) or float(v).is_integer():
+        return "" if v is None else f"{int(v)}"
+    shown = float(f"{v:.6g}")
+    if (shown < v) if up else (shown > v):  # rounded outwards: one unit of the 6th digit back in
+        unit = 10.0 ** (math.floor(math.log10(abs(v))) - 5)
+        shown = float(f"{shown + unit if up else shown - unit:.6g}")
+    return f"{shown:.6g}"
+
+
+# Integer fields, and those that may be None (then unset: no PI, no limit, a continuous controller ...).
+INTEGER_FIELDS = ("steps", "pi_from_step", "force_from_step", "push_step", "control_delay", "seed")
+OPTIONAL_FIELDS = ("kp", "ki", "setpoint", "torque_limit", "control_period", "encoder_resolution")
+OPTIONAL_FIELDS += ("sensor_noise", "accuracy", "integrator")
+
+
+def _step_bound(what: str) -> Bound:
+    return Bound(1, MAX_STEPS, why=f"{what}; steps count from 1, and a run walks at most {MAX_STEPS}")
+
+
+def _robot(gait: Gait) -> dict:
+    """The robot's scales the physical bounds come from: weight m g (N), leg length L (m) and the
+    Froude speed sqrt(g L) (m/s), above which a walker's stance foot leaves the ground (its hip,
+    vaulting over the stance leg, would need more centripetal acceleration than gravity gives)."""
+    p = gait.params
+    weight = p.total_mass * p.gravity
+    froude = math.sqrt(p.gravity * p.leg_length)
+    return {"m": p.total_mass, "weight": weight, "L": p.leg_length, "froude": froude}
+
+
+def _orbit(gait: Gait) -> tuple[float, float] | None:
+    """(zeta*, rate*) of the gait's periodic orbit: its report's, or its zero dynamics'; None without."""
+    r = gait.report
+    if isinstance(r.get("zeta_star"), (int, float)) and isinstance(r.get("rate"), (int, float)):
+        if r["zeta_star"] > 0 and r["rate"] > 0:
+            return float(r["zeta_star"]), float(r["rate"])
+    from .zero_dynamics import ZeroDynamics
+
+    try:
+        zd = ZeroDynamics.of(gait)
+    except ValueError:
+        return None
+    return (float(zd.zeta_star), float(zd.rate(zd.zeta_star))) if zd.has_fixed_point else None
+
+
+def field_bound(name: str, gait: str | None = None) -> Bound | None:
+    """The valid values of numeric field `name` (None for the others), with why: the one place the
+    bounds of a run are set. The physical ones scale with the robot of `gait` (a Scenario's gait: a
+    shipped name or a gait file), its weight, leg length and orbit; without a gait they are not
+    checked."""
+    return _bounds(gait).get(name)
+
+
+@functools.lru_cache(maxsize=64)
+def _bounds(gait: str | None) -> dict[str, Bound]:
+    from .step_map import REACH_W_MAX
+
+    gain_max = REACH_W_MAX / RATE_RESOLUTION
+    mismatch = Bound(
+        *MISMATCH_RANGE,
+        why="a link more than ten times lighter or heavier than the controller's model is another robot, "
+        "not a mismatch",
+    )
+    out = {
+        "steps": Bound(1, MAX_STEPS, why=f"a run walks at most {MAX_STEPS} steps"),
+        "kp": Bound(
+            -gain_max,
+            gain_max,
+            GAIN_UNIT,
+            f"a larger gain turns a rate error of {RATE_RESOLUTION:g} m/s (the tolerance of a set-point "
+            f"reached) into |w| > {REACH_W_MAX:g} rad, beyond what the gait's delta_alpha takes",
+        ),
+        "k3": Bound(),
+        "setpoint": Bound(0, None, "m/s", "walking forward"),
+        "pi_from_step": _step_bound("the first step the PI supervisor acts on"),
+        "force_x": Bound(),
+        "force_z": Bound(),
+        "force_from_step": _step_bound("the first step with the hip force"),
+        "push_impulse": Bound(),
+        "push_phase": Bound(0, 1, why="a phase inside the step", open_low=True, open_high=True),
+        "push_step": _step_bound("the step with the push"),
+        "push_duration": Bound(0, 1, "s", "a force pulse shorter than a step", open_low=True),
+        "mismatch_torso": mismatch,
+        "mismatch_femur": mismatch,
+        "mismatch_tibia": mismatch,
+        "torque_limit": Bound(0, None, "N m", open_low=True),
+        "control_period": Bound(0, 0.1, "s", "a digital controller samples several times a step", True),
+        "control_delay": Bound(0, 100, why="samples of delay"),
+        "encoder_resolution": Bound(
+            0, 2 * math.pi, "rad", "an encoder coarser than one count per turn measures nothing", True
+        ),
+        "sensor_noise": Bound(0, math.pi, "rad", "a standard deviation above half a turn is all noise", True),
+        "seed": Bound(0, SEED_MAX, why="the noise seed is stored as a 64-bit integer"),
+        "start_zeta": Bound(0, None, why="a multiple of zeta*", open_low=True),
+        "accuracy": Bound(0, 0.1, why="an integrator accuracy (relative)", open_low=True),
+    }
+    out["ki"] = out["kp"]
+    if gait is None:
+        return out
+    g = _gait(gait)
+    r = _robot(g)
+    robot = f"of the robot of {g.name}"
+    w = r["weight"]
+    out["force_x"] = out["force_z"] = Bound(
+        -w,
+        w,
+        "N",
+        f"the weight m g = {w:.4g} N {robot}: a larger hip force lifts it off or outweighs all the "
+        "friction its stance foot can have; it is no longer a disturbance of walking",
+    )
+    p = r["m"] * r["froude"]
+    out["push_impulse"] = Bound(
+        -p,
+        p,
+        "N s",
+        f"m sqrt(g L) = {p:.4g} N s {robot}: a larger push changes its speed by more than sqrt(g L) = "
+        f"{r['froude']:.3g} m/s, the Froude speed at which a walker's stance foot leaves the ground",
+    )
+    out["setpoint"] = Bound(
+        0,
+        r["froude"],
+        "m/s",
+        f"sqrt(g L) = {r['froude']:.3g} m/s {robot} (L = {r['L']:g} m, its leg): the Froude speed, at "
+        "which a walker's stance foot leaves the ground",
+    )
+    t = w * r["L"]
+    out["torque_limit"] = Bound(
+        0,
+        t,
+        "N m",
+        f"m g L = {t:.4g} N m {robot}, the torque that holds its whole weight at a leg's length; for no "
+        "limit, leave it unset",
+        open_low=True,
+    )
+    orbit = _orbit(g)
+    if orbit is not None:
+        zeta_star, rate = orbit
+        # zeta is quadratic in the velocities: a rate error d eta is d zeta = 2 zeta* d eta / eta*.
+        k3 = REACH_W_MAX * rate / (2 * zeta_star * RATE_RESOLUTION)
+        out["k3"] = Bound(
+            -k3,
+            k3,
+            K3_UNIT,
+            f"a larger K3 turns the zeta- error of a rate error of {RATE_RESOLUTION:g} m/s "
+            f"(2 zeta* {RATE_RESOLUTION:g} / eta*, zeta* = {zeta_star:.4g} and eta* = {rate:.3g} m/s on "
+            f"{g.name}) into |w| > {REACH_W_MAX:g} rad, beyond what the gait's delta_alpha takes",
+        )
+        most = (r["froude"] / rate) ** 2
+        out["start_zeta"] = Bound(
+            0,
+            most,
+            why=f"zeta grows with the square of the speed: a start above (sqrt(g L) / eta*)^2 = {most:.4g} "
+            f"times zeta* (eta* = {rate:.3g} m/s on {g.name}) is faster than the Froude speed sqrt(g L) = "
+            f"{r['froude']:.3g} m/s, at which the stance foot leaves the ground",
+            open_low=True,
+        )
+    return out
+
+
+def check_field(name: str, value, gait: str | None = None):
+    """`value` for field `name` as the Scenario keeps it (a float for a number, the set-point as text),
+    or ScenarioError saying what is wrong and what is valid. For ``gait`` the Gait (the file loaded,
+    or the shipped one); the physical bounds of the other fields are those of the robot of `gait`, a
+    gait that passed this check (`field_bound`)."""
+    if name == "gait":
+        if not isinstance(value, str) or not value:
+            raise ScenarioError(name, f"must be a shipped gait name or a gait file, got {value!r}")
+        try:
+            return _gait(value)
+        except ValueError as err:  # GaitFileError: unknown, missing or corrupt
+            raise ScenarioError(name, str(err)) from None
+        except OSError as err:
+            raise ScenarioError(name, f"cannot read gait file {value!r} ({err.strerror})") from None
+    if name not in _FIELD_NAMES:
+        raise ScenarioError(name, f"unknown scenario field; valid: {field_names()}")
+    if value is None:
+        if name in OPTIONAL_FIELDS:
+            return None
+        raise ScenarioError(name, "must be given")
+    if name == "ground":
+        if value not in GROUNDS:
+            raise ScenarioError(name, f"must be one of {', '.join(GROUNDS)}, got {value!r}")
+        return value
+    if name == "stabiliser":
+        if value not in STABILISERS:
+            raise ScenarioError(name, f"must be one of {', '.join(STABILISERS)}, got {value!r}")
+        return value
+    if name == "integrator":
+        if value not in INTEGRATORS:
+            raise ScenarioError(name, f"must be one of {', '.join(INTEGRATORS)} or None, got {value!r}")
+        return value
+    if name == "setpoint":
+        try:
+            text = value if isinstance(value, str) else _schedule_text(value)
+            schedule = SetpointSchedule.parse(text)
+        except ValueError as err:
+            raise ScenarioError(name, str(err)) from None
+        bound = field_bound(name, gait)
+        for step, v in schedule.changes:
+            if v not in bound:
+                raise ScenarioError(
+                    name, f"each value must be {bound.text()}, got {v!r} from step {step} ({bound.why})"
+                )
+        return text
+    integer = name in INTEGER_FIELDS
+    kinds = (int,) if integer else (int, float)
+    if isinstance(value, bool) or not isinstance(value, kinds) or not math.isfinite(value):
+        raise ScenarioError(name, f"must be a finite {'integer' if integer else 'number'}, got {value!r}")
+    bound = field_bound(name, gait)
+    if value not in bound:
+        why = f" ({bound.why})" if bound.why else ""
+        raise ScenarioError(name, f"must be {bound.text()}, got {value!r}{why}")
+    return int(value) if integer else float(value)
+
+
+# Fields that do something only with another: (the fields, the fields they need, what those are, and
+# whether a value of those is there: the PI gains may be 0, a force or a push may not).
+NEEDS = (
+    (("pi_from_step",), ("kp", "ki"), "the PI gains kp and ki", lambda v: v is not None),
+    (("force_from_step",), ("force_x", "force_z"), "a hip force force_x or force_z", bool),
+    (("push_phase", "push_step", "push_duration"), ("push_impulse",), "a push_impulse", bool),
+)
+
+
+def check_needs(values: dict, varied=()) -> None:
+    """ScenarioError if `values` (a scenario file's fields) set a field to something other than its
+    default where it does nothing: without the field it qualifies (`NEEDS`). A field in `varied`
+    (which a sweep varies) counts as set."""
+    defaults = {f.name: f.default for f in fields(Scenario)}
+    for qualifiers, needed, what, present in NEEDS:
+        set_ = [q for q in qualifiers if q in varied or values.get(q, defaults[q]) != defaults[q]]
+        if set_ and not any(n in varied or present(values.get(n, defaults[n])) for n in needed):
+            verb = "does" if len(set_) == 1 else "do"
+            raise ScenarioError(
+                "/".join(set_), f"{verb} nothing without {what}: give {what}, or leave {'/'.join(set_)} out"
+            )
 
 
 def _schedule_text(value) -> str:
@@ -368,4 +609,17 @@ def run_scenario(scenario: Scenario, *, trajectory: bool = False, progress=None,
     return RunResult(scenario, result, schedule, loop)
 
 
-__all__ = ["RunResult", "Scenario", "ScenarioError", "build", "field_names", "run_scenario"]
+_FIELD_NAMES = frozenset(field_names())
+
+__all__ = [
+    "Bound",
+    "RunResult",
+    "Scenario",
+    "ScenarioError",
+    "build",
+    "check_field",
+    "check_needs",
+    "field_bound",
+    "field_names",
+    "run_scenario",
+]

@@ -31,10 +31,31 @@ import numpy as np
 
 from .files import read_json
 from .progress import ProgressBar
-from .scenario import Scenario, field_names, run_scenario
+from .scenario import Scenario, ScenarioError, check_field, check_needs, field_names, run_scenario
 
 SWEEP_FORMAT = "rabbit-drake-sweep"
 SWEEP_VERSION = 1
+# The most runs a sweep takes: it keeps every run's Scenario, row and steps in memory (about 1.2 kB
+# and 13 kB for a run of 10 steps), so 100000 runs of 10 steps hold some 1.4 GB. Split larger sweeps.
+MAX_RUNS = 100_000
+# Above these the CLI asks for --yes: more runs than one would start by mistake, or an estimated
+# wall time (`SweepSpec.estimated_cpu_seconds` over the workers) above 10 minutes.
+ASK_ABOVE_RUNS = 1000
+ASK_ABOVE_SECONDS = 600.0
+# CPU seconds per simulated step of each kind of run, the best of 3 runs of 10 steps measured by
+# benchmarks/step_seconds.py (which prints this line); a digital controller's cost scales with its
+# sampling rate. A busy machine takes longer.
+SECONDS_PER_STEP = {
+    "rigid pd": 0.0113,
+    "rigid finite-time": 0.0561,
+    "rigid digital 1 ms": 0.1105,
+    "compliant": 0.0769,
+    "compliant digital 1 ms": 0.1603,
+}
+SECONDS_PER_STEP_MEASURED = (
+    "benchmarks/step_seconds.py on a 2-core x86_64 machine shared with other work (load 1.5), 2026-12-24"
+)
+COST_FIELDS = ("steps", "ground", "stabiliser", "control_period")  # what decides a run's cost
 SCHEDULERS = ("serial", "processes", "dask-local")
 ROW_FIGURES = (
     "status",
@@ -111,9 +132,70 @@ class SweepSpec:
             raise ValueError("sweep random fields need samples >= 1")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"sweep seed must be an integer >= 0, got {self.seed!r}")
+        self._check_values()
+
+    def _check_values(self) -> None:
+        """Every value of the grid and both ends of every random range, each as a Scenario checks its
+        field (`scenario.check_field`), for every gait of the sweep: the sweep's mistakes before any
+        run, with where they are. (Fields that conflict, such as kp without ki, are found when the
+        runs are built, also before any run.)"""
+        grid = dict(self.grid)
+        for i, gait in enumerate(grid.get("gait", ())):
+            try:
+                check_field("gait", gait)
+            except ScenarioError as err:
+                raise ValueError(f"sweep grid gait[{i}]: {err.why}") from None
+        gaits = grid.get("gait", (self.base.gait,))
+        integer = {f.name for f in dataclasses.fields(Scenario) if f.type in ("int", int)}
+
+        def check(where, name, value):
+            for gait in gaits:
+                try:
+                    check_field(name, value, gait)
+                except ScenarioError as err:
+                    raise ValueError(f"sweep {where}: {err.why}") from None
+
+        for name, values in self.grid:
+            if name != "gait":
+                for i, value in enumerate(values):
+                    check(f"grid {name}[{i}]", name, value)
+        for name, lo, hi in self.random:
+            for end, value in (("low", lo), ("high", hi)):
+                check(f"random {name} {end}", name, int(value) if name in integer else value)
+
+    def size(self) -> int:
+        """The number of runs, counted without building them (a grid's combinations times the draws)."""
+        return math.prod(len(values) for _, values in self.grid) * (self.samples if self.random else 1)
+
+    def estimated_cpu_seconds(self, seconds_per_step: dict | None = None) -> float:
+        """An estimate of the CPU time of all the runs: steps times the seconds per step of each run's
+        kind (`SECONDS_PER_STEP`: rigid or compliant ground, stabiliser, digital controller), from the
+        fields that decide the cost (`COST_FIELDS`) without building the runs. A random range counts
+        as five points across it. Only an estimate: gaits walk different steps, and a busy machine
+        takes longer."""
+        per_step = SECONDS_PER_STEP if seconds_per_step is None else seconds_per_step
+        grid, random = dict(self.grid), {name: (lo, hi) for name, lo, hi in self.random}
+        choices = []
+        for name in COST_FIELDS:
+            if name in grid:
+                choices.append(grid[name])
+            elif name in random:
+                choices.append(list(np.linspace(*random[name], 5)))
+            else:
+                choices.append([getattr(self.base, name)])
+        costs = [
+            steps * _step_seconds(ground, stabiliser, period, per_step)
+            for steps, ground, stabiliser, period in itertools.product(*choices)
+        ]
+        return self.size() * sum(costs) / len(costs)
 
     def scenarios(self) -> list[Scenario]:
         """Every run of the sweep, in a fixed order (grid in the order given, then the draws)."""
+        if self.size() > MAX_RUNS:
+            raise ValueError(
+                f"sweep of {self.size()} runs: a sweep keeps every run in memory and takes at most "
+                f"{MAX_RUNS}; split it into smaller sweeps"
+            )
         points = [
             dict(zip([k for k, _ in self.grid], combo))
             for combo in itertools.product(*[v for _, v in self.grid])
@@ -161,7 +243,7 @@ class SweepSpec:
             raise ValueError(f"{source}: base must be an object of scenario fields")
         try:
             scenario = Scenario.from_json(
-                {"format": "rabbit-drake-scenario", "version": 1, **base}, f"{source}: base"
+                {"format": "rabbit-drake-scenario", "version": 1, **base}, "base", needs=False
             )
             grid = data.get("grid", {})
             random = data.get("random", {})
@@ -171,6 +253,13 @@ class SweepSpec:
                 isinstance(v, list) and len(v) == 2 for v in random.values()
             ):
                 raise ValueError("random must map scenario fields to [low, high]")
+            try:  # a field of the base or one varied that does nothing without another
+                check_needs(base, set(grid) | set(random))
+            except ScenarioError as err:
+                where = ", ".join(
+                    f"{'grid' if f in grid else 'random' if f in random else 'base'} {f}" for f in err.fields
+                )
+                raise ValueError(f"{where}: {err.why}") from None
             return cls(scenario, grid, random, data.get("samples", 0), data.get("seed", 0))
         except (TypeError, ValueError) as err:
             raise ValueError(f"{source}: {err}") from None
@@ -178,6 +267,16 @@ class SweepSpec:
     @classmethod
     def load(cls, path) -> SweepSpec:
         return cls.from_json(read_json(path, "sweep"), str(path))
+
+
+def _step_seconds(ground, stabiliser, control_period, per_step: dict) -> float:
+    """CPU seconds per step of a run of this kind (`SECONDS_PER_STEP`)."""
+    compliant = ground == "compliant"
+    continuous = per_step["compliant" if compliant else f"rigid {stabiliser}"]
+    if control_period is None:
+        return continuous
+    digital = per_step["compliant digital 1 ms" if compliant else "rigid digital 1 ms"]
+    return max(continuous, digital * 1e-3 / control_period)
 
 
 def run_one(scenario: dict) -> tuple[dict, list[dict]]:
@@ -529,6 +628,8 @@ def sweep_to_file(
 
 
 __all__ = [
+    "MAX_RUNS",
+    "SECONDS_PER_STEP",
     "SweepResult",
     "SweepSpec",
     "Workers",

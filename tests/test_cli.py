@@ -83,7 +83,7 @@ def test_simulate_reports_the_finite_time_stabilisers_own_accuracy(capsys):
     "argv, message",
     [
         (["simulate", "--gait", "nope", "--steps", "1"], "unknown gait 'nope'"),
-        (["simulate", "--gait", "wgk2003-0.50", "--steps", "0"], "--steps must be >= 1"),
+        (["simulate", "--gait", "wgk2003-0.50", "--steps", "0"], "--steps must be in [1, 100000], got 0"),
         (
             ["simulate", "--gait", "wgk2003-0.50", "--push", "3", "--push-phase", "1.5"],
             "--push-phase must be",
@@ -280,11 +280,11 @@ def test_unreachable_setpoint_warns_and_a_failed_integration_says_so(capsys):
         "--pi",
         "5,2",
         "--setpoint",
-        "100",
+        "2.5",
         "--json",
     )
     assert code == 0
-    assert "set-point 100 m/s (from step 1) is out of reach" in err
+    assert "set-point 2.5 m/s (from step 1) is out of reach" in err
     data = json.loads(out)
     if "could not continue" in data["reason"]:
         assert f"the simulation failed in step {len(data['steps']) + 1}" in err

@@ -30,9 +30,12 @@ def digital_1khz():
 
 def test_upward_hip_force_above_the_weight_lifts_the_stance_foot(gait):
     weight = gait.params.total_mass * gait.params.gravity
-    run = run_scenario(Scenario(steps=2, force_z=1.5 * weight))
-    assert run.status == "foot_lifted" and run.steps_walked == 0
-    assert "step 1" in run.walk.reason and "t = 0.0000 s" in run.walk.reason
+    run = walk(build_closed_loop(gait, hip_force=HipForce((0.0, 1.5 * weight), 1)), 2)
+    assert run.status == "foot_lifted" and len(run.steps) == 0
+    assert "step 1" in run.reason and "t = 0.0000 s" in run.reason
+    # Which is why a Scenario takes no hip force above the weight (`scenario.field_bound`).
+    with pytest.raises(ValueError, match=r"scenario force_z: must be in \[-392.4, 392.4\] N"):
+        Scenario(steps=2, force_z=1.5 * weight)
     # Just below the weight the foot stays down for the start of the step.
     assert run_scenario(Scenario(steps=1, force_z=0.5 * weight)).walk.duration > 0
 

@@ -21,13 +21,13 @@ def test_scenario_json_round_trip_and_validation(tmp_path):
     assert Scenario.load(s.save(tmp_path / "s.json")) == s
     assert s.key() == Scenario.load(tmp_path / "s.json").key() != s.replace(seed=5).key()
     for changes, message in (
-        ({"steps": 0}, "scenario steps: must be >= 1"),
+        ({"steps": 0}, r"scenario steps: must be in \[1, 100000\], got 0"),
         ({"kp": 5.0}, "give both PI gains or neither"),
         ({"setpoint": "0.5"}, "need the PI gains"),
         ({"ground": "ice"}, "scenario ground: must be one of rigid, compliant"),
         ({"control_delay": 2}, "need a control_period"),
-        ({"push_phase": 1.0}, "strictly between 0 and 1"),
-        ({"mismatch_femur": -1.0}, "must be positive"),
+        ({"push_phase": 1.0}, r"must be in \(0, 1\), got 1.0 \(a phase inside the step\)"),
+        ({"mismatch_femur": -1.0}, r"scenario mismatch_femur: must be in \[0.1, 10\], got -1.0"),
         ({"integrator": "euler"}, "scenario integrator"),
     ):
         with pytest.raises(ValueError, match=message):
