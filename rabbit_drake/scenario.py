@@ -465,7 +465,7 @@ def _schedule_text(value) -> str:
     if isinstance(value, SetpointSchedule):
         return ",".join(f"{step}:{v!r}" for step, v in value.changes)
     raise ValueError(
-        f"scenario setpoint: give a number or a schedule text such as 6:0.40,21:0.30, got {value!r}"
+        f"give a number or a schedule text such as 6:0.40,21:0.30, got {value!r}"
     )
 
 
