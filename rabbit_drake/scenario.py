@@ -464,9 +464,7 @@ def _schedule_text(value) -> str:
         return repr(float(value))
     if isinstance(value, SetpointSchedule):
         return ",".join(f"{step}:{v!r}" for step, v in value.changes)
-    raise ValueError(
-        f"give a number or a schedule text such as 6:0.40,21:0.30, got {value!r}"
-    )
+    raise ValueError(f"give a number or a schedule text such as 6:0.40,21:0.30, got {value!r}")
 
 
 @functools.lru_cache(maxsize=64)
