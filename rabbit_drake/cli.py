@@ -292,7 +292,7 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
 
 def scenario_from_args(args):
     """The Scenario the run options describe (a --scenario file, overridden by options given)."""
-    from .scenario import Scenario, ScenarioError
+    from .scenario import Scenario, ScenarioError, check_needs
     from .supervisor import PiGains, SetpointSchedule
 
     base = Scenario.load(args.scenario) if args.scenario else None
@@ -323,8 +323,22 @@ def scenario_from_args(args):
             changes[field] = value
     if args.push is not None:
         changes["push_impulse"] = args.push
+    force = _parse_force(args.force) if args.force is not None else None
+    # What the run will have: the options', else the --scenario file's (a zero force or push is none).
     pi_given = args.pi is not None or (base is not None and base.has_pi)
-    force_given = args.force is not None or (base is not None and (base.force_x or base.force_z))
+    if force is None:
+        force = (base.force_x, base.force_z) if base is not None else (0.0, 0.0)
+    force_given = any(force)
+    push_given = bool(args.push if args.push is not None else base.push_impulse if base is not None else 0)
+    for option, value in (
+        ("--push-phase", args.push_phase),
+        ("--push-step", args.push_step),
+        ("--push-duration", args.push_duration),
+    ):
+        if value is not None and not push_given:
+            raise CliError(
+                f"{option} needs --push P (a push of P != 0 N s): without one it has nothing to place"
+            )
     if args.pi_from_step is not None:
         changes["pi_from_step"] = _parse_from_step(
             "--pi-from-step", args.pi_from_step, "--pi KP,KI", pi_given
@@ -342,21 +356,40 @@ def scenario_from_args(args):
         gains = _parsed("--pi", PiGains.parse, args.pi)
         changes.update(kp=gains.Kp, ki=gains.KI, k3=gains.K3)
     if args.force is not None:
-        changes["force_x"], changes["force_z"] = _parse_force(args.force)
+        changes["force_x"], changes["force_z"] = force
     if args.mismatch is not None:
         factors = _parse_mismatch(args.mismatch)
         changes.update({f"mismatch_{link}": factor for link, factor in factors.items()})
     try:
-        return (base or Scenario(gait=args.gait)).replace(**changes)
+        scenario = (base or Scenario(gait=args.gait)).replace(**changes)
+        check_needs(scenario.to_dict())  # what --save-scenario writes must load again
+        return scenario
     except ScenarioError as err:
-        # "scenario steps: must be >= 1" -> "--steps must be >= 1"
-        options = "/".join(
-            dict.fromkeys(_SCENARIO_OPTIONS.get(f, "--" + f.replace("_", "-")) for f in err.fields)
-        )
-        raise CliError(f"{options} {err.why}") from None
+        raise CliError(scenario_error_text(err)) from None
 
 
-# The run options that set Scenario fields of another name.
+def scenario_error_text(err) -> str:
+    """A ScenarioError in the words of the run options: "scenario steps: must be in [1, 100000], got 0"
+    -> "--steps must be in [1, 100000], got 0"; "scenario kp: ..." -> "--pi KP ..."."""
+    options = "/".join(
+        dict.fromkeys(_SCENARIO_OPTIONS.get(f, "--" + f.replace("_", "-")) for f in err.fields)
+    )
+    if len(err.fields) == 1 and err.fields[0] in _OPTION_PARTS:
+        options += " " + _OPTION_PARTS[err.fields[0]]
+    return f"{options} {err.why}"
+
+
+# The run options that set Scenario fields of another name, and the part of the option each is.
+_OPTION_PARTS = {
+    "kp": "KP",
+    "ki": "KI",
+    "k3": "K3",
+    "force_x": "FX",
+    "force_z": "FZ",
+    "mismatch_torso": "torso",
+    "mismatch_femur": "femur",
+    "mismatch_tibia": "tibia",
+}
 _SCENARIO_OPTIONS = {
     "push_impulse": "--push",
     "kp": "--pi",
@@ -703,13 +736,16 @@ MESHCAT_HELP = (
 
 
 def check_trajectory_file(path) -> Path:
-    """--trajectory: a writable file of a known format (pyarrow present for Parquet), before the work."""
-    from .trajectory import TrajectoryFormatError, trajectory_format
+    """--trajectory: a writable file of a known format (pyarrow present for Parquet), and for CSV its
+    sidecar JSON of units and metadata, before the work."""
+    from .trajectory import TrajectoryFormatError, sidecar_path, trajectory_format
 
     try:
-        trajectory_format(path)
+        kind = trajectory_format(path)
     except TrajectoryFormatError as err:
         raise CliError(f"--trajectory {err}") from None
+    if kind == "csv":
+        check_output_file("--trajectory", sidecar_path(path))
     return check_output_file("--trajectory", path)
 
 
@@ -741,12 +777,21 @@ def cmd_simulate(args) -> int:
         data = {"scenario": scenario.to_dict(), **run.walk.to_dict()}
         if written is not None:
             data["trajectory"] = {"file": str(args.trajectory), "samples": len(written)}
+            if Path(args.trajectory).suffix.lower() == ".csv":
+                from .trajectory import sidecar_path
+
+                data["trajectory"]["units_and_metadata"] = str(sidecar_path(args.trajectory))
         print(json.dumps(data, indent=2))
     else:
         print_steps(run.walk, scenario.has_pi)
         if written is not None:
-            where = "header" if Path(args.trajectory).suffix.lower() == ".csv" else "metadata"
-            print(f"wrote {args.trajectory}: {len(written)} samples (columns and units in its {where})")
+            from .trajectory import sidecar_path
+
+            if Path(args.trajectory).suffix.lower() == ".csv":
+                where = f"units and metadata in {sidecar_path(args.trajectory)} beside it"
+            else:
+                where = "columns, units and metadata in the file"
+            print(f"wrote {args.trajectory}: {len(written)} samples ({where})")
     return failed(run.walk)
 
 
@@ -931,9 +976,20 @@ def print_delta_alpha_comparison(c: dict) -> None:
         print(f"    figure: {c['figure']}")
 
 
+def use_file_backend() -> None:
+    """Matplotlib's Agg backend, for a command that goes through pyplot (animate: Drake's planar
+    visualiser draws with it) and writes files: no window, whatever screen there is. A backend the
+    user chose with MPLBACKEND stays. The package's figure modules need none (see `canvas`)."""
+    if not os.environ.get("MPLBACKEND"):
+        import matplotlib
+
+        matplotlib.use("Agg")
+
+
 def cmd_animate(args) -> int:
     from .animation import animate
 
+    use_file_backend()
     if not (args.fps > 0 and args.fps <= 60):
         raise CliError(f"--fps must be in (0, 60], got {args.fps}")
     if Path(args.gif).suffix.lower() != ".gif":
@@ -991,10 +1047,52 @@ def cmd_reproduce(args) -> int:
     return 0 if report["experiments"] else 1
 
 
+def _duration(seconds: float) -> str:
+    """'40 s', '12 min', '3.5 h', '2.1 days'."""
+    for unit, size in (("days", 86400.0), ("h", 3600.0), ("min", 60.0)):
+        if seconds >= 2 * size:
+            return f"{seconds / size:.2g} {unit}" if seconds < 10 * size else f"{seconds / size:.0f} {unit}"
+    return f"{seconds:.0f} s"
+
+
+def check_sweep_size(args, spec) -> None:
+    """Refuse, before building its runs, a sweep too large to hold (`sweep.MAX_RUNS`), and without
+    --yes one of more than ASK_ABOVE_RUNS runs or an estimated ASK_ABOVE_SECONDS: the count, and the
+    time estimated from the seconds per step measured by benchmarks/step_seconds.py."""
+    from .sweep import ASK_ABOVE_RUNS, ASK_ABOVE_SECONDS, MAX_RUNS, SECONDS_PER_STEP_MEASURED
+
+    runs = spec.size()
+    shape = " x ".join(
+        [f"{len(v)} {k}" for k, v in spec.grid] + ([f"{spec.samples} draws"] if spec.random else [])
+    )
+    if runs > MAX_RUNS:
+        raise CliError(
+            f"{args.spec}: {runs:,} runs ({shape}): a sweep keeps every run in memory and takes at most "
+            f"{MAX_RUNS:,}; split it into smaller sweeps"
+        )
+    cpu = spec.estimated_cpu_seconds()
+    if args.scheduler == "serial" or args.workers == 1:
+        parallel, where = 1, "in one process"
+    elif args.scheduler.startswith("tcp://"):
+        parallel, where = 1, "of CPU (divided among the cluster's workers)"
+    else:
+        parallel = min(args.workers or os.cpu_count() or 1, max(runs, 1))
+        where = f"on {parallel} worker processes"
+    seconds = cpu / parallel
+    if (runs > ASK_ABOVE_RUNS or seconds > ASK_ABOVE_SECONDS) and not args.yes:
+        raise CliError(
+            f"{args.spec}: {runs:,} runs ({shape}), about {_duration(seconds)} {where} (an estimate, from "
+            f"the CPU seconds per step measured by {SECONDS_PER_STEP_MEASURED}; this machine's load "
+            f"average is {os.getloadavg()[0]:.2f} now, and a busy machine takes longer); give --yes to run "
+            f"more than {ASK_ABOVE_RUNS:,} runs or {_duration(ASK_ABOVE_SECONDS)}"
+        )
+
+
 def cmd_sweep(args) -> int:
     from .sweep import SweepSpec, steps_path, sweep_to_file
 
     spec = SweepSpec.load(args.spec)
+    check_sweep_size(args, spec)
     out = check_output_file("--out", args.out)
     if out.suffix not in (".parquet", ".csv"):
         raise CliError(f"--out {out}: give a .parquet or .csv file")
@@ -1104,6 +1202,7 @@ def check_figure_path(option: str, path) -> Path:
 
 def make_parser() -> argparse.ArgumentParser:
     from .gait_design import COSTS
+    from .sweep import ASK_ABOVE_RUNS, ASK_ABOVE_SECONDS
 
     parser = argparse.ArgumentParser(
         prog="rabbit-drake",
@@ -1185,7 +1284,8 @@ def make_parser() -> argparse.ArgumentParser:
         "--trajectory",
         metavar="FILE",
         help="write the whole time series (t, q, q', u, y, y', w, stance foot, ground force, step) to "
-        "FILE: .csv (units in the header), .npz or .parquet (units in the metadata; needs pyarrow)",
+        "FILE: .csv (a plain table; units and metadata in FILE.json beside it), .npz or .parquet (units "
+        "and metadata in the file; Parquet needs pyarrow)",
     )
     p.add_argument("--meshcat", action="store_true", help=MESHCAT_HELP)
     p.set_defaults(func=cmd_simulate)
@@ -1209,6 +1309,12 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default="processes", help=f"where the runs go: {schedulers}")
     p.add_argument("--workers", type=int, help="number of worker processes (default: all cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--yes",
+        action="store_true",
+        help=f"run a sweep of more than {ASK_ABOVE_RUNS} runs or an estimated {ASK_ABOVE_SECONDS / 60:g} "
+        "minutes (refused without it)",
+    )
     p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_sweep)
 
