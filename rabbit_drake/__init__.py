@@ -4,19 +4,54 @@ Westervelt, Grizzle, Canudas de Wit, "Event-based PI control of an
 underactuated biped walker", CDC 2003.
 """
 
-from .closed_loop import HipForce, HipPush, PiSettings, build_closed_loop, walk
-from .compliant import CompliantRabbit, GroundContactParams
-from .controller import PD, FiniteTime, HzdController, SampledData
-from .experiments import EXPERIMENTS, run_experiment
-from .gaits import load_gait, shipped_gaits
-from .model import RabbitModel
-from .params import RabbitParams
-from .plant import RabbitPlant, WalkStatus
-from .scenario import RunResult, Scenario, run_scenario
-from .supervisor import EventPiSupervisor, PiGains, SetpointSchedule
-from .sweep import SweepSpec, run_sweep
-from .virtual_constraints import Gait
-from .zero_dynamics import ZeroDynamics
+import importlib
+
+# The public names and their modules. They are imported on first use (PEP 562), so that
+# `import rabbit_drake` (and the command line's start-up) loads no pydrake until it is needed.
+_EXPORTS = {
+    "HipForce": "closed_loop",
+    "HipPush": "closed_loop",
+    "PiSettings": "closed_loop",
+    "build_closed_loop": "closed_loop",
+    "walk": "closed_loop",
+    "CompliantRabbit": "compliant",
+    "GroundContactParams": "compliant",
+    "PD": "controller",
+    "FiniteTime": "controller",
+    "HzdController": "controller",
+    "SampledData": "controller",
+    "EXPERIMENTS": "experiments",
+    "run_experiment": "experiments",
+    "load_gait": "gaits",
+    "shipped_gaits": "gaits",
+    "RabbitModel": "model",
+    "RabbitParams": "params",
+    "RabbitPlant": "plant",
+    "WalkStatus": "plant",
+    "RunResult": "scenario",
+    "Scenario": "scenario",
+    "run_scenario": "scenario",
+    "EventPiSupervisor": "supervisor",
+    "PiGains": "supervisor",
+    "SetpointSchedule": "supervisor",
+    "SweepSpec": "sweep",
+    "run_sweep": "sweep",
+    "Gait": "virtual_constraints",
+    "ZeroDynamics": "zero_dynamics",
+}
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'rabbit_drake' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
+
 
 __version__ = "0.1.0"
 

@@ -14,12 +14,11 @@ import tempfile
 import warnings
 from pathlib import Path
 
-import numpy as np
-
-from .compliant import CompliantRabbit
-from .files import Interrupted
+from .files import Interrupted, sigint_held
 from .params import RABBIT_FRICTION, RabbitParams
-from .plant import RabbitPlant
+
+# Only the standard library and these light modules load before `main` runs: the rest (numpy, pydrake)
+# is imported by the commands, inside main's handling of Ctrl-C.
 
 
 class CliError(Exception):
@@ -191,6 +190,8 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     Every default is None here, so that options given on the command line can override the
     fields of a `--scenario FILE`; the Scenario's own defaults apply otherwise.
     """
+    from .compliant import CompliantRabbit
+    from .plant import RabbitPlant
     from .scenario import MAX_STEPS
 
     p.add_argument(
@@ -836,7 +837,7 @@ def cmd_analyze(args) -> int:
         comparison = compare(gait, experiment=not args.no_experiment, workers=workers)
         result["delta_alpha_comparison"] = comparison
         if args.save_gait:
-            optimised = np.array(comparison["optimised"]["delta_alpha"])
+            optimised = [list(row) for row in comparison["optimised"]["delta_alpha"]]
             name = f"{gait.name}-optimised-delta-alpha"
             gait.with_delta_alpha(optimised, name=name).save(args.save_gait)
             comparison["saved_gait"] = str(args.save_gait)
@@ -923,7 +924,7 @@ def cmd_analyze(args) -> int:
 
 def _matrix_text(m) -> str:
     """A delta_alpha as rows (outputs q31 q32 q41 q42) of its columns k = 0..M."""
-    return " / ".join(" ".join(f"{v:+.3f}" for v in row) for row in np.asarray(m))
+    return " / ".join(" ".join(f"{float(v):+.3f}" for v in row) for row in m)
 
 
 def print_delta_alpha_comparison(c: dict) -> None:
@@ -1403,7 +1404,8 @@ def main(argv: list[str] | None = None) -> int:
     """Run a command: its exit status; a Ctrl-C ends any command in one line on stderr, status 130."""
     command = None
     try:
-        parser = make_parser()
+        with sigint_held(spawn=False):  # making the parser imports pydrake (see files.sigint_held)
+            parser = make_parser()
         args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
         command = args.command
         return _run(args)

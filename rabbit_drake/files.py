@@ -7,6 +7,8 @@ import contextlib
 import json
 import os
 import secrets
+import signal
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -69,3 +71,39 @@ def write_text(path, text: str) -> Path:
     with replacing(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return path
+
+
+@contextlib.contextmanager
+def sigint_held(spawn: bool = True):
+    """A Ctrl-C held back while the block runs, and raised when it ends: while this thread starts
+    worker processes (a pool starts them as work is submitted), or while C extensions initialise
+    (pybind11 turns a KeyboardInterrupt during a module's initialisation into an ImportError).
+
+    SIGINT is blocked in this thread, so the workers inherit it blocked and `_ignore_sigint` (their
+    initializer) ignores it before unblocking it: one that is booting gets no Ctrl-C. SIGINT still
+    reaches this process through its other threads: its Python handler only notes it meanwhile,
+    since a KeyboardInterrupt while a worker's start-up data is written leaves the worker without
+    it, to print a traceback."""
+    if not hasattr(signal, "pthread_sigmask"):  # Windows
+        yield
+        return
+    if spawn:
+        # Started by the first spawned process, multiprocessing's resource tracker unblocks SIGINT in
+        # the thread that starts it (after blocking it for itself): start it before the block.
+        from multiprocessing import resource_tracker
+
+        resource_tracker.ensure_running()
+    noted, handler = [], None
+    if threading.current_thread() is threading.main_thread():
+        handler = signal.signal(signal.SIGINT, lambda signum, frame: noted.append(frame))
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        if handler is not None:
+            signal.signal(signal.SIGINT, handler)
+            if noted and callable(handler):
+                handler(signal.SIGINT, noted[0])  # the Ctrl-C of the meantime (KeyboardInterrupt)
+            elif noted and handler == signal.SIG_DFL:
+                signal.raise_signal(signal.SIGINT)

@@ -274,7 +274,7 @@ def field_bound(name: str, gait: str | None = None) -> Bound | None:
 
 @functools.lru_cache(maxsize=64)
 def _bounds(gait: str | None) -> dict[str, Bound]:
-    from .step_map import REACH_W_MAX
+    from .speed_band import REACH_W_MAX
 
     gain_max = REACH_W_MAX / RATE_RESOLUTION
     mismatch = Bound(

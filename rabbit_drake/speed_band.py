@@ -34,6 +34,9 @@ REACH_MAX_STEP_TIME = WalkLimits().max_step_time  # s: a longer step is a time-o
 KNEE_TOLERANCE = 1e-6  # rad: a knee this far past straight is hyperextended
 W_STEP = 0.01  # rad of the largest delta_alpha entry: the scan's step outwards from w = 0
 W_MAX = 3.0  # rad of the largest delta_alpha entry: the scan's end
+# rad: a |w| that PI gains may command (`scenario.field_bound`); beyond it a Bezier coefficient of a
+# unit delta_alpha moves by more than 1.5 rad, and the band of the shipped gaits ends well inside.
+REACH_W_MAX = 1.5
 BISECTIONS = 30  # the edges to W_STEP / 2^30 = 1e-11 in w (the rate to 2e-9 m/s where the step time diverges)
 
 
@@ -217,6 +220,7 @@ __all__ = [
     "REACH_FRICTION",
     "REACH_MAX_STEP_TIME",
     "REACH_TORQUE_LIMIT",
+    "REACH_W_MAX",
     "ReachableRates",
     "SpeedBand",
     "admissible_orbit",

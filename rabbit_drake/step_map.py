@@ -22,6 +22,7 @@ from .model import NQ, NU, RabbitModel
 from .speed_band import (  # noqa: F401 - their home is speed_band; importable from here as before
     REACH_FRICTION,
     REACH_TORQUE_LIMIT,
+    REACH_W_MAX,
     ReachableRates,
     admissible_orbit,
     reachable_rates,

@@ -30,14 +30,13 @@ import multiprocessing
 import os
 import signal
 import sys
-import threading
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .files import Interrupted, read_json, replacing
+from .files import Interrupted, read_json, replacing, sigint_held
 from .progress import ProgressBar
 from .scenario import Scenario, ScenarioError, check_field, check_needs, field_names, run_scenario
 
@@ -310,41 +309,6 @@ def _worker_init() -> None:
     os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 
-@contextlib.contextmanager
-def _sigint_held(spawn: bool = True):
-    """A Ctrl-C held back while this thread starts worker processes (a pool starts them as work is
-    submitted), and raised when the block ends.
-
-    SIGINT is blocked in this thread, so the workers inherit it blocked and `_ignore_sigint` (their
-    initializer) ignores it before unblocking it: one that is booting gets no Ctrl-C. SIGINT still
-    reaches this process through its other threads: its Python handler only notes it meanwhile,
-    since a KeyboardInterrupt while a worker's start-up data is written leaves the worker without
-    it, to print a traceback."""
-    if not hasattr(signal, "pthread_sigmask"):  # Windows
-        yield
-        return
-    if spawn:
-        # Started by the first spawned process, multiprocessing's resource tracker unblocks SIGINT in
-        # the thread that starts it (after blocking it for itself): start it before the block.
-        from multiprocessing import resource_tracker
-
-        resource_tracker.ensure_running()
-    noted, handler = [], None
-    if threading.current_thread() is threading.main_thread():
-        handler = signal.signal(signal.SIGINT, lambda signum, frame: noted.append(frame))
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
-        if handler is not None:
-            signal.signal(signal.SIGINT, handler)
-            if noted and callable(handler):
-                handler(signal.SIGINT, noted[0])  # the Ctrl-C of the meantime (KeyboardInterrupt)
-            elif noted and handler == signal.SIG_DFL:
-                signal.raise_signal(signal.SIGINT)
-
-
 def _ignore_sigint() -> None:
     """A worker's initializer: a Ctrl-C is for the process that started it, which then stops it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -436,7 +400,7 @@ def map_forked(function, items, workers: int, meanwhile: Callable[[], None] | No
         initargs=(function,),
     )
     try:
-        with _sigint_held(spawn=False):
+        with sigint_held(spawn=False):
             results = pool.map(_call_forked_function, items)
         if meanwhile is not None:
             meanwhile()
@@ -518,7 +482,7 @@ class Workers:
         try:
             if self.scheduler == "processes":
                 pool = self._process_pool()
-                with _sigint_held():
+                with sigint_held():
                     results = pool.map(function, items)
                 return list(results)
             client = self._dask()
@@ -548,7 +512,7 @@ class Workers:
         try:
             if self.scheduler == "processes":
                 pool = self._process_pool()
-                with _sigint_held():
+                with sigint_held():
                     futures = {pool.submit(run_one, data): key for key, data in todo.items()}
                 for future in concurrent.futures.as_completed(futures):
                     finished(futures[future], future.result())
@@ -578,7 +542,7 @@ class Workers:
             if self.scheduler == "dask-local":
                 _worker_init()
                 # The cluster's thread starts its processes: with SIGINT blocked, as they inherit.
-                with _sigint_held():
+                with sigint_held():
                     self._cluster = LocalCluster(
                         n_workers=self.workers or os.cpu_count() or 1,
                         threads_per_worker=1,

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import replacing
+from .files import replacing, write_text
 from .model import NQ, NU
 from .walking import StepRecord
 
@@ -259,7 +259,7 @@ def write_trajectory(path, result, metadata: dict | None = None, *, w: float | N
     columns = traj.columns()
     with replacing(path) as tmp:  # a file of the whole run or none (the old one stays)
         if kind == "csv":
-            _write_csv(tmp, columns, meta)
+            _write_csv(tmp, columns, meta, Path(path))
         elif kind == "npz":
             names = [name for name, _, _ in COLUMNS]
             with tmp.open("wb") as f:
@@ -281,10 +281,11 @@ def sidecar_path(path) -> Path:
     return path.with_name(path.name + ".json")
 
 
-def _write_csv(path: Path, columns: dict, meta: dict) -> None:
+def _write_csv(tmp: Path, columns: dict, meta: dict, path: Path) -> None:
+    """The table into `tmp` (renamed onto `path` afterwards) and, whole, the sidecar of `path`."""
     names = [name for name, _, _ in COLUMNS]
     floats = np.column_stack([columns[n] for n in names[:-1]])
-    with path.open("w", encoding="utf-8", newline="\n") as f:
+    with tmp.open("w", encoding="utf-8", newline="\n") as f:
         f.write(",".join(names) + "\n")
         for row, step in zip(floats, columns["step"]):
             f.write(",".join(repr(float(v)) for v in row) + f",{int(step)}\n")
@@ -297,7 +298,7 @@ def _write_csv(path: Path, columns: dict, meta: dict) -> None:
         "units": UNITS,
         "metadata": meta,
     }
-    sidecar_path(path).write_text(json.dumps(sidecar, indent=2) + "\n", encoding="utf-8")
+    write_text(sidecar_path(path), json.dumps(sidecar, indent=2) + "\n")
 
 
 def _write_parquet(path: Path, columns: dict, meta: dict) -> None:

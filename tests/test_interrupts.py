@@ -165,6 +165,17 @@ def test_other_commands_end_in_one_line_and_status_130(tmp_path, command):
     assert text.endswith("\n") and elapsed < BOUND
 
 
+@pytest.mark.parametrize("after", [0.1, 0.25])
+def test_a_ctrl_c_while_the_package_loads_is_one_line_too(tmp_path, after):
+    """Sent while pydrake's extensions initialise (pybind11 would turn it into an ImportError)."""
+    run = Command("simulate", "--gait", "wgk2003-0.50", "--steps", "100000", cwd=tmp_path)
+    time.sleep(after)
+    code, elapsed = run.interrupt()
+    text = run.err
+    assert code == 130 and "Traceback" not in text and "Error" not in text, text
+    assert len(text.strip().splitlines()) == 1 and "interrupted" in text and elapsed < BOUND
+
+
 def test_an_interrupted_sweep_says_what_it_kept(tmp_path, monkeypatch):
     """In this process: a Ctrl-C during the third run merges the journal's two runs into the table."""
     import rabbit_drake.sweep as sweep

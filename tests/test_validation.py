@@ -223,10 +223,10 @@ def test_a_sweep_of_more_than_1000_runs_needs_yes(capsys, tmp_path, monkeypatch)
     assert line.endswith("give --yes to run more than 1,000 runs or 10 min")
     ran = []
     monkeypatch.setattr(
-        sweep_module, "sweep_to_file", lambda scenarios, *a, **k: ran.append(scenarios) or SweepResult([], [])
+        sweep_module, "sweep_to_file", lambda spec, *a, **k: ran.append(spec) or SweepResult([], [])
     )
     assert main(["sweep", path, "--out", str(tmp_path / "runs.csv"), "--yes", "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["runs"] == 0 and len(ran[0]) == 1001
+    assert json.loads(capsys.readouterr().out)["runs"] == 0 and ran[0].size() == 1001
 
 
 def test_a_sweep_estimated_above_10_minutes_needs_yes(capsys, tmp_path, no_runs):
