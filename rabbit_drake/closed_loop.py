@@ -26,7 +26,7 @@ from .simulation import DEFAULT_ACCURACY, DEFAULT_INTEGRATOR, advance, check_int
 from .step_figures import StepSamples, step_figures
 from .supervisor import EventPiSupervisor, PiGains, SetpointSchedule
 from .virtual_constraints import Gait
-from .walking import StepRecord, WalkStatus
+from .walking import Ending, StepRecord, WalkStatus
 from .zero_dynamics import ZeroDynamics
 
 
@@ -290,6 +290,10 @@ def build_closed_loop(
     return ClosedLoop(diagram, plant, controller, supervisor, force, loggers, gait, live_view)
 
 
+class UnrecordedEnding(Exception):
+    """A system ended a walk without recording how (`walking.Endings`): a defect, not a result."""
+
+
 @dataclass(frozen=True)
 class StepResult:
     """One step of a run: the per-step record of the CLI and of report.json."""
@@ -322,6 +326,7 @@ class WalkResult:
     logs: dict = field(repr=False)
     # The integrator's work: derivative_evaluations, steps_taken, integrator, accuracy.
     stats: dict = field(default_factory=dict, repr=False)
+    ending: Ending | None = None  # how the run ended, as recorded where it happened
 
     def rates(self) -> np.ndarray:
         return np.array([s.rate for s in self.steps])
@@ -340,6 +345,7 @@ class WalkResult:
         return {
             "status": self.status,
             "reason": self.reason,
+            "ending": None if self.ending is None else self.ending.to_dict(),
             "duration": self.duration,
             "integration": dict(self.stats),
             "steps": [s.to_dict() for s in self.steps],
@@ -366,9 +372,10 @@ def walk(
 
     `accuracy` None is `default_accuracy(loop)`, `integrator` None the plant's measured choice.
     `w` holds the controller's parameter fixed (a loop without supervisor); `progress(k)` is
-    called after each step k. A robot that falls or stops is a result (its status and reason);
-    an integrator failure or an exception inside the simulation ends the run with status
-    ``numerical_failure`` and the error's message.
+    called after each step k. A robot that falls or stops is a result: its `Ending`, recorded by the
+    system that ended the run (`walking.Endings`). A failure of Drake's integrator (a RuntimeError)
+    ends the run with status ``numerical_failure`` and its message; any other exception, from a
+    system's Python code say, propagates.
     """
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
@@ -407,16 +414,34 @@ def walk(
         # Initialize evaluates the systems too: a failure there is a numerical failure as well.
         simulator = make_simulator(loop.diagram, context, accuracy=accuracy, integrator=integrator)
         ended = advance(simulator, t_final, stop=stop, time_to_event=time_to_event)
-        reason = (
-            ended.reason
-            if ended.terminated
-            else f"{WalkStatus.TIMEOUT.value}: {ended.reason} before {_count(steps, 'step')}"
-        )
-    except Exception as err:  # noqa: BLE001 - any failure inside Drake or a system is a numerical failure
+        ending = loop.plant.endings.read(plant_context)
+        if ending is None and ended.terminated and not ended.stopped:
+            raise UnrecordedEnding(
+                f"system {ended.system!r} ended the run without an Endings record: {ended.reason}"
+            )
+        if ending is None:
+            count = int(record_port.Eval(plant_context)[StepRecord.STEP_COUNT])
+            status = WalkStatus.WALKING if ended.terminated else WalkStatus.TIMEOUT
+            text = _count(count, "step") if ended.terminated else f"{_count(count, 'step')} of {steps} walked"
+            ending = Ending(
+                status,
+                count + (0 if ended.terminated else 1),
+                context.get_time(),
+                "steps",
+                count,
+                steps,
+                "walk",
+                text,
+            )
+    except RuntimeError as err:  # Drake's integrator failed (a Python error in a system propagates)
         text = " ".join(str(err).split())
-        reason = (
-            f"{WalkStatus.NUMERICAL_FAILURE.value}: {type(err).__name__}: {text} "
-            f"(at t = {context.get_time():.4f} s)"
+        step = int(record_port.Eval(plant_context)[StepRecord.STEP_COUNT]) + 1
+        ending = Ending(
+            WalkStatus.NUMERICAL_FAILURE,
+            step,
+            context.get_time(),
+            system="integrator",
+            text=f"{type(err).__name__}: {text} (in step {step})",
         )
     logs = {
         name: (logger.FindLog(context).sample_times().copy(), logger.FindLog(context).data().copy())
@@ -430,12 +455,13 @@ def walk(
     if loop.hip_force is not None:
         push_start = loop.hip_force.push_start(loop.hip_force.GetMyContextFromRoot(context))
     return WalkResult(
-        WalkStatus.from_reason(reason).value,
-        reason,
+        ending.status,
+        ending.reason,
         tuple(_per_step(logs, loop, np.concatenate([q0, v0]), push_start)),
         context.get_time(),
         logs,
         stats,
+        ending,
     )
 
 

@@ -30,7 +30,6 @@ from pydrake.systems.framework import (
     EventStatus,
     InputPortIndex,
     LeafSystem,
-    PublishEvent,
     UnrestrictedUpdateEvent,
     ValueProducer,
     WitnessFunctionDirection,
@@ -41,6 +40,8 @@ from .contact import ContactSample, GroundContact, GroundContactParams
 from .model import NQ, B, R, RabbitModel, build_rabbit_plant, coordinate_map
 from .params import RabbitParams
 from .walking import (
+    EndingKind,
+    Endings,
     LimitsAsAttributes,
     StepRecord,
     WalkerPorts,
@@ -48,7 +49,6 @@ from .walking import (
     WalkStatus,
     declare_scratch,
     positive,
-    terminate,
     time_to_zero,
     vector,
 )
@@ -134,11 +134,12 @@ class _Witnesses:
     the start and at the end of each integrator step, the start at the state the last step ended
     at; the feet and the normal forces are functions of the plant state."""
 
-    __slots__ = ("guard", "load", "margins", "key")
+    __slots__ = ("guard", "load", "margins", "falls", "key")
 
     def __init__(self):
         self.guard = self.load = math.inf
         self.margins = (math.inf, math.inf, math.inf)
+        self.falls = None  # (values, limits) of the margins (`WalkLimits.fall_values`)
         self.key = None
 
 
@@ -488,6 +489,29 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
 
     SWITCH_MODES = ("touchdown", "load")
 
+    # The ways the estimator ends a run (`walking.Endings`).
+    SLIPPED, FALL = 0, 1  # the three of WalkLimits.FALLS from FALL on
+    BACKWARDS, AT_REST = 4, 5
+    ENDINGS = (
+        EndingKind(
+            WalkStatus.FOOT_SLIPPED,
+            "friction ratio",
+            "stance foot slides in step {step}: |F_T| / F_N = {value:.4f} > {limit:g} "
+            "(F_N = {d0:.4g} N, F_T = {d1:.4g} N)",
+        ),
+        *WalkLimits.FALLS,
+        EndingKind(
+            WalkStatus.STOPPED,
+            "stance foot position",
+            "walking backwards: the step could not be completed (step {step})",
+        ),
+        EndingKind(
+            WalkStatus.STOPPED,
+            "hip forward speed",
+            "at rest standing (hip forward speed below {limit:g} m/s for {d0:g} s, torso upright)",
+        ),
+    )
+
     def __init__(
         self,
         model: RabbitModel,
@@ -539,6 +563,7 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
         self._acceleration = self.DeclareVectorInputPort("plant_acceleration", plant.num_velocities())
         self._record = self.DeclareDiscreteState(StepRecord.SIZE)
         self._aux = self.DeclareDiscreteState(self.initial_aux())
+        self.endings = Endings(self, self.ENDINGS)
         self._scratch = declare_scratch(self, "scratch model", model.fork)
         xd = self.xd_ticket()
         self._witness_values = self.DeclareCacheEntry(
@@ -608,7 +633,7 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
                     "stance_slip",
                     WitnessFunctionDirection.kPositiveThenNonPositive,
                     lambda context: self.slip_ratio - self.friction_ratio(context),
-                    PublishEvent(lambda context, event: self._slipped(context)),
+                    UnrestrictedUpdateEvent(lambda context, event, state: self._slipped(context, state)),
                 )
             )
         if fall_detection:
@@ -617,7 +642,7 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
                     "fall_or_timeout",
                     WitnessFunctionDirection.kPositiveThenNonPositive,
                     lambda context: float(min(self._fall_margins(context))),
-                    PublishEvent(self._on_fall),
+                    UnrestrictedUpdateEvent(self._on_fall),
                 )
             )
             self.DeclarePeriodicUnrestrictedUpdateEvent(rest_check_period, 0.0, self._check_rest)
@@ -728,9 +753,8 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
         L = self.min_step_length
         if self._fall_detection:
             if stance[0] <= aux[self.Aux.STEP_FOOT_X] - L and swing[0] <= stance[0] - L:
-                return terminate(
-                    self, context, WalkStatus.STOPPED, "walking backwards: the step could not be completed"
-                )
+                step = int(record[StepRecord.STEP_COUNT]) + 1
+                return self.endings.end(state, context, self.BACKWARDS, step, swing[0], stance[0] - L)
         aux[self.Aux.STANCE_LEG] = 1 - leg
         aux[self.Aux.T_SWITCH] = t
         if swing[0] - aux[self.Aux.STEP_FOOT_X] >= L:
@@ -767,22 +791,25 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
         q_e = self.T_inv @ x[: self.nq]
         hip_height = q_e[NQ + 1] + self._model(context).hip_position(q_e[:NQ])[1]
         w.margins = self.limits.margins(self.model.params, hip_height, q_e[NQ - 1], t - t_switch)
+        w.falls = self.limits.fall_values(self.model.params, hip_height, q_e[NQ - 1], t - t_switch)
         w.key = key
 
-    def _on_fall(self, context, event):
-        status, text = self.limits.ending(self._fall_margins(context))
-        return terminate(self, context, status, text)
+    def _step(self, context) -> int:
+        """The step in progress (1 for the first)."""
+        return int(context.get_discrete_state(0).GetAtIndex(StepRecord.STEP_COUNT)) + 1
 
-    def _slipped(self, context):
+    def _on_fall(self, context, event, state):
+        witnesses = self._witness_values.Eval(context)
+        j = self.limits.fall(witnesses.margins)
+        (values, limits) = witnesses.falls
+        return self.endings.end(state, context, self.FALL + j, self._step(context), values[j], limits[j])
+
+    def _slipped(self, context, state):
         leg = self.stance_leg(context)
         F_T, F_N = self._forces.Eval(context)[2 * leg : 2 * leg + 2]
-        step = int(context.get_discrete_state(0).GetAtIndex(StepRecord.STEP_COUNT)) + 1
-        return terminate(
-            self,
-            context,
-            WalkStatus.FOOT_SLIPPED,
-            f"stance foot slides in step {step}: |F_T| / F_N = {self.friction_ratio(context):.4f} > "
-            f"{self.slip_ratio:g} (F_N = {F_N:.4g} N, F_T = {F_T:.4g} N)",
+        ratio = self.friction_ratio(context)
+        return self.endings.end(
+            state, context, self.SLIPPED, self._step(context), ratio, self.slip_ratio, F_N, F_T
         )
 
     def at_rest_now(self, x: np.ndarray, model: RabbitModel | None = None) -> bool:
@@ -806,12 +833,15 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
             aux.SetAtIndex(self.Aux.REST_SINCE, t)
             return EventStatus.Succeeded()
         if t - since >= self.rest_time - 1e-9:
-            return terminate(
-                self,
+            _, dhip = self.hip(self._state.Eval(context), self._model(context))
+            return self.endings.end(
+                state,
                 context,
-                WalkStatus.STOPPED,
-                f"at rest standing (hip forward speed below {self.rest_speed:g} m/s "
-                f"for {self.rest_time:g} s, torso upright)",
+                self.AT_REST,
+                self._step(context),
+                abs(dhip[0]),
+                self.rest_speed,
+                self.rest_time,
             )
         return EventStatus.DidNothing()
 
@@ -935,8 +965,16 @@ class CompliantRabbit(WalkerPorts, Diagram):
         builder.ExportInput(torques.GetInputPort("u"), "u")
         builder.ExportInput(dynamics.get_hip_force_input_port(), "hip_force")
         builder.ExportOutput(coordinates.GetOutputPort("state"), "state")
-        for name in ("step_record", "stance_force", "floating_positions", "guard", "time_to_impact"):
+        for name in (
+            "step_record",
+            "stance_force",
+            "floating_positions",
+            "guard",
+            "time_to_impact",
+            "ending",
+        ):
             builder.ExportOutput(estimator.GetOutputPort(name), name)
+        self.endings = estimator.endings  # to decode the ``ending`` port
         builder.ExportOutput(dynamics.get_contact_forces_output_port(), "contact_forces")
         builder.ExportOutput(dynamics.get_feet_output_port(), "feet")
         builder.BuildInto(self)

@@ -8,7 +8,6 @@ from pydrake.systems.framework import (
     BasicVector,
     EventStatus,
     LeafSystem,
-    PublishEvent,
     UnrestrictedUpdateEvent,
     ValueProducer,
     WitnessFunctionDirection,
@@ -18,6 +17,8 @@ from .impact import rigid_impact
 from .model import NQ, NU, R, RabbitModel
 from .params import RABBIT_FRICTION, RabbitParams
 from .walking import (
+    EndingKind,
+    Endings,
     LimitsAsAttributes,
     StepRecord,
     WalkerPorts,
@@ -25,7 +26,6 @@ from .walking import (
     WalkStatus,
     declare_scratch,
     positive,
-    terminate,
     time_to_zero,
     vector,
 )
@@ -157,6 +157,48 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
     state without notifying state-only dependents, but it does reset the time.
     """
 
+    # The ways this plant ends a run (`walking.Endings`): the stance foot, the falls, a stop, an impact.
+    LIFTED, SLIPPED = 0, 1
+    FALL = 2  # the three of WalkLimits.FALLS follow
+    STOPPED, IMPACT_PULLS, IMPACT_SLIPS, NO_LIFTOFF = range(5, 9)
+    ENDINGS = (
+        EndingKind(
+            WalkStatus.FOOT_LIFTED,
+            "normal force",
+            "stance foot lifts off in step {step} (F_N = {value:.4g} N, F_T = {d0:.4g} N)",
+        ),
+        EndingKind(
+            WalkStatus.FOOT_SLIPPED,
+            "friction ratio",
+            "stance foot slips in step {step}: |F_T| / F_N = {value:.4f} > mu = {limit:g} "
+            "(F_N = {d0:.4g} N, F_T = {d1:.4g} N)",
+        ),
+        *WalkLimits.FALLS,
+        EndingKind(
+            WalkStatus.STOPPED,
+            "hip velocity",
+            "hip moving backwards: the step could not be completed (step {step})",
+        ),
+        EndingKind(
+            WalkStatus.INVALID_IMPACT,
+            "impact normal impulse",
+            "impact ending step {step}: the ground would have to pull (impulse F_N = {value:.3g} N s, "
+            "F_T = {d0:.3g} N s; old stance foot vertical velocity {d1:.3g} m/s)",
+        ),
+        EndingKind(
+            WalkStatus.INVALID_IMPACT,
+            "impact friction ratio",
+            "impact ending step {step}: |F_T| / F_N = {value:.3f} > mu = {limit:g} (impulse F_N = "
+            "{d0:.3g} N s, F_T = {d1:.3g} N s; old stance foot vertical velocity {d2:.3g} m/s)",
+        ),
+        EndingKind(
+            WalkStatus.INVALID_IMPACT,
+            "lift-off velocity",
+            "impact ending step {step}: the old stance foot does not lift off (vertical velocity "
+            "{value:.3g} m/s; impulse F_N = {d0:.3g} N s, F_T = {d1:.3g} N s)",
+        ),
+    )
+
     # How `closed_loop.walk` integrates this plant unless told otherwise (chosen by measurement:
     # benchmarks/closed_loop_speed.py): the rate error stays below 1e-6 m/s on every step (9.8e-7
     # at most over 40 steps of the shipped gaits, with PD).
@@ -195,6 +237,7 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
 
         self._x = self.DeclareContinuousState(NQ, NQ, 0)
         self._record = self.DeclareDiscreteState(StepRecord.SIZE)
+        self.endings = Endings(self, self.ENDINGS)
         self._u = self.DeclareVectorInputPort("u", NU)
         self._hip_force = self.DeclareVectorInputPort("hip_force", 2)
 
@@ -268,7 +311,7 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
                     "stance_foot_or_fall",
                     WitnessFunctionDirection.kPositiveThenNonPositive,
                     lambda context: float(min(self._check_margins(context))),
-                    PublishEvent(lambda context, event: self._check_failed(context)),
+                    UnrestrictedUpdateEvent(lambda context, event, state: self._check_failed(context, state)),
                 )
             )
         if fall_detection:
@@ -397,21 +440,26 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
         F_T, F_N = self._stance.Eval(context).force
         return F_N / self.weight, (self.friction_coefficient * F_N - abs(F_T)) / self.weight
 
-    def _stance_violation(self, context):
+    def _step(self, context) -> int:
+        """The step in progress (1 for the first)."""
+        return int(context.get_discrete_state(0).GetAtIndex(StepRecord.STEP_COUNT)) + 1
+
+    def _stance_violation(self, context, target):
         F_T, F_N = self._stance.Eval(context).force
-        step = int(context.get_discrete_state(0).GetAtIndex(StepRecord.STEP_COUNT)) + 1
-        forces = f"F_N = {F_N:.4g} N, F_T = {F_T:.4g} N"
+        step = self._step(context)
         if F_N <= 0:
-            return terminate(
-                self, context, WalkStatus.FOOT_LIFTED, f"stance foot lifts off in step {step} ({forces})"
-            )
-        return terminate(
-            self,
-            context,
-            WalkStatus.FOOT_SLIPPED,
-            f"stance foot slips in step {step}: |F_T| / F_N = {abs(F_T) / F_N:.4f} > mu = "
-            f"{self.friction_coefficient:g} ({forces})",
+            return self.endings.end(target, context, self.LIFTED, step, F_N, 0.0, F_T)
+        mu = self.friction_coefficient
+        return self.endings.end(target, context, self.SLIPPED, step, abs(F_T) / F_N, mu, F_N, F_T)
+
+    def _fall(self, context, target, margins):
+        kin = self._kinematics.Eval(context)
+        t_impact = context.get_discrete_state(0).GetAtIndex(StepRecord.T_IMPACT)
+        values, limits = self.limits.fall_values(
+            self.model.params, kin.hip[1], kin.torso, context.get_time() - t_impact
         )
+        j = self.limits.fall(margins)
+        return self.endings.end(target, context, self.FALL + j, self._step(context), values[j], limits[j])
 
     def _fall_margins(self, context) -> tuple[float, float, float]:
         kin = self._kinematics.Eval(context)
@@ -423,15 +471,14 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
         margins = self._stance_margins(context) if self._stance_checks else ()
         return margins + self._fall_margins(context) if self._fall_detection else margins
 
-    def _check_failed(self, context):
+    def _check_failed(self, context, state):
         """The run's end when the shared witness triggers: the stance foot or a fall, whichever
         margin is the smaller."""
         stance = min(self._stance_margins(context)) if self._stance_checks else float("inf")
         falls = self._fall_margins(context) if self._fall_detection else (float("inf"),)
         if stance <= min(falls):
-            return self._stance_violation(context)
-        status, text = self.limits.ending(falls)
-        return terminate(self, context, status, text)
+            return self._stance_violation(context, state)
+        return self._fall(context, state, falls)
 
     def _stop_witness(self):
         # Stopping has its own witness: the hip speed may start at or below zero (a robot released
@@ -440,12 +487,15 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
             "hip_reversed",
             WitnessFunctionDirection.kPositiveThenNonPositive,
             lambda context: float(self._kinematics.Eval(context).hip_velocity[0]),
-            PublishEvent(lambda context, event: self._stopped(context)),
-        )
-
-    def _stopped(self, context):
-        return terminate(
-            self, context, WalkStatus.STOPPED, "hip moving backwards: the step could not be completed"
+            UnrestrictedUpdateEvent(
+                lambda context, event, state: self.endings.end(
+                    state,
+                    context,
+                    self.STOPPED,
+                    self._step(context),
+                    self._kinematics.Eval(context).hip_velocity[0],
+                )
+            ),
         )
 
     def _check_start(self, context, discrete_state):
@@ -453,15 +503,14 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
         every step (its force jumps with the inputs), the falls at the first step of each step (and
         of the run)."""
         if self._stance_checks and min(self._stance_margins(context)) <= 0:
-            return self._stance_violation(context)
+            return self._stance_violation(context, discrete_state)
         t_impact = context.get_discrete_state(0).GetAtIndex(StepRecord.T_IMPACT)
         if context.get_time() != t_impact:
             return EventStatus.DidNothing()
         if self._fall_detection:
             margins = self._fall_margins(context)
             if min(margins) <= 0:
-                status, text = self.limits.ending(margins)
-                return terminate(self, context, status, text)
+                return self._fall(context, discrete_state, margins)
         return EventStatus.DidNothing()
 
     def _on_heel_strike(self, context, event, state):
@@ -471,14 +520,15 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
         model = self._workspace.Eval(context)
         result = rigid_impact(model, q, v, self.friction_coefficient)
         if not result.valid:
-            F_T, F_N = result.impulse
-            return EventStatus.ReachedTermination(
-                self,
-                f"{WalkStatus.INVALID_IMPACT.value}: at t = {t:.4f} s, "
-                f"{'; '.join(result.violations(self.friction_coefficient))} "
-                f"(impulse F_N = {F_N:.3g} N s, F_T = {F_T:.3g} N s; "
-                f"old stance foot vertical velocity {result.liftoff_velocity:.3g} m/s)",
-            )
+            F_T, F_N = (float(f) for f in result.impulse)
+            mu, liftoff, step = self.friction_coefficient, float(result.liftoff_velocity), self._step(context)
+            if F_N <= 0:
+                return self.endings.end(state, context, self.IMPACT_PULLS, step, F_N, 0.0, F_T, liftoff)
+            if abs(F_T) > mu * F_N:
+                return self.endings.end(
+                    state, context, self.IMPACT_SLIPS, step, abs(F_T) / F_N, mu, F_N, F_T, liftoff
+                )
+            return self.endings.end(state, context, self.NO_LIFTOFF, step, liftoff, 0.0, F_N, F_T)
         record = context.get_discrete_state(0).CopyToVector()
         p2 = model.swing_foot_position(q)
         new = record.copy()

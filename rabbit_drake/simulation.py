@@ -73,10 +73,13 @@ def check_integration(accuracy: float, integrator: str) -> None:
 
 @dataclass(frozen=True)
 class Advanced:
-    """How `advance` ended: `terminated` by a system or `stop` (with its reason), else at `t_final`."""
+    """How `advance` ended: `terminated` by a system (named `system`) or by `stop` (`stopped`), with the
+    termination's message as `reason`; else at `t_final`."""
 
     terminated: bool
     reason: str
+    stopped: bool = False
+    system: str = ""
 
 
 _APPROACH = "approaching a predicted event"
@@ -166,8 +169,8 @@ def advance(
                 approaching, predicted = True, None
                 continue
             if message.startswith(_STOP_PREFIX):
-                return Advanced(True, message[len(_STOP_PREFIX) :])
-            return Advanced(True, message)
+                return Advanced(True, message[len(_STOP_PREFIX) :], stopped=True)
+            return Advanced(True, message, system=status.system().get_name())
     finally:
         simulator.clear_monitor()
     return Advanced(False, f"reached t = {t_final:g} s")

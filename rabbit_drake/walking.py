@@ -20,7 +20,7 @@ from .params import RabbitParams
 
 
 class WalkStatus(enum.StrEnum):
-    """How a run ended. Termination reasons start with the status value and a colon."""
+    """How a run ended (the `status` of an `Ending`)."""
 
     WALKING = "walking"  # the requested number of steps or time was reached
     FELL = "fell"
@@ -29,20 +29,97 @@ class WalkStatus(enum.StrEnum):
     FOOT_LIFTED = "foot_lifted"  # the stance foot's normal force would have to pull
     FOOT_SLIPPED = "foot_slipped"  # the stance force left the friction cone
     TIMEOUT = "timeout"
-    NUMERICAL_FAILURE = "numerical_failure"  # the integrator or the model failed: not a result
-
-    @classmethod
-    def from_reason(cls, reason: str) -> WalkStatus:
-        head = reason.split(":", 1)[0].strip()
-        try:
-            return cls(head)
-        except ValueError:
-            return cls.NUMERICAL_FAILURE
+    NUMERICAL_FAILURE = "numerical_failure"  # Drake's integrator failed: not a result
 
 
-def terminate(system, context, status: WalkStatus, text: str) -> EventStatus:
-    """End the simulation with a reason that starts with `status` and gives the time."""
-    return EventStatus.ReachedTermination(system, f"{status.value}: {text} at t = {context.get_time():.4f} s")
+@dataclass(frozen=True)
+class Ending:
+    """How and where a run ended, as a record made where it happened (never parsed from text).
+
+    ``step`` is the step in progress (1 for the first), ``time`` in s, ``quantity`` what crossed its
+    limit ("" when nothing did) with its ``value`` and ``limit`` (NaN where they do not apply),
+    ``system`` the name of the system that ended the run and ``text`` what happened in words.
+    """
+
+    status: WalkStatus
+    step: int
+    time: float
+    quantity: str = ""
+    value: float = math.nan
+    limit: float = math.nan
+    system: str = ""
+    text: str = ""
+
+    @property
+    def reason(self) -> str:
+        """'status: text at t = T s': the one line a person reads."""
+        return f"{self.status.value}: {self.text} at t = {self.time:.4f} s"
+
+    def to_dict(self) -> dict:
+        def number(x: float) -> float | None:
+            return None if math.isnan(x) else float(x)
+
+        return {
+            "status": self.status.value,
+            "step": self.step,
+            "time": self.time,
+            "quantity": self.quantity,
+            "value": number(self.value),
+            "limit": number(self.limit),
+            "system": self.system,
+            "text": self.text,
+        }
+
+
+@dataclass(frozen=True)
+class EndingKind:
+    """One way a walker ends a run: its status, the quantity that crossed its limit, and the sentence
+    that says so (`str.format` over step, value, limit and the detail numbers d0, d1, d2)."""
+
+    status: WalkStatus
+    quantity: str
+    template: str
+
+
+class Endings:
+    """A walker's endings, as a discrete state group of `SIZE` numbers: the kind (its index in `kinds`
+    plus one; 0 while the run goes on), the step, the time, the quantity's value and limit, and three
+    detail numbers. Written by the event that ends the run (`end`), read back as an `Ending` (`read`,
+    `decode`), exported as the system's ``ending`` output port."""
+
+    SIZE = 8
+
+    def __init__(self, system, kinds):
+        self.system, self.kinds = system, tuple(kinds)
+        index = system.DeclareDiscreteState(self.SIZE)
+        self.group = int(index)
+        self.port = system.DeclareStateOutputPort("ending", index)
+
+    def end(
+        self, target, context, kind: int, step: int, value=math.nan, limit=math.nan, *detail
+    ) -> EventStatus:
+        """Record the ending `kind` (an index of `kinds`) in `target` (the State of an unrestricted
+        update or the DiscreteValues of a discrete one) and end the simulation."""
+        numbers = [kind + 1, step, context.get_time(), value, limit, *detail]
+        numbers += [math.nan] * (self.SIZE - len(numbers))
+        discrete = (
+            target.get_mutable_discrete_state() if hasattr(target, "get_mutable_discrete_state") else target
+        )
+        discrete.get_mutable_vector(self.group).SetFromVector(numbers)
+        return EventStatus.ReachedTermination(self.system, self.decode(numbers).reason)
+
+    def decode(self, numbers) -> Ending | None:
+        code, step, time, value, limit, *detail = (float(x) for x in numbers)
+        if code == 0:
+            return None
+        kind = self.kinds[int(code) - 1]
+        d0, d1, d2 = detail
+        text = kind.template.format(step=int(step), value=value, limit=limit, d0=d0, d1=d1, d2=d2)
+        return Ending(kind.status, int(step), time, kind.quantity, value, limit, self.system.get_name(), text)
+
+    def read(self, context) -> Ending | None:
+        """The ending recorded in the system's `context` (None while the run goes on)."""
+        return self.decode(context.get_discrete_state(self.group).get_value())
 
 
 class StepRecord:
@@ -81,7 +158,8 @@ class WalkerPorts:
     """The ports every simulated robot offers the closed loop, by name (RabbitPlant, CompliantRabbit).
 
     Inputs ``u`` and ``hip_force``; outputs ``state``, ``guard``, ``step_record``,
-    ``stance_force``, ``floating_positions`` and ``time_to_impact``.
+    ``stance_force``, ``floating_positions``, ``time_to_impact`` and ``ending`` (`Endings`: decode
+    it with the walker's ``endings.decode``).
     """
 
     def get_u_input_port(self):
@@ -107,6 +185,9 @@ class WalkerPorts:
 
     def get_time_to_impact_output_port(self):
         return self.GetOutputPort("time_to_impact")
+
+    def get_ending_output_port(self):
+        return self.GetOutputPort("ending")
 
 
 @dataclass(frozen=True)
@@ -135,24 +216,40 @@ class WalkLimits:
         return 0.5 * params.leg_length if self.min_hip_height is None else float(self.min_hip_height)
 
     # Ways a run ends through the fall witness, each with a relative margin that is positive while walking.
-    ENDINGS = (
-        (WalkStatus.FELL, "hip below min_hip_height"),
-        (WalkStatus.FELL, "torso tilted beyond max_torso_tilt"),
-        (WalkStatus.TIMEOUT, "no heel strike within max_step_time"),
+    FALLS = (
+        EndingKind(
+            WalkStatus.FELL,
+            "hip height",
+            "hip below min_hip_height ({value:.4g} m < {limit:.4g} m) in step {step}",
+        ),
+        EndingKind(
+            WalkStatus.FELL,
+            "torso tilt",
+            "torso tilted beyond max_torso_tilt ({value:.4g} rad, limit {limit:g}) in step {step}",
+        ),
+        EndingKind(
+            WalkStatus.TIMEOUT,
+            "time in step",
+            "no heel strike within max_step_time ({limit:g} s) in step {step}",
+        ),
     )
 
-    def margins(self, params: RabbitParams, hip_height: float, torso_angle: float, time_in_step: float):
-        """Relative margins of hip height, torso tilt and the time left for the step (`ENDINGS` order)."""
-        floor = self.hip_height_floor(params)
-        return (
-            (hip_height - floor) / floor,
-            (self.max_torso_tilt - abs(torso_angle)) / self.max_torso_tilt,
-            (self.max_step_time - time_in_step) / self.max_step_time,
-        )
+    def fall_values(self, params: RabbitParams, hip_height: float, torso_angle: float, time_in_step: float):
+        """((hip height, |torso angle|, time in step), their limits), in `FALLS` order."""
+        values = (hip_height, abs(torso_angle), time_in_step)
+        return values, (self.hip_height_floor(params), self.max_torso_tilt, self.max_step_time)
 
-    def ending(self, margins) -> tuple[WalkStatus, str]:
-        """The status and reason of the smallest margin."""
-        return self.ENDINGS[int(np.argmin(margins))]
+    def margins(self, params: RabbitParams, hip_height: float, torso_angle: float, time_in_step: float):
+        """Relative margins of hip height, torso tilt and the time left for the step (`FALLS` order)."""
+        (hip, tilt, time), (floor, max_tilt, max_time) = self.fall_values(
+            params, hip_height, torso_angle, time_in_step
+        )
+        return ((hip - floor) / floor, (max_tilt - tilt) / max_tilt, (max_time - time) / max_time)
+
+    @staticmethod
+    def fall(margins) -> int:
+        """The index in `FALLS` of the smallest margin."""
+        return int(np.argmin(margins))
 
 
 def time_to_zero(value: float, rate: float, acceleration: float) -> float:

@@ -182,16 +182,18 @@ def test_standing_still_neither_sinks_nor_slides(gait):
 def test_standing_still_ends_at_rest_and_a_limp_robot_falls(gait):
     q0, _ = fixed_point_state(gait)
     plant = CompliantRabbit(gait.params)
-    _, _, simulator = standing(plant, q0)
+    _, plant_context, simulator = standing(plant, q0)
     status = simulator.AdvanceTo(3.0)
     assert status.reason() == status.ReturnReason.kReachedTerminationCondition
-    assert WalkStatus.from_reason(status.message()) == WalkStatus.STOPPED
-    assert "at rest" in status.message()
+    ending = plant.endings.decode(plant.get_ending_output_port().Eval(plant_context))
+    assert ending.status == WalkStatus.STOPPED and ending.quantity == "hip forward speed"
+    assert "at rest" in status.message() and ending.value < ending.limit == plant.estimator.rest_speed
 
     plant = CompliantRabbit(gait.params)
-    _, _, simulator = standing(plant, q0, hold=False)
+    _, plant_context, simulator = standing(plant, q0, hold=False)
     status = simulator.AdvanceTo(3.0)
-    assert WalkStatus.from_reason(status.message()) == WalkStatus.FELL, status.message()
+    ending = plant.endings.decode(plant.get_ending_output_port().Eval(plant_context))
+    assert ending.status == WalkStatus.FELL, status.message()
 
 
 def test_ramped_push_stays_in_the_cone_then_slips_at_the_friction_limit(gait):

@@ -1,7 +1,5 @@
 """The physics watched through the whole step: the stance foot, torque limits, a digital controller."""
 
-import re
-
 import numpy as np
 import pytest
 from numpy.polynomial import chebyshev
@@ -65,7 +63,7 @@ def test_hip_force_that_leaves_the_friction_cone_ends_with_foot_slipped(gait):
     force = HipForce((200.0, 0.0), from_step=1)
     result = walk(build_closed_loop(gait, hip_force=force), 2)
     assert result.status == "foot_slipped" and "step 1" in result.reason
-    t_slip = float(result.reason.rsplit("t = ", 1)[1].split()[0])
+    t_slip = result.ending.time
     assert 0.1 < t_slip < 0.6  # in the middle of the first step, not at its start
 
     unchecked = build_closed_loop(gait, hip_force=force, plant=RabbitPlant(gait.params, stance_checks=False))
@@ -103,7 +101,7 @@ def test_slip_on_a_slippery_floor_at_the_time_the_zero_dynamics_predict(gait):
     t_predicted = float(chebyshev.chebval(2 * first - 1, t_fit))
     result = walk(build_closed_loop(gait, plant=RabbitPlant(gait.params, friction_coefficient=mu)), 2)
     assert result.status == "foot_slipped" and "step 1" in result.reason
-    t_slip = float(result.reason.rsplit("t = ", 1)[1].split()[0])
+    t_slip = result.ending.time
     assert t_slip == pytest.approx(t_predicted, abs=2e-4)
 
 
@@ -185,8 +183,12 @@ def test_torques_that_jump_out_of_the_friction_cone_end_the_run_at_that_sample()
     t_end = run.walk.duration
     assert t_end == pytest.approx(0.708, abs=1e-9)
     assert t_end / period == pytest.approx(round(t_end / period), abs=1e-6)  # a sample instant
-    ratio = float(re.search(r"\|F_T\| / F_N = ([0-9.]+)", run.walk.reason).group(1))
-    assert ratio > 0.6
+    ending = run.walk.ending
+    assert (ending.quantity, ending.limit, ending.time) == (
+        "friction ratio",
+        0.6,
+        t_end,
+    ) and ending.value > 0.6
     # The torques held up to that sample kept the foot inside the cone at the same state.
     t, x = run.walk.logs["state"]
     _, u = run.walk.logs["u"]
@@ -212,15 +214,24 @@ def test_the_stance_check_at_an_impact_sees_the_relabelled_digital_torques(stanc
 
 
 def test_integrator_failure_is_a_numerical_failure_not_a_fall(gait, monkeypatch):
+    """Drake's failures come as RuntimeError (C++ exceptions through pybind11): a numerical failure,
+    a result with its message; an error of our own Python code is a defect and propagates."""
     from rabbit_drake import controller
 
-    def broken(self, context):
-        raise FloatingPointError("a model evaluation failed")
+    def drake_failed(self, context):
+        raise RuntimeError("Error control wants to select step smaller than minimum allowed (1e-14)")
 
-    monkeypatch.setattr(controller.HzdController, "_demand_now", broken)
+    monkeypatch.setattr(controller.HzdController, "_demand_now", drake_failed)
     result = walk(build_closed_loop(gait), 1)
-    assert result.status == "numerical_failure"
-    assert "FloatingPointError" in result.reason and "\n" not in result.reason
+    assert result.status == "numerical_failure" and result.ending.system == "integrator"
+    assert "minimum allowed" in result.reason and "\n" not in result.reason
+
+    def our_bug(self, context):
+        raise TypeError("unsupported operand type(s)")
+
+    monkeypatch.setattr(controller.HzdController, "_demand_now", our_bug)
+    with pytest.raises(TypeError, match="unsupported operand"):
+        walk(build_closed_loop(gait), 1)
 
 
 def test_digital_controller_follows_w_from_the_supervisor(gait):

@@ -15,6 +15,13 @@ def passive(plant, q, v, accuracy=1e-4):
     return context, make_simulator(plant, context, accuracy=accuracy)
 
 
+def plant_ending(plant, context):
+    """The status the plant recorded when it ended the run (its `walking.Endings` record)."""
+    ending = plant.endings.read(context)
+    assert ending is not None and ending.system == plant.get_name() and ending.time == context.get_time()
+    return ending.status
+
+
 def total_energy(plant, context):
     x = context.get_continuous_state_vector().CopyToVector()
     return plant.model.kinetic_energy(x[:5], x[5:]) + plant.model.potential_energy(x[:5])
@@ -63,7 +70,7 @@ def test_a_stance_force_that_jumps_out_of_the_cone_ends_the_run_where_it_jumps()
     assert min(plant._stance_margins(context)) < -0.1  # out of the cone at once: no crossing
     status = simulator.AdvanceTo(0.2)
     assert status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition
-    assert WalkStatus.from_reason(status.message()) == WalkStatus.FOOT_SLIPPED
+    assert plant_ending(plant, context) == WalkStatus.FOOT_SLIPPED
     assert context.get_time() == 0.05
 
 
@@ -79,21 +86,23 @@ def test_passive_fall_triggers_heel_strike_at_the_guard():
     assert record[StepRecord.IMPULSE_N] > 0
     # After the impact the robot cannot go on: the run ends with a reason, not an exception.
     assert status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition
-    assert WalkStatus.from_reason(status.message()) in (WalkStatus.STOPPED, WalkStatus.FELL)
+    assert plant_ending(plant, context) in (WalkStatus.STOPPED, WalkStatus.FELL)
 
 
 def test_falling_torso_ends_the_run():
     q0, v0 = np.array([0.0, 0.0, 0.0, -0.3, 0.3]), np.zeros(5)
     # Without torques the stance foot slips long before the robot is down: the physics check says so.
-    context, simulator = passive(RabbitPlant(), q0, v0)
+    plant = RabbitPlant()
+    context, simulator = passive(plant, q0, v0)
     status = simulator.AdvanceTo(3.0)
-    assert WalkStatus.from_reason(status.message()) == WalkStatus.FOOT_SLIPPED
+    assert plant_ending(plant, context) == WalkStatus.FOOT_SLIPPED
     t_slip = context.get_time()
     # With the stance foot assumed to hold, the fall witness ends the run later.
-    context, simulator = passive(RabbitPlant(stance_checks=False), q0, v0)
+    plant = RabbitPlant(stance_checks=False)
+    context, simulator = passive(plant, q0, v0)
     status = simulator.AdvanceTo(3.0)
     assert status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition
-    assert WalkStatus.from_reason(status.message()) == WalkStatus.FELL
+    assert plant_ending(plant, context) == WalkStatus.FELL
     assert t_slip < context.get_time() < 3.0
 
 
@@ -113,19 +122,26 @@ def test_invalid_impact_and_timeout_are_statuses():
     # No impulse fits in so narrow a cone (the stance foot is assumed to hold until then).
     plant = RabbitPlant(friction_coefficient=1e-6, stance_checks=False)
     context, simulator = passive(plant, q0, np.zeros(5))
-    status = simulator.AdvanceTo(2.0)
-    assert WalkStatus.from_reason(status.message()) == WalkStatus.INVALID_IMPACT
+    simulator.AdvanceTo(2.0)
+    assert plant_ending(plant, context) == WalkStatus.INVALID_IMPACT
     # With the stance foot watched, it slips at once: the check at the start of the run sees it.
-    context, simulator = passive(RabbitPlant(friction_coefficient=1e-6), q0, np.zeros(5))
-    status = simulator.AdvanceTo(2.0)
-    assert WalkStatus.from_reason(status.message()) == WalkStatus.FOOT_SLIPPED
+    plant = RabbitPlant(friction_coefficient=1e-6)
+    context, simulator = passive(plant, q0, np.zeros(5))
+    simulator.AdvanceTo(2.0)
+    assert plant_ending(plant, context) == WalkStatus.FOOT_SLIPPED
     assert context.get_time() == 0.0
     assert context.get_discrete_state(0).GetAtIndex(StepRecord.STEP_COUNT) == 0
     plant = RabbitPlant(max_step_time=0.01)
     context, simulator = passive(plant, q0, np.zeros(5))
-    status = simulator.AdvanceTo(2.0)
-    assert WalkStatus.from_reason(status.message()) == WalkStatus.TIMEOUT
+    simulator.AdvanceTo(2.0)
+    assert plant_ending(plant, context) == WalkStatus.TIMEOUT
     assert context.get_time() == pytest.approx(0.01, abs=1e-6)
+    # The record says what crossed its limit, with its value: no text to parse.
+    ending = plant.endings.read(context)
+    assert (ending.quantity, ending.limit, ending.step) == ("time in step", 0.01, 1)
+    assert ending.value == pytest.approx(0.01, abs=1e-6) and ending.reason.startswith(
+        "timeout: no heel strike"
+    )
 
 
 def test_floating_positions_follow_the_physical_legs():
