@@ -164,9 +164,10 @@ class HzdController(LeafSystem):
       - ``step_record`` (19, with `sampled` only): the walker's step record, whose step count
         tells the digital controller when the legs were relabelled.
       - ``dynamics`` (abstract `SupportSolve`, optional): D^-1 [B, C q' + G] of the
-        controller's model at the measured state. Connect it to the plant's ``dynamics``
-        output only when the plant's model is the controller's; unconnected, the
-        controller computes it from its own model.
+        controller's model at some state. Connect it to the plant's ``dynamics`` output only
+        when the plant's model is the controller's: the controller uses it when it was computed
+        at the state on its ``state`` input (so a sensor model between plant and controller still
+        counts), and computes its own from its model otherwise, or when unconnected.
 
     State:
       - continuous (with `torque_limit`, continuous mode): the time spent with a torque
@@ -440,16 +441,23 @@ class HzdController(LeafSystem):
 
     # ------------------------------------------------------- continuous mode
     def _demand_now(self, context) -> np.ndarray:
+        """The law at the state input's value; D^-1 [B, C q' + G] from the ``dynamics`` input when that
+        was computed at this very state (the plant's, with the controller on the plant's model), else
+        from the controller's own model (a sensor between plant and controller, say)."""
         curves = self._curves.Eval(context)
-        if curves.shared or self._dynamics.HasValue(context):
-            # A connected (or fixed) input port keeps its value: ask Drake only until it has one.
-            curves.shared = True
-            support = self._dynamics.Eval(context)
-        else:
-            support = self._own_support.Eval(context).fill(self._state.Eval(context))
-        key = support.x.tobytes()
+        x = self._state.Eval(context)
+        key = x.tobytes()
         if key != curves.key:
-            curves.u = self.law(support.x, support.solve, curves)
+            support = None
+            if curves.shared or self._dynamics.HasValue(context):
+                # A connected (or fixed) input port keeps its value: ask Drake only until it has one.
+                curves.shared = True
+                shared = self._dynamics.Eval(context)
+                if shared.key == key:
+                    support = shared
+            if support is None:
+                support = self._own_support.Eval(context).fill(x)
+            curves.u = self.law(x, support.solve, curves)
             curves.key = key
         return curves.u
 

@@ -54,6 +54,11 @@ class SupportSolve:
         self._B, self._h = self.solve[:, :NU], self.solve[:, NU]
         self._xdot = np.zeros(2 * NQ)  # (q', q'') at x, for `time_derivatives`
 
+    @property
+    def key(self) -> bytes | None:
+        """The bytes of the state it holds the solve of (None: none yet)."""
+        return self._key
+
     def fill(self, x: np.ndarray, hip_force: bool = False) -> SupportSolve:
         """The solve at x (kept, not copied), unless it already holds the one at x."""
         key = x.tobytes()

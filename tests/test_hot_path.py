@@ -2,12 +2,13 @@
 
 import numpy as np
 import pytest
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from rabbit_drake.closed_loop import build_closed_loop, fixed_point_state
 from rabbit_drake.controller import PD, FiniteTime, HzdController
 from rabbit_drake.gaits import load_gait
 from rabbit_drake.model import NQ, NU, B, RabbitModel
-from rabbit_drake.plant import StepRecord, SupportSolve
+from rabbit_drake.plant import RabbitPlant, StepRecord, SupportSolve
 from rabbit_drake.scenario import Scenario, run_scenario
 from rabbit_drake.simulation import make_simulator
 from rabbit_drake.zero_dynamics import ZeroDynamics
@@ -162,3 +163,46 @@ def test_a_non_finite_trial_state_gives_nan_not_an_abort():
         assert np.isnan(model.ground_reaction(bad, np.zeros(5))).all()
         assert np.isnan(model.swing_foot_acceleration(bad, np.zeros(5))).all()
     assert np.isfinite(model.support_solve(np.zeros(10))).all()  # and a good state after a bad one
+
+
+class Quantiser(LeafSystem):
+    """An encoder model between plant and controller: angles rounded to multiples of `resolution`."""
+
+    def __init__(self, resolution: float):
+        super().__init__()
+        self.resolution = resolution
+        self.DeclareVectorInputPort("x", 2 * NQ)
+        self.DeclareVectorOutputPort("measured", 2 * NQ, self._measure)
+
+    def _measure(self, context, output):
+        x = self.get_input_port(0).Eval(context).copy()
+        x[:NQ] = np.rint(x[:NQ] / self.resolution) * self.resolution
+        output.SetFromVector(x)
+
+
+def test_the_controller_reads_its_state_input_even_with_the_plants_dynamics_wired(gait):
+    """With a sensor model between plant and controller, the plant's shared support solve is for
+    another state: the controller computes the law at what it was given, on its own model."""
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(RabbitPlant(gait.params))
+    controller = builder.AddSystem(HzdController(gait))
+    sensor = builder.AddSystem(Quantiser(1e-3))
+    builder.Connect(plant.get_state_output_port(), sensor.get_input_port(0))
+    builder.Connect(sensor.get_output_port(0), controller.get_state_input_port())
+    builder.Connect(plant.get_dynamics_output_port(), controller.get_dynamics_input_port())
+    builder.Connect(controller.get_u_output_port(), plant.get_u_input_port())
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    q, v = fixed_point_state(gait)
+    q = q + np.array([3e-4, -2e-4, 1e-4, 4e-4, -1e-4])  # off the encoder's grid
+    plant.set_state(plant.GetMyMutableContextFromRoot(context), q, v)
+    u = controller.get_u_output_port().Eval(controller.GetMyContextFromRoot(context))
+    measured = np.rint(q / 1e-3) * 1e-3
+    np.testing.assert_allclose(u, controller.torques(measured, v), rtol=1e-12, atol=1e-9)
+    assert np.abs(u - controller.torques(q, v)).max() > 0.1  # the quantisation moves the torques
+    # Without the sensor the shared solve is used, at the plant's state.
+    loop = build_closed_loop(gait)
+    root = loop.diagram.CreateDefaultContext()
+    loop.plant.set_state(loop.plant.GetMyMutableContextFromRoot(root), q, v)
+    u_true = loop.controller.get_u_output_port().Eval(loop.controller.GetMyContextFromRoot(root))
+    np.testing.assert_allclose(u_true, controller.torques(q, v), rtol=1e-12, atol=1e-9)
