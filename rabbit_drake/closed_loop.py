@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import (
@@ -18,12 +18,11 @@ from pydrake.systems.framework import (
 from pydrake.systems.primitives import LogVectorOutput
 
 from .controller import PD, FiniteTime, HzdController, SampledData
-from .impact import rigid_impact
-from .model import NQ, c
+from .model import NQ, NU, c
+from .monitor import StepMonitor, StepResult
 from .params import RabbitParams
-from .plant import RabbitPlant, SupportSolve
+from .plant import RabbitPlant
 from .simulation import DEFAULT_ACCURACY, DEFAULT_INTEGRATOR, advance, check_integration, make_simulator
-from .step_figures import StepSamples, step_figures
 from .supervisor import EventPiSupervisor, PiGains, SetpointSchedule
 from .virtual_constraints import Gait
 from .walking import Ending, StepRecord, WalkStatus
@@ -177,6 +176,7 @@ class ClosedLoop:
     hip_force: HipForceSchedule | None
     loggers: dict
     gait: Gait
+    monitor: StepMonitor | None = None  # the per-step figures
     live_view: object | None = None  # the MeshcatVisualizer of `meshcat`, if any
 
 
@@ -218,11 +218,11 @@ def build_closed_loop(
     replaces the simulated robot altogether. `torque_limit` (N m) saturates
     every joint; `sampled` makes the controller digital (`SampledData`).
     `delta_alpha` defaults to the gait's.
-    The step record, the state, its accelerations (rigid ground), the torques,
-    the stance force and the supervisor's state are logged at the end of every
-    integrator step (the per-step figures come from them); `trajectory=True`
-    also logs the outputs y and the floating positions (for figures,
-    animations and trajectory files). `meshcat` (a pydrake.geometry.Meshcat) draws
+    A `monitor.StepMonitor` computes every step's figures from the ports that drive the
+    plant and that it outputs. The step record, the state, the torques, the stance force
+    and the supervisor's state are logged at the end of every integrator step (for time
+    series); `trajectory=True` also logs the outputs y and the floating positions (for
+    figures, animations and trajectory files). `meshcat` (a pydrake.geometry.Meshcat) draws
     the robot there while it simulates (`rabbit_drake.animation.add_live_view`).
     """
     builder = DiagramBuilder()
@@ -251,10 +251,7 @@ def build_closed_loop(
         "state": LogVectorOutput(plant.get_state_output_port(), builder),
         "u": LogVectorOutput(controller.get_u_output_port(), builder),
         "stance_force": LogVectorOutput(plant.get_stance_force_output_port(), builder),
-        "saturated_time": LogVectorOutput(controller.get_saturated_time_output_port(), builder),
     }
-    if isinstance(plant, RabbitPlant):
-        loggers["accelerations"] = LogVectorOutput(plant.GetOutputPort("accelerations"), builder)
     if trajectory:
         loggers["outputs"] = LogVectorOutput(controller.get_outputs_output_port(), builder)
         loggers["floating_positions"] = LogVectorOutput(plant.get_floating_positions_output_port(), builder)
@@ -270,6 +267,33 @@ def build_closed_loop(
         builder.Connect(plant.get_step_record_output_port(), supervisor.get_step_record_input_port())
         builder.Connect(supervisor.get_w_output_port(), controller.get_w_input_port())
         loggers["pi_state"] = LogVectorOutput(supervisor.get_pi_state_output_port(), builder)
+    # The per-step figures, from the values the plant receives and outputs; extrema between
+    # integrator steps are sampled by ending steps there, on rigid ground in continuous time.
+    monitor = builder.AddNamedSystem(
+        "step_monitor",
+        StepMonitor(
+            NU,
+            2 * NQ,
+            c,
+            gait.theta_plus,
+            gait.theta_minus,
+            predict=isinstance(plant, RabbitPlant) and sampled is None,
+            held=sampled is not None,
+            touchdown=not isinstance(plant, RabbitPlant),
+        ),
+    )
+    for source, sink in (
+        (controller.get_u_output_port(), monitor.get_u_input_port()),
+        (plant.get_stance_force_output_port(), monitor.get_stance_force_input_port()),
+        (plant.get_swing_foot_output_port(), monitor.get_swing_foot_input_port()),
+        (plant.get_state_output_port(), monitor.get_state_input_port()),
+        (controller.get_saturated_time_output_port(), monitor.get_saturated_time_input_port()),
+        (plant.get_step_record_output_port(), monitor.get_step_record_input_port()),
+        (plant.get_guard_output_port(), monitor.get_guard_input_port()),
+    ):
+        builder.Connect(source, sink)
+    if supervisor is not None:
+        builder.Connect(supervisor.get_pi_state_output_port(), monitor.get_pi_state_input_port())
     force = None
     if hip_force is not None or push is not None:
         force = builder.AddNamedSystem("hip_force", HipForceSchedule(hip_force, push, gait))
@@ -287,34 +311,11 @@ def build_closed_loop(
         logger.set_name(f"{name}_logger")
     diagram = builder.Build()
     diagram.set_name("rabbit_closed_loop")
-    return ClosedLoop(diagram, plant, controller, supervisor, force, loggers, gait, live_view)
+    return ClosedLoop(diagram, plant, controller, supervisor, force, loggers, gait, monitor, live_view)
 
 
 class UnrecordedEnding(Exception):
     """A system ended a walk without recording how (`walking.Endings`): a defect, not a result."""
-
-
-@dataclass(frozen=True)
-class StepResult:
-    """One step of a run: the per-step record of the CLI and of report.json."""
-
-    step: int
-    t_impact: float
-    step_length: float
-    step_time: float
-    rate: float
-    peak_torque: float
-    min_normal_force: float
-    max_friction_ratio: float
-    impulse_normal: float
-    impulse_tangential: float
-    saturated_time: float = 0.0
-    setpoint: float | None = None
-    w: float = 0.0
-    e: float = 0.0
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 @dataclass(frozen=True)
@@ -327,6 +328,8 @@ class WalkResult:
     # The integrator's work: derivative_evaluations, steps_taken, integrator, accuracy.
     stats: dict = field(default_factory=dict, repr=False)
     ending: Ending | None = None  # how the run ended, as recorded where it happened
+    # (q-, q'-) of the impact that ended each step (one row per step), from the step monitor.
+    pre_impact: np.ndarray = field(default_factory=lambda: np.zeros((0, 2 * NQ)), repr=False)
 
     def rates(self) -> np.ndarray:
         return np.array([s.rate for s in self.steps])
@@ -367,10 +370,12 @@ def walk(
     integrator: str | None = None,
     w: float | None = None,
     progress: Callable[[int], None] | None = None,
+    max_step: float | None = None,
 ) -> WalkResult:
     """Simulate `steps` steps from the gait's fixed point (or `initial_state`, just after an impact).
 
-    `accuracy` None is `default_accuracy(loop)`, `integrator` None the plant's measured choice.
+    `accuracy` None is `default_accuracy(loop)`, `integrator` None the plant's measured choice,
+    `max_step` None the simulator's default (`simulation.make_simulator`).
     `w` holds the controller's parameter fixed (a loop without supervisor); `progress(k)` is
     called after each step k. A robot that falls or stops is a result: its `Ending`, recorded by the
     system that ended the run (`walking.Endings`). A failure of Drake's integrator (a RuntimeError)
@@ -394,33 +399,44 @@ def walk(
     check_integration(accuracy, integrator)
 
     record_port = loop.plant.get_step_record_output_port()
-    seen = [0]
+    monitor_context = loop.monitor.GetMyMutableContextFromRoot(context)
+    # Extrema are sampled to the integrator's accuracy: below it a figure's digits are its error.
+    loop.monitor.set_tolerance(monitor_context, accuracy)
+    last_step = loop.monitor.get_last_step_output_port()
+    steps_done, pre_impact = [], []
 
     def stop(root_context):
-        # Read through the port, so any plant with a step record (rigid or compliant) works.
-        count = int(record_port.Eval(plant_context)[StepRecord.STEP_COUNT])
-        if progress is not None and count > seen[0]:
-            seen[0] = count
-            progress(count)
-        return f"{WalkStatus.WALKING.value}: {_count(steps, 'step')}" if count >= steps else None
+        # The steps the monitor completes, each as it completes (it keeps the last one).
+        values = last_step.Eval(monitor_context)
+        if values[0] > len(steps_done):
+            steps_done.append(loop.monitor.step_result(values))
+            pre_impact.append(loop.monitor.pre_impact_state(values))
+            if progress is not None:
+                progress(len(steps_done))
+        return f"{WalkStatus.WALKING.value}: {_count(steps, 'step')}" if len(steps_done) >= steps else None
 
     time_to_event = None
     if loop.plant.HasOutputPort("time_to_impact"):
         impact_port = loop.plant.get_time_to_impact_output_port()
         time_to_event = lambda root_context: impact_port.Eval(plant_context)[0]  # noqa: E731
+    extremum_port = loop.monitor.get_time_to_extremum_output_port()
+    time_to_sample = lambda root_context: extremum_port.Eval(monitor_context)[0]  # noqa: E731
     t_final = steps * loop.plant.max_step_time + 1.0
     simulator = None
     try:
         # Initialize evaluates the systems too: a failure there is a numerical failure as well.
-        simulator = make_simulator(loop.diagram, context, accuracy=accuracy, integrator=integrator)
-        ended = advance(simulator, t_final, stop=stop, time_to_event=time_to_event)
+        options = {} if max_step is None else {"max_step": max_step}
+        simulator = make_simulator(loop.diagram, context, accuracy=accuracy, integrator=integrator, **options)
+        ended = advance(
+            simulator, t_final, stop=stop, time_to_event=time_to_event, time_to_sample=time_to_sample
+        )
         ending = loop.plant.endings.read(plant_context)
         if ending is None and ended.terminated and not ended.stopped:
             raise UnrecordedEnding(
                 f"system {ended.system!r} ended the run without an Endings record: {ended.reason}"
             )
         if ending is None:
-            count = int(record_port.Eval(plant_context)[StepRecord.STEP_COUNT])
+            count = len(steps_done)
             status = WalkStatus.WALKING if ended.terminated else WalkStatus.TIMEOUT
             text = _count(count, "step") if ended.terminated else f"{_count(count, 'step')} of {steps} walked"
             ending = Ending(
@@ -451,17 +467,15 @@ def walk(
     if simulator is not None:
         stats["derivative_evaluations"] = simulator.get_integrator().get_num_derivative_evaluations()
         stats["steps_taken"] = simulator.get_integrator().get_num_steps_taken()
-    push_start = float("nan")
-    if loop.hip_force is not None:
-        push_start = loop.hip_force.push_start(loop.hip_force.GetMyContextFromRoot(context))
     return WalkResult(
         ending.status,
         ending.reason,
-        tuple(_per_step(logs, loop, np.concatenate([q0, v0]), push_start)),
+        tuple(steps_done),
         context.get_time(),
         logs,
         stats,
         ending,
+        np.array(pre_impact).reshape(-1, 2 * NQ),
     )
 
 
@@ -477,150 +491,13 @@ def default_accuracy(loop: ClosedLoop) -> float:
     return getattr(loop.plant, "default_accuracy", DEFAULT_ACCURACY)
 
 
-def _evaluator(loop: ClosedLoop, curves, hip_force_at, models):
-    """evaluate(x, t, u_held, force) -> (u, stance force, q'') during a step on `curves` (rigid plant).
-
-    `hip_force_at(t)` gives the hip force in effect (None: there is none); `models` are the scratch
-    (plant model, controller model) to evaluate on (`_scratch_models`)."""
-    controller = loop.controller
-    plant_model, controller_model = models
-    same = plant_model is controller_model
-    support = SupportSolve(plant_model)
-
-    def evaluate(x, t, u_held=None, force=True):
-        F = hip_force_at(t)
-        if not force and u_held is not None:
-            return u_held, None, None
-        X = support.fill(x, F is not None).solve
-        if u_held is None:
-            u = controller.clip(controller.law(x, X if same else controller_model.support_solve(x), curves))
-        else:
-            u = u_held
-        if not force:
-            return u, None, None
-        qdd = support.accelerations(u, F)
-        return u, plant_model.ground_reaction(x, qdd, F), qdd
-
-    return evaluate
-
-
-def _scratch_models(loop: ClosedLoop):
-    """(plant model, controller model) forks for the post-hoc evaluations of a run (one and the same
-    when the controller's model is the plant's); None for a plant without the rigid model."""
-    if not isinstance(loop.plant, RabbitPlant):
-        return None
-    plant_model = loop.plant.model.fork()
-    same = plant_model.params == loop.controller.model.params
-    return plant_model, plant_model if same else loop.controller.model.fork()
-
-
 def _count(n: int, noun: str) -> str:
     return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 
-def _per_step(logs: dict, loop: ClosedLoop, x_start: np.ndarray, push_start: float) -> list[StepResult]:
-    t_rec, rec = logs["step_record"]
-    counts = rec[StepRecord.STEP_COUNT]
-    t_x, x_log = logs["state"]
-    _, u_log = logs["u"]
-    _, f_log = logs["stance_force"]
-    t_sat, sat = logs["saturated_time"]
-    qdd_log = logs["accelerations"][1] if "accelerations" in logs else None
-    held = loop.controller.sampled is not None
-    pi = logs.get("pi_state")
-    models = _scratch_models(loop)
-    curves = {}  # w -> the controller's curves
-    out = []
-    last = 0.0
-    seen = 0
-    for j in range(len(t_rec)):
-        if counts[j] <= seen:
-            continue
-        seen = int(counts[j])
-        r = rec[:, j]
-        t_imp = r[StepRecord.T_IMPACT]
-        setpoint, w, e = None, 0.0, 0.0
-        if pi is not None:
-            # w and e in effect during the step; the set-point the schedule gives for it.
-            t_pi, x_pi = pi
-            k = min(np.searchsorted(t_pi, 0.5 * (last + t_imp)), len(t_pi) - 1)
-            e, w = x_pi[:2, k]
-            sup = loop.supervisor
-            setpoint = sup.setpoint.at(seen) if seen >= sup.from_step else None
-        schedule = loop.hip_force
-
-        def hip_force_at(t, step=seen, schedule=schedule):
-            return None if schedule is None else schedule.force_at(step, t, push_start)
-
-        evaluate = None
-        if models is not None:
-            if float(w) not in curves:
-                curves[float(w)] = loop.controller.curves_at(float(w))
-            evaluate = _evaluator(loop, curves[float(w)], hip_force_at, models)
-        inside = (t_x > last) & (t_x <= t_imp)
-        samples = StepSamples(
-            t_x[inside],
-            x_log[:, inside],
-            np.zeros((NQ, int(inside.sum()))),
-            u_log[:, inside],
-            f_log[:, inside],
-        )
-        if evaluate is not None:
-            samples = StepSamples(samples.t, samples.x, qdd_log[:, inside], samples.u, samples.force)
-            # The state the step starts from is not logged (the impact is applied after the log).
-            # A logger records at the end of an integrator step, before that instant's sample: a
-            # held torque is logged at the end of the integrator step it acted on, so the torque
-            # held from the impact on (relabelled to the new stance leg) is the first one logged
-            # inside the step.
-            u_before = None
-            if held:
-                u_before = (
-                    samples.u[:, 0]
-                    if samples.u.shape[1]
-                    else u_log[:, max(np.searchsorted(t_x, last, side="right") - 1, 0)]
-                )
-            u0, f0, qdd0 = evaluate(x_start, last, u_before)
-            samples = StepSamples(
-                np.concatenate([[last], samples.t]),
-                np.column_stack([x_start, samples.x]),
-                np.column_stack([qdd0, samples.qdd]),
-                np.column_stack([u0, samples.u]),
-                np.column_stack([f0, samples.force]),
-            )
-        figures = step_figures(samples, evaluate, held=held)
-        saturated = np.interp(t_imp, t_sat, sat[0]) - np.interp(last, t_sat, sat[0])
-        out.append(
-            StepResult(
-                step=seen,
-                t_impact=float(t_imp),
-                step_length=float(r[StepRecord.STEP_LENGTH]),
-                step_time=float(r[StepRecord.STEP_TIME]),
-                rate=float(r[StepRecord.STEP_LENGTH] / r[StepRecord.STEP_TIME]),
-                peak_torque=figures.peak_torque,
-                min_normal_force=figures.min_normal_force,
-                max_friction_ratio=figures.max_friction_ratio,
-                impulse_normal=float(r[StepRecord.IMPULSE_N]),
-                impulse_tangential=float(r[StepRecord.IMPULSE_T]),
-                saturated_time=float(saturated),
-                setpoint=setpoint,
-                w=float(w),
-                e=float(e),
-            )
-        )
-        last = t_imp
-        if isinstance(loop.plant, RabbitPlant):
-            pre = r[StepRecord.PRE_IMPACT_STATE]
-            impact = rigid_impact(loop.plant.model, pre[:NQ], pre[NQ:], loop.plant.friction_coefficient)
-            x_start = np.concatenate([impact.q_plus, impact.v_plus])
-    return out
-
-
 def pre_impact_states(result: WalkResult) -> np.ndarray:
     """The pre-impact state (q-, q'-) of every impact of a run (one row per step)."""
-    t_rec, rec = result.logs["step_record"]
-    counts = rec[StepRecord.STEP_COUNT]
-    rows = [np.flatnonzero(counts == s.step)[0] for s in result.steps]
-    return rec[StepRecord.PRE_IMPACT_STATE, :][:, rows].T
+    return result.pre_impact
 
 
 __all__ = [

@@ -414,6 +414,7 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
         - step_record
         - stance_force
         - guard
+        - swing_foot
         - floating_positions
         - time_to_impact
 
@@ -594,6 +595,12 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
             prerequisites_of_calc={self._feet.ticket(), xd},
         )
         self.DeclareVectorOutputPort(
+            "swing_foot",
+            2,
+            lambda c, o: o.SetFromVector(self._swing_foot(c)),
+            prerequisites_of_calc={self._feet.ticket(), xd},
+        )
+        self.DeclareVectorOutputPort(
             "floating_positions",
             self.nq,
             lambda c, o: o.SetFromVector(self._state.Eval(c)[: self.nq]),
@@ -715,6 +722,11 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
 
     def _guard(self, context) -> float:
         return self.guard_value(self._feet.Eval(context), self.stance_leg(context))
+
+    def _swing_foot(self, context) -> np.ndarray:
+        """The swing foot from the stance foot: ahead along x, and its height above the ground."""
+        stance, swing = self.foot_values(self._feet.Eval(context), self.stance_leg(context))
+        return np.array([swing[0] - stance[0], swing[1]])
 
     def _time_to_impact(self, context) -> float:
         leg = self.stance_leg(context)
@@ -970,6 +982,7 @@ class CompliantRabbit(WalkerPorts, Diagram):
             "stance_force",
             "floating_positions",
             "guard",
+            "swing_foot",
             "time_to_impact",
             "ending",
         ):

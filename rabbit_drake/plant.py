@@ -128,6 +128,7 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
       - ``dynamics`` (abstract `SupportSolve`): D^-1 [B, C q' + G] at the current state, for a
         controller whose model is this plant's (it then needs no plant update of its own).
       - ``guard`` (1): max(p2v, min_step_length - p2h), the heel-strike witness value.
+      - ``swing_foot`` (2): (p2h, p2v), the swing foot from the stance foot, m.
       - ``step_record`` (19): the discrete state.
       - ``stance_force`` (2): ground reaction (F_T, F_N) on the stance foot, N, from the
         constrained dynamics (Newton's law for the whole robot with the current q'').
@@ -278,6 +279,12 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
         )
         self.DeclareVectorOutputPort(
             "guard", 1, lambda c, o: o.SetAtIndex(0, self._guard(c)), prerequisites_of_calc=state
+        )
+        self.DeclareVectorOutputPort(
+            "swing_foot",
+            2,
+            lambda c, o: o.SetFromVector(self._kinematics.Eval(c).swing_foot),
+            prerequisites_of_calc=state,
         )
         self.DeclareStateOutputPort("step_record", self._record)
         self.DeclareVectorOutputPort(

@@ -15,6 +15,7 @@ time, never accuracy.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -83,6 +84,7 @@ class Advanced:
 
 
 _APPROACH = "approaching a predicted event"
+_SAMPLE = "ending an integrator step where a sample is wanted"
 _STOP_PREFIX = "stop: "
 
 
@@ -103,6 +105,7 @@ def advance(
     *,
     stop: Callable[[object], str | None] | None = None,
     time_to_event: Callable[[object], float] | None = None,
+    time_to_sample: Callable[[object], float] | None = None,
     horizon: float | None = None,
 ) -> Advanced:
     """Advance to `t_final`, approaching each predicted event (see the module docstring).
@@ -110,7 +113,9 @@ def advance(
     `stop(root_context)` is checked after every integrator step; a string ends the run with
     that reason. `time_to_event(root_context)` predicts the time to the next witnessed event
     (infinity: none near); within `horizon` (default: the integrator's maximum step) the
-    approach takes over. Drake exceptions propagate.
+    approach takes over. `time_to_sample(root_context)` is the time to an instant where an
+    integrator step should end (a predicted extremum of the step monitor's): within `horizon`,
+    the next step ends there. Drake exceptions propagate.
     """
     context = simulator.get_mutable_context()
     integrator = simulator.get_integrator()
@@ -135,7 +140,23 @@ def advance(
             and time_to_event(root_context) < horizon
         ):
             return EventStatus.ReachedTermination(system, _APPROACH)
+        # While approaching, each integrator step is an AdvanceTo of its own, which consults it.
+        if time_to_sample is not None and not approaching and sample_wanted(root_context) < horizon:
+            return EventStatus.ReachedTermination(system, _SAMPLE)
         return EventStatus.DidNothing()
+
+    asked = [None, math.inf]  # (time, answer) of the last question: a step's end is asked about twice
+
+    def sample_wanted(root_context) -> float:
+        """`time_to_sample`, unless the predicted event comes first (its instant is sampled anyway)."""
+        now = root_context.get_time()
+        if asked[0] == now:
+            return asked[1]
+        tau = time_to_sample(root_context)
+        if tau < horizon and time_to_event is not None and tau >= time_to_event(root_context):
+            tau = math.inf
+        asked[:] = now, tau
+        return tau
 
     simulator.set_monitor(monitor)
     try:
@@ -161,12 +182,18 @@ def advance(
                     step = tau * (1 - 1e-3)
                 predicted = (now, now + tau, tau)
                 target = min(t_final, now + step)
+            if time_to_sample is not None:
+                tau = sample_wanted(context)
+                if tau < horizon:
+                    target = min(target, context.get_time() + tau)
             status = simulator.AdvanceTo(target)
             if status.reason() != SimulatorStatus.ReturnReason.kReachedTerminationCondition:
                 continue
             message = status.message()
             if message == _APPROACH:
                 approaching, predicted = True, None
+                continue
+            if message == _SAMPLE:
                 continue
             if message.startswith(_STOP_PREFIX):
                 return Advanced(True, message[len(_STOP_PREFIX) :], stopped=True)

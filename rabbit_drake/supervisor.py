@@ -125,7 +125,8 @@ class EventPiSupervisor(LeafSystem):
 
     Output ports:
       - ``w`` (1): the parameter for the current step.
-      - ``pi_state`` (4): (e, w, eta, eta*); eta* is NaN before the supervisor acts.
+      - ``pi_state`` (4): (e, w, eta, eta*); eta* is NaN before the supervisor acts (in step 1, the
+        set-point of step 1 when it acts from step 1).
     """
 
     E, W, ETA, ETA_STAR, COUNT = range(5)
@@ -152,7 +153,9 @@ class EventPiSupervisor(LeafSystem):
             raise ValueError("the set-point schedule defines no value for the steps the supervisor acts on")
         self.gains, self.setpoint, self.from_step = gains, setpoint, from_step
         self._record = self.DeclareVectorInputPort("step_record", StepRecord.SIZE)
-        initial = np.array([0.0, 0.0, np.nan, np.nan, 0.0])
+        # eta* of the first step when the supervisor acts from it (w is still 0 there: no rate yet).
+        first = setpoint.at(1) if from_step <= 1 else None
+        initial = np.array([0.0, 0.0, np.nan, np.nan if first is None else first, 0.0])
         self._state = self.DeclareDiscreteState(initial)
         self.DeclarePerStepDiscreteUpdateEvent(self._update)
         # The state for the step record now, computed once per impact for the update and both outputs.

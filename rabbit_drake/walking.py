@@ -157,7 +157,7 @@ class StepRecord:
 class WalkerPorts:
     """The ports every simulated robot offers the closed loop, by name (RabbitPlant, CompliantRabbit).
 
-    Inputs ``u`` and ``hip_force``; outputs ``state``, ``guard``, ``step_record``,
+    Inputs ``u`` and ``hip_force``; outputs ``state``, ``guard``, ``swing_foot``, ``step_record``,
     ``stance_force``, ``floating_positions``, ``time_to_impact`` and ``ending`` (`Endings`: decode
     it with the walker's ``endings.decode``).
     """
@@ -173,6 +173,9 @@ class WalkerPorts:
 
     def get_guard_output_port(self):
         return self.GetOutputPort("guard")
+
+    def get_swing_foot_output_port(self):
+        return self.GetOutputPort("swing_foot")
 
     def get_step_record_output_port(self):
         return self.GetOutputPort("step_record")

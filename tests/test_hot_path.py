@@ -117,14 +117,15 @@ def test_one_diagram_two_contexts_interleaved_as_each_alone(gait):
 def test_each_impact_is_approached_in_two_steps_and_isolated(stabiliser):
     """`simulation.advance` lands within Drake's isolation window from the step before the impact
     (once its quadratic prediction is good to a fraction of the window), so the millisecond before
-    each impact holds two integrator step ends and the impact itself; the guard at every impact is
-    zero to the event tolerance (the swing foot's height, m). Both at accuracy 1e-5: at its own
-    default, 5e-8, the finite-time loop's shorter steps (2.7 ms) sometimes leave one more first."""
+    each impact holds two integrator step ends and the impact itself (and at times one where the
+    step monitor samples an extremum); the guard at every impact is zero to the event tolerance
+    (the swing foot's height, m). Both at accuracy 1e-5: at its own default, 5e-8, the finite-time
+    loop's shorter steps (2.7 ms) sometimes leave one more first."""
     result = run_scenario(Scenario(steps=6, stabiliser=stabiliser, accuracy=1e-5)).walk
     assert result.status == "walking"
     t, _ = result.logs["state"]
     for step in result.steps:
-        assert np.count_nonzero((t > step.t_impact - 1e-3) & (t <= step.t_impact)) == 3
+        assert 3 <= np.count_nonzero((t > step.t_impact - 1e-3) & (t <= step.t_impact)) <= 4
     _, record = result.logs["step_record"]
     assert np.abs(record[StepRecord.GUARD]).max() < 1e-9
 
