@@ -19,6 +19,7 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from .controller import PD, FiniteTime, HzdController, SampledData
 from .impact import rigid_impact
+from .lifetimes import weak
 from .model import NQ, c
 from .params import RabbitParams
 from .plant import RabbitPlant, SupportSolve
@@ -106,7 +107,7 @@ class HipForceSchedule(LeafSystem):
         depends = {self._record.ticket(), self.xd_ticket()}
         if push is not None:
             depends.add(self.time_ticket())
-        self.DeclareVectorOutputPort("force", 2, self._calc, prerequisites_of_calc=depends)
+        self.DeclareVectorOutputPort("force", 2, weak(self._calc), prerequisites_of_calc=depends)
         self._witnesses = []
         if push is not None:
             self._theta_push = gait.theta_plus + push.phase * (gait.theta_minus - gait.theta_plus)

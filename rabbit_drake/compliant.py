@@ -38,6 +38,7 @@ from pydrake.systems.framework import (
 from pydrake.systems.primitives import MatrixGain, PortSwitch
 
 from .contact import ContactSample, GroundContact, GroundContactParams
+from .lifetimes import weak
 from .model import NQ, B, R, RabbitModel, build_rabbit_plant, coordinate_map
 from .params import RabbitParams
 from .walking import (
@@ -205,32 +206,34 @@ class CompliantDynamics(LeafSystem):
         state = {self.time_ticket(), self.xc_ticket()}
         self._sample = self.DeclareCacheEntry(
             "contact",
-            ValueProducer(allocate=lambda: AbstractValue.Make(_Contact(plant)), calc=self._calc_contact),
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(_Contact(plant)), calc=weak(self._calc_contact)
+            ),
             prerequisites_of_calc=state,
         )
         self.DeclareVectorOutputPort(
             "state",
             self._nx,
-            lambda c, o: o.SetFromVector(c.get_continuous_state_vector().CopyToVector()[: self._nx]),
+            weak(lambda c, o: o.SetFromVector(c.get_continuous_state_vector().CopyToVector()[: self._nx])),
             prerequisites_of_calc=state,
         )
         contact = {self._sample.ticket()}
         self.DeclareVectorOutputPort(
             "contact_forces",
             4,
-            lambda c, o: o.SetFromVector(self._sample.Eval(c).values[8:]),
+            weak(lambda c, o: o.SetFromVector(self._sample.Eval(c).values[8:])),
             prerequisites_of_calc=contact,
         )
         self.DeclareVectorOutputPort(
             "feet",
             8,
-            lambda c, o: o.SetFromVector(self._sample.Eval(c).values[:8]),
+            weak(lambda c, o: o.SetFromVector(self._sample.Eval(c).values[:8])),
             prerequisites_of_calc=contact,
         )
         self.DeclareVectorOutputPort(
             "generalized_acceleration",
             nv,
-            lambda c, o: o.SetFromVector(self._derivatives(c)[self._nq : self._nx]),
+            weak(lambda c, o: o.SetFromVector(self._derivatives(c)[self._nq : self._nx])),
             prerequisites_of_calc=state | {self._force.ticket()},
         )
 
@@ -543,7 +546,7 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
         xd = self.xd_ticket()
         self._witness_values = self.DeclareCacheEntry(
             "witness values",
-            ValueProducer(allocate=lambda: AbstractValue.Make(_Witnesses()), calc=self._calc_witnesses),
+            ValueProducer(allocate=lambda: AbstractValue.Make(_Witnesses()), calc=weak(self._calc_witnesses)),
             prerequisites_of_calc={
                 self.time_ticket(),
                 self._state.ticket(),
@@ -555,29 +558,32 @@ class StanceEstimator(LimitsAsAttributes, LeafSystem):
         self.DeclareAbstractOutputPort(
             "stance_selector",
             lambda: AbstractValue.Make(LegSwitch.selector(0)),
-            lambda context, value: value.set_value(LegSwitch.selector(self.stance_leg(context))),
+            weak(lambda context, value: value.set_value(LegSwitch.selector(self.stance_leg(context)))),
             prerequisites_of_calc={xd},
         )
         self.DeclareStateOutputPort("step_record", self._record)
         self.DeclareVectorOutputPort(
-            "stance_force", 2, self._calc_stance_force, prerequisites_of_calc={self._forces.ticket(), xd}
+            "stance_force",
+            2,
+            weak(self._calc_stance_force),
+            prerequisites_of_calc={self._forces.ticket(), xd},
         )
         self.DeclareVectorOutputPort(
             "guard",
             1,
-            lambda c, o: o.SetAtIndex(0, self._guard(c)),
+            weak(lambda c, o: o.SetAtIndex(0, self._guard(c))),
             prerequisites_of_calc={self._feet.ticket(), xd},
         )
         self.DeclareVectorOutputPort(
             "floating_positions",
             self.nq,
-            lambda c, o: o.SetFromVector(self._state.Eval(c)[: self.nq]),
+            weak(lambda c, o: o.SetFromVector(self._state.Eval(c)[: self.nq])),
             prerequisites_of_calc={self._state.ticket()},
         )
         self.DeclareVectorOutputPort(
             "time_to_impact",
             1,
-            lambda c, o: o.SetAtIndex(0, self._time_to_impact(c)),
+            weak(lambda c, o: o.SetAtIndex(0, self._time_to_impact(c))),
             prerequisites_of_calc={
                 self._state.ticket(),
                 self._feet.ticket(),

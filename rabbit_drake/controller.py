@@ -11,6 +11,7 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, Valu
 from scipy.linalg import lapack
 
 from .impact import rigid_impact
+from .lifetimes import weak
 from .model import H0, NQ, NU, B, H_inv, R, RabbitModel, c
 from .params import RabbitParams
 from .plant import SupportSolve
@@ -246,7 +247,9 @@ class HzdController(LeafSystem):
         # The Bezier curves at alpha + w delta_alpha: w changes once per step.
         self._curves = self.DeclareCacheEntry(
             "virtual constraints at w",
-            ValueProducer(allocate=lambda: AbstractValue.Make(self.curves_at(0.0)), calc=self._calc_curves),
+            ValueProducer(
+                allocate=weak(lambda: AbstractValue.Make(self.curves_at(0.0))), calc=weak(self._calc_curves)
+            ),
             prerequisites_of_calc={self._w.ticket()},
         )
         # The support solve on the controller's own model (when it does not share the plant's): a
@@ -259,18 +262,23 @@ class HzdController(LeafSystem):
             deps = state | {self._w.ticket(), self._dynamics.ticket()}
             if self.torque_limit is None:
                 self.DeclareVectorOutputPort(
-                    "u", NU, lambda c, o: o.SetFromVector(self._demand_now(c)), prerequisites_of_calc=deps
+                    "u",
+                    NU,
+                    weak(lambda c, o: o.SetFromVector(self._demand_now(c))),
+                    prerequisites_of_calc=deps,
                 )
             else:
                 self._demand = self.DeclareCacheEntry(
                     "torques before the limit",
-                    ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(NU)), calc=self._calc_demand),
+                    ValueProducer(
+                        allocate=lambda: AbstractValue.Make(np.zeros(NU)), calc=weak(self._calc_demand)
+                    ),
                     prerequisites_of_calc=deps,
                 )
                 self.DeclareVectorOutputPort(
                     "u",
                     NU,
-                    lambda c, o: o.SetFromVector(self.clip(self._demand.Eval(c))),
+                    weak(lambda c, o: o.SetFromVector(self.clip(self._demand.Eval(c)))),
                     prerequisites_of_calc={self._demand.ticket()},
                 )
             if self.torque_limit is not None:
@@ -314,14 +322,16 @@ class HzdController(LeafSystem):
             self.DeclareVectorOutputPort(
                 "u",
                 NU,
-                lambda context, output: output.SetFromVector(
-                    self._relabelled(context, self._step_count(context))[1]
+                weak(
+                    lambda context, output: output.SetFromVector(
+                        self._relabelled(context, self._step_count(context))[1]
+                    )
                 ),
                 prerequisites_of_calc={self.xd_ticket(), self._record.ticket()},
             )
             self.DeclareStateOutputPort("saturated_time", self._saturated_time)
         self.DeclareVectorOutputPort(
-            "outputs", 2 * NU, self._calc_outputs, prerequisites_of_calc=state | {self._w.ticket()}
+            "outputs", 2 * NU, weak(self._calc_outputs), prerequisites_of_calc=state | {self._w.ticket()}
         )
 
     # ------------------------------------------------------------------ ports

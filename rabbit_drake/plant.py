@@ -15,6 +15,7 @@ from pydrake.systems.framework import (
 )
 
 from .impact import rigid_impact
+from .lifetimes import weak
 from .model import NQ, NU, R, RabbitModel
 from .params import RABBIT_FRICTION, RabbitParams
 from .walking import (
@@ -206,48 +207,50 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
         # model reads the very value the plant's dynamics use.
         self._support = self.DeclareAbstractOutputPort(
             "dynamics",
-            lambda: AbstractValue.Make(SupportSolve(self.model.fork())),
-            self._calc_support,
+            weak(lambda: AbstractValue.Make(SupportSolve(self.model.fork()))),
+            weak(self._calc_support),
             prerequisites_of_calc=state,
         )
         self._kinematics = self.DeclareCacheEntry(
             "kinematics",
-            ValueProducer(allocate=lambda: AbstractValue.Make(_Kinematics()), calc=self._calc_kinematics),
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(_Kinematics()), calc=weak(self._calc_kinematics)
+            ),
             prerequisites_of_calc=state,
         )
         self._stance = self.DeclareCacheEntry(
             "stance force",
-            ValueProducer(allocate=lambda: AbstractValue.Make(_StanceForce()), calc=self._calc_stance),
+            ValueProducer(allocate=lambda: AbstractValue.Make(_StanceForce()), calc=weak(self._calc_stance)),
             prerequisites_of_calc=dynamic,
         )
 
-        self.DeclareVectorOutputPort("state", 2 * NQ, self._calc_state, prerequisites_of_calc=state)
+        self.DeclareVectorOutputPort("state", 2 * NQ, weak(self._calc_state), prerequisites_of_calc=state)
         self._qdd_port = self.DeclareVectorOutputPort(
             "accelerations",
             NQ,
-            lambda context, output: output.SetFromVector(self._qdd(context)),
+            weak(lambda context, output: output.SetFromVector(self._qdd(context))),
             prerequisites_of_calc=dynamic,
         )
         self.DeclareVectorOutputPort(
-            "guard", 1, lambda c, o: o.SetAtIndex(0, self._guard(c)), prerequisites_of_calc=state
+            "guard", 1, weak(lambda c, o: o.SetAtIndex(0, self._guard(c))), prerequisites_of_calc=state
         )
         self.DeclareStateOutputPort("step_record", self._record)
         self.DeclareVectorOutputPort(
             "stance_force",
             2,
-            lambda context, output: output.SetFromVector(self._stance.Eval(context).force),
+            weak(lambda context, output: output.SetFromVector(self._stance.Eval(context).force)),
             prerequisites_of_calc=dynamic,
         )
         self.DeclareVectorOutputPort(
             "floating_positions",
             NQ + 2,
-            self._calc_floating_positions,
+            weak(self._calc_floating_positions),
             prerequisites_of_calc=state | {self.xd_ticket()},
         )
         self.DeclareVectorOutputPort(
             "time_to_impact",
             1,
-            lambda c, o: o.SetAtIndex(0, self._time_to_impact(c)),
+            weak(lambda c, o: o.SetAtIndex(0, self._time_to_impact(c))),
             prerequisites_of_calc=dynamic,
         )
 

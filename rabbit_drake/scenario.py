@@ -19,6 +19,7 @@ from pathlib import Path
 from .closed_loop import HipForce, HipPush, PiSettings, WalkResult, build_closed_loop, walk
 from .controller import PD, FiniteTime, SampledData
 from .files import read_json, write_text
+from .lifetimes import bind_release
 from .simulation import INTEGRATORS
 from .supervisor import PiGains, SetpointSchedule
 from .virtual_constraints import Gait
@@ -583,6 +584,8 @@ def build(scenario: Scenario, trajectory: bool = False, meshcat=None):
         trajectory=trajectory,
         meshcat=meshcat,
     )
+    # Free the diagram and its Python systems with the loop (drake keeps them forever otherwise).
+    bind_release(loop, loop.diagram)
     return loop, zd.post_impact_state(zeta_minus), schedule
 
 

@@ -9,6 +9,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
+from .lifetimes import weak
 from .walking import StepRecord
 
 
@@ -158,12 +159,12 @@ class EventPiSupervisor(LeafSystem):
         # The state for the step record now, computed once per impact for the update and both outputs.
         self._now = self.DeclareCacheEntry(
             "state now",
-            ValueProducer(allocate=lambda: AbstractValue.Make(initial.copy()), calc=self._calc_now),
+            ValueProducer(allocate=lambda: AbstractValue.Make(initial.copy()), calc=weak(self._calc_now)),
             prerequisites_of_calc={self.xd_ticket(), self._record.ticket()},
         )
         now = {self._now.ticket()}
-        self.DeclareVectorOutputPort("w", 1, self._calc_w, prerequisites_of_calc=now)
-        self.DeclareVectorOutputPort("pi_state", 4, self._calc_pi_state, prerequisites_of_calc=now)
+        self.DeclareVectorOutputPort("w", 1, weak(self._calc_w), prerequisites_of_calc=now)
+        self.DeclareVectorOutputPort("pi_state", 4, weak(self._calc_pi_state), prerequisites_of_calc=now)
 
     def get_step_record_input_port(self):
         return self._record

@@ -15,6 +15,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import EventStatus, ValueProducer
 
+from .lifetimes import weak
 from .model import NQ
 from .params import RabbitParams
 
@@ -179,6 +180,7 @@ def declare_scratch(system, name: str, make):
     """A cache entry whose value `make()` allocates with each Context; it depends on nothing, so it is
     never recomputed: the per-Context, thread-safe place for a system's scratch (a value is
     deep-copied when Drake clones it, which forks a RabbitModel)."""
+    make = weak(make)  # a `make` that uses the system must not keep it alive (lifetimes.weak)
     return system.DeclareCacheEntry(
         name,
         ValueProducer(allocate=lambda: AbstractValue.Make(make()), calc=lambda context, value: None),
