@@ -18,6 +18,7 @@ from pydrake.systems.framework import (
 from pydrake.systems.primitives import LogVectorOutput
 
 from .controller import PD, FiniteTime, HzdController, SampledData
+from .lifetimes import weak
 from .model import NQ, NU, c
 from .monitor import StepMonitor, StepResult
 from .params import RabbitParams
@@ -105,7 +106,7 @@ class HipForceSchedule(LeafSystem):
         depends = {self._record.ticket(), self.xd_ticket()}
         if push is not None:
             depends.add(self.time_ticket())
-        self.DeclareVectorOutputPort("force", 2, self._calc, prerequisites_of_calc=depends)
+        self.DeclareVectorOutputPort("force", 2, weak(self._calc), prerequisites_of_calc=depends)
         self._witnesses = []
         if push is not None:
             self._theta_push = gait.theta_plus + push.phase * (gait.theta_minus - gait.theta_plus)

@@ -31,6 +31,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
+from .lifetimes import weak
 from .walking import StepRecord
 
 DEFAULT_TOLERANCE = 1e-8  # relative (absolute below 1): how close a sample comes to a predicted extremum
@@ -187,7 +188,7 @@ class StepMonitor(LeafSystem):
         self._quantities = self.DeclareCacheEntry(
             "quantities",
             ValueProducer(
-                allocate=lambda: AbstractValue.Make(np.zeros(_Current.ROWS)), calc=self._calc_quantities
+                allocate=lambda: AbstractValue.Make(np.zeros(_Current.ROWS)), calc=weak(self._calc_quantities)
             ),
             prerequisites_of_calc={p.ticket() for p in (self._u, self._force, self._swing, self._state)},
         )
@@ -203,7 +204,7 @@ class StepMonitor(LeafSystem):
         self.DeclareVectorOutputPort(
             "time_to_extremum",
             1,
-            lambda context, output: output.SetAtIndex(0, self._time_to_extremum(context)),
+            weak(lambda context, output: output.SetAtIndex(0, self._time_to_extremum(context))),
             prerequisites_of_calc={self.all_sources_ticket()},
         )
 
