@@ -469,7 +469,7 @@ def walk(
         stats["derivative_evaluations"] = simulator.get_integrator().get_num_derivative_evaluations()
         stats["steps_taken"] = simulator.get_integrator().get_num_steps_taken()
     return WalkResult(
-        ending.status,
+        ending.status.value,
         ending.reason,
         tuple(steps_done),
         context.get_time(),
