@@ -6,10 +6,9 @@ fixed point, PD, rk5 at accuracy 1e-5), the best of --repeats, split into
 - building the diagram (`scenario.build`);
 - the simulation (`simulation.advance`), and within it the derivative evaluations (their count times
   the cost of one evaluation at the run's own logged states, `evaluation_floor.per_evaluation`) and
-  the rest: the witnesses at both ends of every integrator step, the per-step checks, the loggers,
-  the approach monitor and Drake's own stepping;
-- the per-step figures after the run (`closed_loop._per_step`: the extrema of each step, refined on
-  the interpolated state);
+  the rest: the witnesses at both ends of every integrator step, the per-step checks, the step
+  monitor (its samples, its predictions of extrema and the integrator steps it ends there), the
+  loggers, the approach and Drake's own stepping;
 - whatever else `walk` does (contexts, copying the logs).
 
 Then the fewest derivative evaluations that keep |rate - HZD| <= 1e-6 on every step, over Drake's
@@ -91,7 +90,7 @@ class _Timed:
 
 def run_split() -> tuple[dict, object]:
     """The CPU split of one default run, and its RunResult."""
-    timed = _Timed((scenario, "build"), (closed_loop, "advance"), (closed_loop, "_per_step"))
+    timed = _Timed((scenario, "build"), (closed_loop, "advance"))
     with timed.timing():
         start = time.process_time()
         run = run_scenario(Scenario(steps=STEPS))
@@ -215,7 +214,7 @@ def main(argv=None) -> None:
     ms = {k: 1e3 * v for k, v in parts.items()}
     evaluating = 1e-3 * evaluations * per_evaluation
     stepping = ms["advance"] - evaluating
-    other = ms["total"] - ms["build"] - ms["advance"] - ms["_per_step"]
+    other = ms["total"] - ms["build"] - ms["advance"]
     print(
         f"a default run ({floor.GAIT}, PD, {walk.stats['integrator']} {walk.stats['accuracy']:g}, "
         f"{STEPS} steps): "
@@ -231,7 +230,6 @@ def main(argv=None) -> None:
             f"steps, {1e3 * stepping / integrator_steps:.0f} us each)",
             stepping,
         ),
-        ("  per-step figures after the run", ms["_per_step"]),
         ("  the rest of walk (contexts, logs)", other),
     ]
     for name, value in rows:
@@ -252,7 +250,7 @@ def main(argv=None) -> None:
         print(f"  no scanned setting keeps |rate - HZD| <= {RATE_ERROR:g}")
         return
     at_floor = skeleton + calls + law
-    rest = ms["build"] + stepping + ms["_per_step"] + other
+    rest = ms["build"] + stepping + other
     total = 1e-3 * fewest[2] * at_floor + rest
     print(
         f"  fewest evaluations within {RATE_ERROR:g}: {fewest[2]} ({fewest[0]} {fewest[1]:g}); "
@@ -265,10 +263,10 @@ def main(argv=None) -> None:
     )
     per_step = stepping_floor(walk.duration, integrator_steps, args.repeats)
     stepping_at_floor = 1e-3 * integrator_steps * per_step
-    bound = 1e-3 * fewest[2] * at_floor + stepping_at_floor + ms["build"] + ms["_per_step"] + other
+    bound = 1e-3 * fewest[2] * at_floor + stepping_at_floor + ms["build"] + other
     print(
         f"  and the per-step work at its floor too ({integrator_steps} steps x {per_step:.1f} us: "
-        f"trivial witnesses, update, loggers and monitor), building and per-step figures as measured: "
+        f"trivial witnesses, update, loggers and monitor), building as measured: "
         f"{bound:.1f} ms, {walk.duration / (1e-3 * bound):.1f}x real time"
     )
 
