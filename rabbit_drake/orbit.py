@@ -132,15 +132,17 @@ def extremum(zd: ZeroDynamics, node_values, evaluate, kind: str) -> Extremum:
     return Extremum(exact, s, row, float(abs(exact - interpolated)))
 
 
-def _swing_height_ratio(zd: ZeroDynamics, s, p2v, q, dPhi) -> np.ndarray:
-    """p2v / (s (1 - s)) at phases s, with its limits d p2v/ds and -d p2v/ds at the ends (q, dPhi =
-    dq/dtheta there)."""
-    s = np.atleast_1d(s)
+def _swing_height_ratio(zd: ZeroDynamics, motion) -> np.ndarray:
+    """p2v / (s (1 - s)) along a `Motion`, with its limits d p2v/ds and -d p2v/ds at the ends."""
+    s, p2v = np.atleast_1d(motion.s), np.asarray(motion.swing_foot[1], dtype=float)
     out = np.empty(len(s))
     inside = (s > 0) & (s < 1)
     out[inside] = p2v[inside] / (s[inside] * (1 - s[inside]))
     for j in np.flatnonzero(~inside):
-        slope = zd.model.swing_foot_jacobian(q[:, j])[1] @ dPhi[:, j] * float(zd.dtheta)
+        dPhi = np.asarray(motion.qdot[:, j] / motion.theta_dot[j], dtype=float)  # dq/dtheta
+        slope = (
+            zd.model.swing_foot_jacobian(np.asarray(motion.q[:, j], dtype=float))[1] @ dPhi * float(zd.dtheta)
+        )
         out[j] = slope if s[j] == 0 else -slope
     return out
 
@@ -177,11 +179,9 @@ def orbit_figures(
         return np.array([f_t / f_n, -f_t / f_n])
 
     def height_ratio(s):
-        m = at(s)
-        return _swing_height_ratio(zd, m.s, m.swing_foot[1], m.q, m.qdot / m.theta_dot)
+        return _swing_height_ratio(zd, at(s))
 
-    dPhi = np.asarray(zd.dPhi, dtype=float)
-    ratio_nodes = _swing_height_ratio(zd, s_nodes, p2v, np.asarray(zd.Phi, dtype=float), dPhi)
+    ratio_nodes = _swing_height_ratio(zd, nodes_profile)
     margin = None
     if swing_clearance is not None:
         bump = 4 * swing_clearance * s_nodes * (1 - s_nodes)

@@ -80,19 +80,12 @@ class Motion:
 
 
 @dataclass(frozen=True)
-class StepProfile:
-    """Quantities along one step of the periodic motion on Z, at the quadrature nodes."""
+class StepProfile(Motion):
+    """The motion on Z at the quadrature nodes (`ZeroDynamics.along_step`), with the time along it."""
 
-    theta: np.ndarray
-    time: np.ndarray  # time since the impact
-    q: np.ndarray  # 5 x nodes
-    qdot: np.ndarray
-    qddot: np.ndarray
-    u: np.ndarray  # 4 x nodes, feed-forward torques on Z
-    stance_force: np.ndarray  # 2 x nodes, (F_T, F_N)
-    swing_foot: np.ndarray  # 2 x nodes, (p2h, p2v)
-    step_time: object
-    torque_integral: object  # integral of |u|^2 dt over the step
+    time: np.ndarray = None  # time since the impact, at the nodes
+    step_time: object = None
+    torque_integral: object = None  # integral of |u|^2 dt over the step
 
 
 class ZeroDynamics:
@@ -344,16 +337,19 @@ class ZeroDynamics:
         time = self.dtheta * matmul(self._Q, 1.0 / theta_dot)
         torque_integral = self.dtheta * (self._Q[-1] @ (np.sum(u * u, axis=0) / theta_dot))
         return StepProfile(
-            self.theta,
-            time,
-            self.Phi,
-            np.array(qdot).T,
-            np.array(qddot).T,
-            u,
-            np.array(forces).T,
-            np.array([t.swing_foot for t in self._terms]).T,
-            time[-1],
-            torque_integral,
+            s=self.s,
+            theta=self.theta,
+            theta_dot=theta_dot,
+            q=self.Phi,
+            qdot=np.array(qdot).T,
+            qddot=np.array(qddot).T,
+            u=u,
+            stance_force=np.array(forces).T,
+            swing_foot=np.array([t.swing_foot for t in self._terms]).T,
+            gamma0_dPhi=self.gamma0_dPhi,
+            time=time,
+            step_time=time[-1],
+            torque_integral=torque_integral,
         )
 
     def _dynamics_on_Z(self, terms, dPhi, d2Phi, gamma0_dPhi, theta_dot):
@@ -395,14 +391,14 @@ class ZeroDynamics:
             )
         )
         return Motion(
-            s,
-            theta,
-            theta_dot,
-            Phi,
-            np.array(qdot).T,
-            np.array(qddot).T,
-            np.array(u).T,
-            np.array(forces).T,
-            np.array([t.swing_foot for t in terms]).T,
-            gamma0_dPhi,
+            s=s,
+            theta=theta,
+            theta_dot=theta_dot,
+            q=Phi,
+            qdot=np.array(qdot).T,
+            qddot=np.array(qddot).T,
+            u=np.array(u).T,
+            stance_force=np.array(forces).T,
+            swing_foot=np.array([t.swing_foot for t in terms]).T,
+            gamma0_dPhi=gamma0_dPhi,
         )
