@@ -643,7 +643,8 @@ def _design_family(args) -> int:
     spec = _design_spec(args, speeds[0])
     seeds = _design_seeds(args)
     out = check_output_dir("--out-dir", args.out_dir)
-    from .sweep import Workers, write_table
+    from .parallel import Workers
+    from .sweep import write_table
 
     progress = None if args.quiet else print_progress
     with keeps_on_interrupt(f"the designs were stopped; nothing written in {out}"):
@@ -1028,21 +1029,21 @@ def cmd_diagram(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from .envelopes import Runner
+    from .parallel import Workers
     from .reproduce import reproduce
 
     out = check_output_dir("--out", args.out)
     stopped = f"the experiments were stopped; {out / 'report.json'} and report.md not written"
     with (
         keeps_on_interrupt(f"{stopped}; run the same command again"),
-        Runner(args.scheduler, args.workers, progress=False) as runner,
+        Workers(args.scheduler, args.workers) as workers,
     ):
         report = reproduce(
             out,
             progress=lambda m: print(m, flush=True),
             realistic=not args.ideal_only,
             beyond=args.beyond,
-            runner=runner,
+            workers=workers,
         )
     print(f"report: {out / 'report.md'}")
     return 0 if report["experiments"] else 1
@@ -1421,7 +1422,7 @@ def _run(args) -> int:
 
     try:
         if getattr(args, "workers", None) is not None:
-            from .sweep import check_workers
+            from .parallel import check_workers
 
             try:
                 check_workers(args.workers)

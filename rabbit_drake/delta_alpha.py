@@ -34,6 +34,7 @@ from pydrake.solvers import MathematicalProgram, Solve
 from .autodiff import split
 from .gait_design import coefficient_bounds
 from .model import NU, RabbitModel
+from .parallel import Workers, check_workers, workers_for
 from .speed_band import SpeedBand, speed_band  # noqa: F401 - importable from here as before
 from .step_map import linearise, recommend_gains, seeded_zero_dynamics
 from .virtual_constraints import Gait, default_delta_alpha, validate_delta_alpha
@@ -177,30 +178,12 @@ def experiment_a_response(gait: Gait, gains=None) -> dict:
     delta_alpha included) and the set-point at the gait's own rate (0.5 m/s
     on experiment A's gait); gains default to the paper's Kp = 5, KI = 2.
     """
-    return experiment_a_responses(gait, [gains])[0]
-
-
-def experiment_a_responses(gait: Gait, gain_sets) -> list[dict]:
-    """`experiment_a_response` for each of `gain_sets` (None: the paper's gains).
-
-    The gait is saved to one temporary file and its zero dynamics solved once for all of them.
-    """
-    import tempfile
-    from pathlib import Path
-
-    zd = ZeroDynamics.of(gait)
-    eta = float(zd.rate(zd.zeta_star))
-    with tempfile.TemporaryDirectory() as tmp:
-        path = gait.save(Path(tmp) / "gait.json")  # a Scenario names its gait by file
-        return [_experiment_a(str(path), eta, gains) for gains in gain_sets]
-
-
-def _experiment_a(path: str, eta: float, gains) -> dict:
-    """Experiment A on the gait file `path` with set-point `eta` and `gains` (None: the paper's)."""
     from .experiments import EXPERIMENTS
     from .scenario import run_scenario
 
-    scenario = EXPERIMENTS["A"].run_scenario(True, gains).replace(gait=path, setpoint=repr(eta))
+    zd = ZeroDynamics.of(gait)
+    eta = float(zd.rate(zd.zeta_star))
+    scenario = EXPERIMENTS["A"].run_scenario(True, gains).replace(gait=gait, setpoint=repr(eta))
     result = run_scenario(scenario).walk
     rates = result.rates()
     return {
@@ -239,35 +222,34 @@ def describe(gait: Gait, delta_alpha: np.ndarray, grads: StepMapGradients, exper
 
 
 def _experiment_a_run(job: tuple) -> dict:
-    """`experiment_a_response` of one (gait, gains) (for `sweep.map_forked`)."""
+    """`experiment_a_response` of one (gait, gains) (a work item for `parallel.Workers`)."""
     gait, gains = job
     return experiment_a_response(gait, gains)
 
 
-def add_experiment_a(gait: Gait, entries: list[dict], workers: int = 1) -> None:
+def add_experiment_a(gait: Gait, entries: list[dict], workers: int | Workers = 1) -> None:
     """Adds ``experiment_A`` to each `describe` entry: the gait on the entry's delta_alpha with the
-    paper's and with the entry's recommended gains. The walks run on `workers` processes forked
-    from this one (`sweep.map_forked`); each is a run of its own, so where it runs changes no number.
+    paper's and with the entry's recommended gains. The walks run on `workers` (`parallel.Workers`,
+    or a number of local processes); each is a run of its own, so where it runs changes no number.
     """
     from .supervisor import PiGains
-    from .sweep import map_forked
 
     jobs = []
     for entry in entries:
         rec = entry["recommended_gains"]
         walked = gait.with_delta_alpha(np.array(entry["delta_alpha"]))
         jobs += [(walked, None), (walked, PiGains(rec["Kp"], rec["KI"]))]
-    runs = map_forked(_experiment_a_run, jobs, workers)
+    with workers_for(workers) as pool:
+        runs = pool.map(_experiment_a_run, jobs)
     for entry, paper, recommended in zip(entries, runs[0::2], runs[1::2]):
         entry["experiment_A"] = {"paper_gains": paper, "recommended_gains": recommended}
 
 
-def compare(gait: Gait, experiment: bool = True, workers: int = 1) -> dict:
+def compare(gait: Gait, experiment: bool = True, workers: int | Workers = 1) -> dict:
     """The paper's delta_alpha_3^2 = 1 beside the optimised one, for `analyze --optimise-delta-alpha`
-    (its four experiment A walks on `workers` processes: `add_experiment_a`)."""
-    from .sweep import check_workers
-
-    check_workers(workers)
+    (its four experiment A walks on `workers`: `add_experiment_a`)."""
+    if not isinstance(workers, Workers):
+        check_workers(workers)  # before the work
     grads = step_map_gradients(gait)
     optimised = optimise_delta_alpha(gait, grads=grads)
     out = {

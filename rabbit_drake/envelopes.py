@@ -23,10 +23,11 @@ import numpy as np
 
 from .gaits import load_gait
 from .model import RabbitModel
+from .parallel import Workers
 from .params import RABBIT_TORQUE_LIMIT
 from .scenario import Scenario
 from .speed_band import admissible_orbit, speed_band
-from .sweep import SweepSpec, Workers, run_sweep
+from .sweep import SweepSpec, run_sweep
 from .zero_dynamics import ZeroDynamics
 
 KINDS = ("speed-range", "hip-force", "mismatch", "push")
@@ -40,11 +41,19 @@ LINEARISATION_NODES = 64  # the shipped gaits' interpolants are converged to 1e-
 
 
 class Runner:
-    """Where an envelope's runs go (`rabbit_drake.sweep.Workers`, started on first use and kept for
-    every round of the envelope's searches); `close()` when done, or use as a context manager."""
+    """Where an envelope's runs go: `parallel.Workers` (`pool`, kept open; or a pool of `scheduler` and
+    `workers` of its own, started on first use and kept for every round of the envelope's searches,
+    closed by `close()`), with a progress bar when `progress`. Use as a context manager."""
 
-    def __init__(self, scheduler: str = "processes", workers: int | None = None, progress: bool = True):
-        self.pool = Workers(scheduler, workers)
+    def __init__(
+        self,
+        scheduler: str = "processes",
+        workers: int | None = None,
+        progress: bool = True,
+        pool: Workers | None = None,
+    ):
+        self._own = pool is None
+        self.pool = Workers(scheduler, workers) if pool is None else pool
         self.progress = progress
 
     def __call__(self, scenarios: list[Scenario]) -> list[dict]:
@@ -53,7 +62,8 @@ class Runner:
         return run_sweep(scenarios, progress=self.progress, pool=self.pool).rows
 
     def close(self) -> None:
-        self.pool.close()
+        if self._own:
+            self.pool.close()
 
     def __enter__(self) -> Runner:
         return self

@@ -57,6 +57,7 @@ from .experiments import (
 )
 from .files import replacing, write_text
 from .gaits import load_gait
+from .parallel import Workers, workers_for
 from .step_map import linearise, recommend_gains, spectral_radius
 from .supervisor import PiGains
 
@@ -217,15 +218,15 @@ def reproduce(
     experiments: dict | None = None,
     realistic: bool = True,
     beyond: bool = False,
-    runner=None,
+    workers: Workers | None = None,
 ) -> dict:
     """Run the experiments, write every artefact into `out_dir`, return report.json's content.
 
     `realistic`: also run each experiment's PI run with a digital controller as on RABBIT (run
     ``realistic``: experiments.REALISTIC). `beyond`: add the four robustness envelopes of
-    `rabbit_drake.envelopes` for the experiments' gait (key ``envelopes``). `runner` (an
-    `envelopes.Runner`) is where the walks and the envelopes' runs go; None runs the walks in
-    this process. Where they run changes no number.
+    `rabbit_drake.envelopes` for the experiments' gait (key ``envelopes``). `workers`
+    (`parallel.Workers`) is where the walks and the envelopes' runs go; None runs them in this
+    process (and the envelopes on a process pool of their own). Where they run changes no number.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -234,8 +235,9 @@ def reproduce(
     report = {"schema_version": REPORT_SCHEMA_VERSION, "citation": CITATION, "experiments": {}}
     plans = {key: _plan(key, exp, realistic, progress) for key, exp in experiments.items()}
     tasks = [(key, label, gains) for key, (_, runs) in plans.items() for label, gains in runs]
-    progress(f"running {len(tasks)} walks" + (f" on {runner.pool.describe()}" if runner is not None else ""))
-    done = _walk_all(tasks, experiments, runner)
+    with workers_for(workers) as pool:
+        progress(f"running {len(tasks)} walks" + (f" on {pool.describe()}" if workers is not None else ""))
+        done = _walk_all(tasks, experiments, pool)
     panels = []
     for key, exp in experiments.items():
         entry, runs = plans[key]
@@ -261,7 +263,7 @@ def reproduce(
         report["experiments"][key] = entry
     figures.fig2(out / "fig2.png", panels)
     if beyond:
-        report["envelopes"] = beyond_the_paper(out, progress, runner)
+        report["envelopes"] = beyond_the_paper(out, progress, workers)
     report["wall_time_s"] = round(time.perf_counter() - started, 1)
     report = json_ready(report)
     write_text(out / "report.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
@@ -302,8 +304,8 @@ def _walk(task: tuple) -> tuple[WalkResult, float]:
     return result, time.perf_counter() - t0
 
 
-def _walk_all(tasks: list, experiments: dict, runner) -> dict:
-    """{(key, label): (result, seconds)}: every run, on the runner's workers when there is one.
+def _walk_all(tasks: list, experiments: dict, pool: Workers) -> dict:
+    """{(key, label): (result, seconds)}: every run, on `pool`.
 
     The runs are independent and deterministic, so where they run changes no number. The
     costliest go first (compliant ground, then the digital controller's 1 kHz updates) so that
@@ -316,16 +318,19 @@ def _walk_all(tasks: list, experiments: dict, runner) -> dict:
 
     ordered = sorted(tasks, key=cost, reverse=True)
     items = [(experiments[key], label, gains) for key, label, gains in ordered]
-    results = runner.pool.map(_walk, items) if runner is not None else [_walk(item) for item in items]
+    results = pool.map(_walk, items)
     return {(key, label): result for (key, label, _), result in zip(ordered, results)}
 
 
 BEYOND_GAIT = "wgk2003-0.50"
 
 
-def beyond_the_paper(out: Path, progress, runner=None) -> dict:
-    """The four robustness envelopes of the paper's gait and gains, with their figures."""
-    from .envelopes import KINDS, envelope, orbit_rate
+def beyond_the_paper(out: Path, progress, workers: Workers | None = None) -> dict:
+    """The four robustness envelopes of the paper's gait and gains, with their figures (their runs on
+    `workers`; None: each envelope's own process pool, `envelopes.Runner`)."""
+    from .envelopes import KINDS, Runner, envelope, orbit_rate
+
+    runner = Runner(pool=workers, progress=False) if workers is not None else None
 
     entries = {}
     for kind in KINDS:

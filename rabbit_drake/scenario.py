@@ -42,11 +42,13 @@ class ScenarioError(ValueError):
         self.why = why
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Scenario:
     """One closed-loop run of RABBIT (units: m/s, N, N s, N m, s, rad).
 
-    - ``gait``: a shipped gait name or a gait JSON file; ``steps`` to walk.
+    - ``gait``: a shipped gait name, a gait JSON file, or a `Gait` (say one just designed, or
+      `Gait.at(w)`; a gait's JSON object, as `to_json` writes it, is read as that Gait);
+      ``steps`` to walk.
     - Event-based PI (eqs. 18, 21, 26): ``kp``, ``ki`` (both or neither), ``k3`` (Remark 5);
       ``setpoint``: "0.5" or a schedule "6:0.40,21:0.30,36:0" (None: the gait's own rate);
       ``pi_from_step``: the first step the supervisor acts on.
@@ -62,13 +64,18 @@ class Scenario:
     - ``start_zeta``: start just after an impact on Delta(S cap Z) with zeta- = start_zeta zeta*.
     - ``accuracy``, ``integrator``: None uses the plant's measured defaults.
 
+    A Scenario with a Gait serialises it inline: `to_json` and `save` write the gait's JSON object in
+    the ``gait`` field (the file runs again as it is, wherever it goes), a sweep's row its JSON text
+    (`to_row`); it runs on a process pool and on Dask as any other. Two Scenarios are equal when
+    their JSON is (`key`).
+
     Every field is checked when a Scenario is made (`check_field`): the gait must exist, and each
     number must be within `field_bound`, the one place the valid values of a run are set (the
     physical ones from the gait's robot: a hip force within its weight, a set-point below its
     Froude speed sqrt(g L), ...); the CLI and the sweeps report these errors in their own words.
     """
 
-    gait: str = "wgk2003-0.50"
+    gait: str | Gait = "wgk2003-0.50"
     steps: int = 10
     kp: float | None = None
     ki: float | None = None
@@ -101,7 +108,7 @@ class Scenario:
         def fail(name, why):
             raise ScenarioError(name, why)
 
-        check_field("gait", self.gait)
+        object.__setattr__(self, "gait", scenario_gait(self.gait))
         for f in fields(self):
             if f.name != "gait":
                 object.__setattr__(self, f.name, check_field(f.name, getattr(self, f.name), self.gait))
@@ -128,8 +135,53 @@ class Scenario:
             raise ValueError(f"unknown scenario fields {sorted(unknown)}; valid: {field_names()}")
         return dataclasses.replace(self, **changes)
 
+    def load_gait(self) -> Gait:
+        """The Gait of the run: the shipped one, the file's, or the one given."""
+        return _gait(self.gait)
+
+    @property
+    def gait_name(self) -> str:
+        """The gait's name: as given for a shipped gait or a file, else the Gait's own."""
+        return self.gait if isinstance(self.gait, str) else self.gait.name
+
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        """The fields as JSON-ready data (a Gait as its JSON object)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["gait"] = gait_data(self.gait)
+        return out
+
+    def to_row(self) -> dict:
+        """The fields as the flat values of one row of a sweep's table (a Gait as its JSON text)."""
+        out = self.to_dict()
+        if not isinstance(self.gait, str):
+            out["gait"] = json.dumps(out["gait"], sort_keys=True, separators=(",", ":"))
+        return out
+
+    @classmethod
+    def from_row(cls, row: dict) -> Scenario:
+        """The Scenario of a sweep table's row (`to_row`; the other columns are ignored)."""
+        body = {name: row[name] for name in field_names() if name in row}
+        gait = body.get("gait")
+        if isinstance(gait, str) and gait.startswith("{"):
+            try:
+                body["gait"] = json.loads(gait)
+            except json.JSONDecodeError as err:
+                raise ScenarioError("gait", f"not a gait's JSON text ({err.msg})") from None
+        return cls(**body)
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, Scenario):
+            return NotImplemented
+        return self._identity() == other._identity()
+
+    def __hash__(self) -> int:
+        return hash(self._identity())
+
+    def _identity(self) -> tuple:
+        return tuple(
+            getattr(self, f.name) if f.name != "gait" or isinstance(self.gait, str) else self.gait.key()
+            for f in fields(self)
+        )
 
     def to_json(self) -> dict:
         return {"format": SCENARIO_FORMAT, "version": SCENARIO_VERSION, **self.to_dict()}
@@ -176,6 +228,24 @@ class Scenario:
 
 def field_names() -> list[str]:
     return [f.name for f in fields(Scenario)]
+
+
+def _per_gait(function):
+    """`function(gait)` cached per gait, like functools.lru_cache(64), keyed on a name or file as given
+    and on a Gait's content (`Gait.key`): the copies of one Gait that a sweep's runs unpickle share
+    an entry."""
+    cache: dict = {}
+
+    @functools.wraps(function)
+    def cached(gait):
+        key = gait if gait is None or isinstance(gait, str) else ("Gait", gait.key())
+        if key not in cache:
+            if len(cache) >= 64:
+                cache.pop(next(iter(cache)))
+            cache[key] = function(gait)
+        return cache[key]
+
+    return cached
 
 
 # ------------------------------------------------------------------ the valid values of each field
@@ -265,7 +335,7 @@ def _orbit(gait: Gait) -> tuple[float, float] | None:
     return (float(zd.zeta_star), float(zd.rate(zd.zeta_star))) if zd.has_fixed_point else None
 
 
-def field_bound(name: str, gait: str | None = None) -> Bound | None:
+def field_bound(name: str, gait: str | Gait | None = None) -> Bound | None:
     """The valid values of numeric field `name` (None for the others), with why: the one place the
     bounds of a run are set. The physical ones scale with the robot of `gait` (a Scenario's gait: a
     shipped name or a gait file), its weight, leg length and orbit; without a gait they are not
@@ -273,8 +343,8 @@ def field_bound(name: str, gait: str | None = None) -> Bound | None:
     return _bounds(gait).get(name)
 
 
-@functools.lru_cache(maxsize=64)
-def _bounds(gait: str | None) -> dict[str, Bound]:
+@_per_gait
+def _bounds(gait: str | Gait | None) -> dict[str, Bound]:
     from .speed_band import REACH_W_MAX
 
     gain_max = REACH_W_MAX / RATE_RESOLUTION
@@ -379,20 +449,48 @@ def _bounds(gait: str | None) -> dict[str, Bound]:
     return out
 
 
-def check_field(name: str, value, gait: str | None = None):
+def scenario_gait(value) -> str | Gait:
+    """The ``gait`` field as a Scenario keeps it: a shipped name or a file (checked: it loads), or a
+    Gait (one given, or read from its JSON object; checked: impact invariant, eqs. 9-10); else
+    ScenarioError saying why not."""
+    name = "gait"
+    try:
+        if isinstance(value, dict):
+            return Gait.from_json(value, "the gait given inline")  # which checks eqs. (9)-(10)
+        if isinstance(value, Gait):
+            _check_invariant(value)
+            return value
+    except ValueError as err:  # GaitFileError, or the invariance violated
+        raise ScenarioError(name, str(err)) from None
+    if not isinstance(value, str) or not value:
+        raise ScenarioError(name, f"must be a shipped gait name, a gait file or a Gait, got {value!r}")
+    try:
+        _gait(value)
+    except ValueError as err:  # GaitFileError: unknown, missing or corrupt
+        raise ScenarioError(name, str(err)) from None
+    except OSError as err:
+        raise ScenarioError(name, f"cannot read gait file {value!r} ({err.strerror})") from None
+    return value
+
+
+@_per_gait
+def _check_invariant(gait: Gait) -> None:
+    """Once per gait (a Scenario is remade by every `replace`)."""
+    gait.check_impact_invariance()
+
+
+def gait_data(gait: str | Gait) -> str | dict:
+    """A ``gait`` field as JSON-ready data: the name or file as given, a Gait as its JSON object."""
+    return gait if isinstance(gait, str) else gait.to_json()
+
+
+def check_field(name: str, value, gait: str | Gait | None = None):
     """`value` for field `name` as the Scenario keeps it (a float for a number, the set-point as text),
     or ScenarioError saying what is wrong and what is valid. For ``gait`` the Gait (the file loaded,
-    or the shipped one); the physical bounds of the other fields are those of the robot of `gait`, a
-    gait that passed this check (`field_bound`)."""
+    the shipped one or the one given, `scenario_gait`); the physical bounds of the other fields are
+    those of the robot of `gait`, a gait that passed this check (`field_bound`)."""
     if name == "gait":
-        if not isinstance(value, str) or not value:
-            raise ScenarioError(name, f"must be a shipped gait name or a gait file, got {value!r}")
-        try:
-            return _gait(value)
-        except ValueError as err:  # GaitFileError: unknown, missing or corrupt
-            raise ScenarioError(name, str(err)) from None
-        except OSError as err:
-            raise ScenarioError(name, f"cannot read gait file {value!r} ({err.strerror})") from None
+        return _gait(scenario_gait(value))
     if name not in _FIELD_NAMES:
         raise ScenarioError(name, f"unknown scenario field; valid: {field_names()}")
     if value is None:
@@ -466,19 +564,24 @@ def _schedule_text(value) -> str:
     raise ValueError(f"give a number or a schedule text such as 6:0.40,21:0.30, got {value!r}")
 
 
+def _gait(gait: str | Gait) -> Gait:
+    """The Gait of a ``gait`` field (a name or file loaded once per process; a Gait is itself)."""
+    return gait if isinstance(gait, Gait) else _load_gait(gait)
+
+
 @functools.lru_cache(maxsize=64)
-def _gait(name: str) -> Gait:
+def _load_gait(name: str) -> Gait:
     from .gaits import load_gait
 
     return load_gait(name)
 
 
-@functools.lru_cache(maxsize=64)
-def _zero_dynamics(name: str):
+@_per_gait
+def _zero_dynamics(gait: str | Gait):
     """The gait's zero dynamics, once per process (a sweep builds one diagram per run)."""
     from .zero_dynamics import ZeroDynamics
 
-    return ZeroDynamics.of(_gait(name))
+    return ZeroDynamics.of(_gait(gait))
 
 
 @dataclass(frozen=True)
@@ -532,7 +635,7 @@ class RunResult:
 def build(scenario: Scenario, trajectory: bool = False, meshcat=None):
     """(ClosedLoop, initial state, set-point schedule) of a scenario; `meshcat` draws it live."""
 
-    gait = _gait(scenario.gait)
+    gait = scenario.load_gait()
     zd = _zero_dynamics(scenario.gait).require_fixed_point(gait.name, "nothing to start from")
     zeta_minus = scenario.start_zeta * float(zd.zeta_star)
     low, _ = zd.domain_of_attraction()
@@ -621,4 +724,6 @@ __all__ = [
     "field_bound",
     "field_names",
     "run_scenario",
+    "gait_data",
+    "scenario_gait",
 ]

@@ -19,6 +19,7 @@ from .closed_loop import build_closed_loop, pre_impact_states, walk
 from .controller import PD, FiniteTime
 from .impact import rigid_impact
 from .model import NQ, NU, RabbitModel
+from .parallel import Workers, workers_for
 from .speed_band import (  # noqa: F401 - their home is speed_band; importable from here as before
     REACH_FRICTION,
     REACH_TORQUE_LIMIT,
@@ -28,7 +29,6 @@ from .speed_band import (  # noqa: F401 - their home is speed_band; importable f
     reachable_rates,
 )
 from .supervisor import PiGains
-from .sweep import check_workers, map_forked
 from .virtual_constraints import Gait, pre_impact_configuration, validate_delta_alpha
 from .zero_dynamics import DEFAULT_NODES, ZeroDynamics
 
@@ -227,40 +227,74 @@ def _one_step(loop, initial_state, settings, w=0.0):
     return pre_impact_states(result)[0], result.steps[0].rate
 
 
+# What a worker built for the last gait it was given: its model, zero dynamics and closed loops (one
+# per delta_alpha direction), reused by the items of one check (each walk from a fresh context).
+_BUILT: dict = {}
+
+
+def _built(gait: Gait, settings: FullModelSettings, direction: tuple[int, int] | None = None):
+    """(model, zero dynamics with its fixed point, closed loop) of `gait` under `settings`; with
+    `direction` (i, k), the loop walks on delta_alpha = e_ik."""
+    key = (gait.key(), settings)
+    if _BUILT.get("key") != key:
+        _BUILT.clear()
+        model = RabbitModel(gait.params)
+        _BUILT.update(key=key, model=model, zd=_zero_dynamics_with_fixed_point(gait, model), loops={})
+    loops = _BUILT["loops"]
+    if direction not in loops:
+        delta_alpha = None
+        if direction is not None:
+            delta_alpha = np.zeros((NU, gait.order + 1))
+            delta_alpha[direction] = 1.0
+        loops[direction] = build_closed_loop(gait, delta_alpha=delta_alpha, stabiliser=settings.stabiliser)
+    return _BUILT["model"], _BUILT["zd"], loops[direction]
+
+
+@dataclass(frozen=True)
+class _StepRun:
+    """One one-step run of `verify_linearisation`, as data a worker takes: from the impact at zeta- =
+    `zeta_minus` on the closed loop of `gait` (along delta_alpha = e_ik of `direction`, or the gait's
+    own), with the supervisor's parameter at `w`."""
+
+    gait: Gait
+    settings: FullModelSettings
+    zeta_minus: float
+    direction: tuple[int, int] | None
+    w: float
+
+
+def _step_run(run: _StepRun) -> tuple[float, float]:
+    """zeta- and the rate at the end of the step of `run` (for `parallel.Workers`)."""
+    model, zd, loop = _built(run.gait, run.settings, run.direction)
+    x, rate = _one_step(loop, zd.post_impact_state(run.zeta_minus), run.settings, run.w)
+    return _zeta(model, x), rate
+
+
 def verify_linearisation(
     gait: Gait,
     settings: FullModelSettings | None = None,
     h_zeta: float = 1e-3,
     h_w: float = 1e-3,
     table: bool = True,
-    workers: int = 1,
+    workers: int | Workers = 1,
 ) -> dict:
     """a11, b1, a21, b2 and every sensitivity from central differences of one-step full-model simulations
     (`workers`: see `full_order_jacobian`)."""
     settings = settings or FullModelSettings()
-    model = RabbitModel(gait.params)
-    zd = _zero_dynamics_with_fixed_point(gait, model)
-    zeta_star = float(zd.zeta_star)
-    dz = h_zeta * zeta_star
-
-    nominal = build_closed_loop(gait, stabiliser=settings.stabiliser)
-    # The one-step runs, as (zeta-, the delta_alpha direction (i, k) or None, w), in +/- pairs.
-    runs = [(zeta_star + dz, None, 0.0), (zeta_star - dz, None, 0.0)]
-    runs += [(zeta_star, None, h_w), (zeta_star, None, -h_w)]
-    directions = [(i, k) for i in range(NU if table else 0) for k in range(2, gait.order - 1)]
-    runs += [(zeta_star, d, w) for d in directions for w in (h_w, -h_w)]
-
-    def step(run):
-        zeta_minus, direction, w = run
-        loop = nominal
-        if direction is not None:
-            e = np.zeros((NU, gait.order + 1))
-            e[direction] = 1.0
-            loop = build_closed_loop(gait, delta_alpha=e, stabiliser=settings.stabiliser)
-        x, rate = _one_step(loop, zd.post_impact_state(zeta_minus), settings, w)
-        return _zeta(model, x), rate
-
-    (zp, rp), (zm, rm), (zwp, rwp), (zwm, rwm), *rest = map_forked(step, runs, workers)
+    with workers_for(workers) as pool:
+        zd = _zero_dynamics_with_fixed_point(gait, RabbitModel(gait.params))
+        zeta_star = float(zd.zeta_star)
+        dz = h_zeta * zeta_star
+        # The one-step runs, as (zeta-, the delta_alpha direction (i, k) or None, w), in +/- pairs.
+        runs = [(zeta_star + dz, None, 0.0), (zeta_star - dz, None, 0.0)]
+        runs += [(zeta_star, None, h_w), (zeta_star, None, -h_w)]
+        directions = [(i, k) for i in range(NU if table else 0) for k in range(2, gait.order - 1)]
+        runs += [(zeta_star, d, w) for d in directions for w in (h_w, -h_w)]
+        items = [_StepRun(gait, settings, *run) for run in runs]
+        try:
+            (zp, rp), (zm, rm), (zwp, rwp), (zwm, rwm), *rest = pool.map(_step_run, items)
+        finally:
+            _BUILT.clear()  # what this process built (when the runs ran here) goes with the check
     out = {"a11": (zp - zm) / (2 * dz), "a21": (rp - rm) / (2 * dz)}
     out["b1"], out["b2"] = (zwp - zwm) / (2 * h_w), (rwp - rwm) / (2 * h_w)
     out["sensitivity"] = [
@@ -270,11 +304,38 @@ def verify_linearisation(
     return out
 
 
+@dataclass(frozen=True)
+class _Column:
+    """Column `j` of `full_order_jacobian` with step `h`, as data a worker takes."""
+
+    gait: Gait
+    settings: FullModelSettings
+    h: float
+    j: int
+
+
+def _column(column: _Column) -> np.ndarray:
+    """The central difference of the full-order Poincare map along coordinate j (two one-step runs)."""
+    model, zd, loop = _built(column.gait, column.settings)
+    q_star, v_star = zd.pre_impact_state(zd.zeta_star)
+    x_star = np.concatenate([q_star[:NU], v_star])
+
+    def poincare(coords):
+        q = pre_impact_configuration(model, coords[:NU])
+        impact = rigid_impact(model, q, coords[NU:])
+        x, _ = _one_step(loop, (impact.q_plus, impact.v_plus), column.settings)
+        return np.concatenate([x[:NU], x[NQ:]])
+
+    e = np.zeros(2 * NQ - 1)
+    e[column.j] = column.h
+    return (poincare(x_star + e) - poincare(x_star - e)) / (2 * column.h)
+
+
 def full_order_jacobian(
     gait: Gait,
     settings: FullModelSettings | None = None,
     h: float = 1e-3,
-    workers: int = 1,
+    workers: int | Workers = 1,
     meanwhile: Callable[[], None] | None = None,
 ) -> np.ndarray:
     """Jacobian of the full-order Poincare map on S at the fixed point, by central differences.
@@ -287,29 +348,18 @@ def full_order_jacobian(
     2e-4 with h = 1e-3 and up to 6e-3 with h = 1e-4, where the integration
     error divided by h dominates.
 
-    `workers` > 1 computes the columns on that many processes forked from this one (Linux; each
-    column is two independent runs from fresh contexts, so J is bit for bit the serial one;
-    `sweep.map_forked`, which runs `meanwhile` here as they compute).
+    `workers`: `parallel.Workers` to compute the columns on, or a number of local processes (1: this
+    process). Each column is two independent runs from fresh contexts, so J is bit for bit the serial
+    one. `meanwhile()` runs here as they compute (`Workers.map`).
     """
     settings = settings or FullModelSettings()
-    model = RabbitModel(gait.params)
-    zd = _zero_dynamics_with_fixed_point(gait, model)
-    q_star, v_star = zd.pre_impact_state(zd.zeta_star)
-    x_star = np.concatenate([q_star[:NU], v_star])
-    loop = build_closed_loop(gait, stabiliser=settings.stabiliser)
-
-    def poincare(coords):
-        q = pre_impact_configuration(model, coords[:NU])
-        impact = rigid_impact(model, q, coords[NU:])
-        x, _ = _one_step(loop, (impact.q_plus, impact.v_plus), settings)
-        return np.concatenate([x[:NU], x[NQ:]])
-
-    def column(j: int) -> np.ndarray:
-        e = np.zeros(2 * NQ - 1)
-        e[j] = h
-        return (poincare(x_star + e) - poincare(x_star - e)) / (2 * h)
-
-    return np.column_stack(map_forked(column, range(2 * NQ - 1), workers, meanwhile))
+    with workers_for(workers) as pool:
+        _zero_dynamics_with_fixed_point(gait, RabbitModel(gait.params))  # before any work: an orbit
+        columns = [_Column(gait, settings, h, j) for j in range(2 * NQ - 1)]
+        try:
+            return np.column_stack(pool.map(_column, columns, meanwhile))
+        finally:
+            _BUILT.clear()
 
 
 def sorted_eigenvalues(J: np.ndarray) -> np.ndarray:
@@ -328,11 +378,10 @@ def analyze(
     full_order: bool = True,
     verify: bool = False,
     settings: FullModelSettings | None = None,
-    workers: int = 1,
+    workers: int | Workers = 1,
 ) -> dict:
     """Everything `rabbit-drake analyze` reports, as a JSON-ready dict (`workers`: see
     `full_order_jacobian`; the reduced-order analysis runs here while they compute)."""
-    check_workers(workers)  # before the work
     gains = gains if gains is not None else PiGains(5.0, 2.0)
     reduced = {}  # filled by reduced_order, here, while the workers compute the full-order map
 
@@ -343,10 +392,12 @@ def analyze(
         eig = sorted_eigenvalues(closed_loop_matrix(lin, gains.Kp, gains.KI))
         reduced.update(lin=lin, table=table, gains=recommend_gains(lin), eig=eig)
 
-    if full_order:
-        J = full_order_jacobian(gait, settings, workers=workers, meanwhile=reduced_order)
-    else:
-        reduced_order()
+    with workers_for(workers) as pool:
+        if full_order:
+            J = full_order_jacobian(gait, settings, workers=pool, meanwhile=reduced_order)
+        else:
+            reduced_order()
+        fd = verify_linearisation(gait, settings, workers=pool) if verify else None
     lin, table, eig = reduced["lin"], reduced["table"], reduced["eig"]
     out = {
         "gait": gait.name,
@@ -364,7 +415,6 @@ def analyze(
     if full_order:
         out["full_order_eigenvalues"] = _complex_list(sorted_eigenvalues(J))
     if verify:
-        fd = verify_linearisation(gait, settings, workers=workers)
         out["finite_difference_check"] = {
             **{
                 k: {

@@ -1,44 +1,37 @@
 """Sweeps: many Scenarios on a laptop's cores or a Dask cluster, giving the same rows whichever.
 
 A worker receives plain data (a Scenario as a dict), builds its own diagram and returns plain
-data (one row of figures and the run's per-step table): pydrake Diagrams do not pickle, and a
-System is never shared between threads. Every number of a run comes from its Scenario (noise
-from its `seed`), so rows do not depend on where or in which order they ran.
-
-Schedulers:
-- ``"serial"``: in this process;
-- ``"processes"`` (default): a local process pool over `workers` processes (default: all cores);
-- ``"dask-local"``: a Dask ``LocalCluster`` of `workers` single-threaded processes (the
-  ``cluster`` extra: dask and distributed);
-- ``"tcp://HOST:PORT"``: a running Dask distributed scheduler. Start its workers with one
-  thread each (``dask worker tcp://HOST:PORT --nthreads 1``) and this package installed.
-
-A Ctrl-C interrupts this process only: the local workers ignore SIGINT (a terminal sends it to
-every process of its group), and the pool is stopped at once, running runs killed.
+data (one row of figures and the run's per-step table). Every number of a run comes from its
+Scenario (noise from its `seed`), so rows do not depend on where or in which order they ran. The
+runs go to `parallel.Workers` (its schedulers: serial, processes, dask-local, tcp://HOST:PORT).
 """
 
 from __future__ import annotations
 
-import concurrent.futures
-import contextlib
 import dataclasses
 import hashlib
 import itertools
 import json
 import math
-import multiprocessing
-import os
-import signal
-import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .files import Interrupted, read_json, replacing, sigint_held
+from .files import Interrupted, read_json, replacing
+from .parallel import SCHEDULERS, Workers, check_workers  # noqa: F401 - importable from here as before
 from .progress import ProgressBar
-from .scenario import Scenario, ScenarioError, check_field, check_needs, field_names, run_scenario
+from .scenario import (
+    Scenario,
+    ScenarioError,
+    check_field,
+    check_needs,
+    field_names,
+    gait_data,
+    run_scenario,
+    scenario_gait,
+)
 
 SWEEP_FORMAT = "rabbit-drake-sweep"
 SWEEP_VERSION = 1
@@ -63,7 +56,6 @@ SECONDS_PER_STEP_MEASURED = (
     "benchmarks/step_seconds.py on a 2-core x86_64 machine shared with other work (load 1.5), 2026-12-24"
 )
 COST_FIELDS = ("steps", "ground", "stabiliser", "control_period")  # what decides a run's cost
-SCHEDULERS = ("serial", "processes", "dask-local")
 ROW_FIGURES = (
     "status",
     "reason",
@@ -147,12 +139,17 @@ class SweepSpec:
         run, with where they are. (Fields that conflict, such as kp without ki, are found when the
         runs are built, also before any run.)"""
         grid = dict(self.grid)
+        gaits = []
         for i, gait in enumerate(grid.get("gait", ())):
             try:
-                check_field("gait", gait)
+                gaits.append(scenario_gait(gait))  # a Gait's JSON object read once, as a Gait
             except ScenarioError as err:
                 raise ValueError(f"sweep grid gait[{i}]: {err.why}") from None
-        gaits = grid.get("gait", (self.base.gait,))
+        if "gait" in grid:
+            object.__setattr__(
+                self, "grid", tuple((k, tuple(gaits) if k == "gait" else v) for k, v in self.grid)
+            )
+        gaits = gaits or (self.base.gait,)
         integer = {f.name for f in dataclasses.fields(Scenario) if f.type in ("int", int)}
 
         def check(where, name, value):
@@ -228,7 +225,7 @@ class SweepSpec:
             "format": SWEEP_FORMAT,
             "version": SWEEP_VERSION,
             "base": self.base.to_dict(),
-            "grid": {k: list(v) for k, v in self.grid},
+            "grid": {k: [gait_data(g) for g in v] if k == "gait" else list(v) for k, v in self.grid},
             "random": {k: [lo, hi] for k, lo, hi in self.random},
             "samples": self.samples,
             "seed": self.seed,
@@ -298,42 +295,8 @@ def run_one(scenario: dict) -> tuple[dict, list[dict]]:
         summary.update(status="invalid_scenario", reason=str(err), steps_walked=0)
         steps = []
     key = s.key()
-    row = {"run_id": key, **s.to_dict(), **{k: summary[k] for k in ROW_FIGURES}}
+    row = {"run_id": key, **s.to_row(), **{k: summary[k] for k in ROW_FIGURES}}
     return row, [{"run_id": key, **step} for step in steps]
-
-
-def _worker_init() -> None:
-    # One BLAS thread per worker: the machine's cores are the pool's, and sums stay in one order.
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    os.environ.setdefault("MKL_NUM_THREADS", "1")
-
-
-def _ignore_sigint() -> None:
-    """A worker's initializer: a Ctrl-C is for the process that started it, which then stops it."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if hasattr(signal, "pthread_sigmask"):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-
-
-def _stop_process_pool(pool: concurrent.futures.ProcessPoolExecutor) -> None:
-    """Shut `pool` down now: runs not started are cancelled and running ones killed (a run takes up
-    to seconds; an interrupted caller waits for none)."""
-    processes = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        process.terminate()
-    for process in processes:
-        process.join(1.0)
-
-
-def _kill_dask_workers(cluster) -> None:
-    """The worker processes of a Dask LocalCluster killed, not restarted: a worker in a run answers
-    no request to close, and its nanny waits 4 s before killing it."""
-    for nanny in list(getattr(cluster, "workers", {}).values()):
-        with contextlib.suppress(Exception):
-            nanny.close_gracefully()  # the nanny restarts no worker that exits after this
-            os.kill(nanny.pid, signal.SIGKILL)
 
 
 @dataclass(frozen=True)
@@ -343,216 +306,6 @@ class SweepResult:
 
     def by_id(self) -> dict:
         return {r["run_id"]: r for r in self.rows}
-
-
-def _scheduler_name(scheduler: str) -> str:
-    if scheduler in SCHEDULERS or (isinstance(scheduler, str) and scheduler.startswith("tcp://")):
-        return scheduler
-    raise ValueError(
-        f"scheduler must be one of {', '.join(SCHEDULERS)} or tcp://HOST:PORT, got {scheduler!r}"
-    )
-
-
-def check_workers(workers) -> None:
-    """ValueError unless `workers` (a number of processes) is an integer >= 1."""
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-
-
-# The function a worker of `map_forked` applies: inherited through fork, never pickled (a diagram
-# does not pickle), and set only in the worker processes.
-_FORKED_FUNCTION = {}
-
-
-def _set_forked_function(function) -> None:
-    _ignore_sigint()
-    _FORKED_FUNCTION["f"] = function
-
-
-def _call_forked_function(item):
-    return _FORKED_FUNCTION["f"](item)
-
-
-def map_forked(function, items, workers: int, meanwhile: Callable[[], None] | None = None) -> list:
-    """[function(item) for item in items], on `workers` processes forked from this one where fork is
-    safe (Linux, and this process not a daemon), else here. The workers inherit `function` and all
-    it holds, so it may close over Drake systems (which `Workers` cannot take: a diagram does not
-    pickle); only the items and results travel.
-
-    `meanwhile()`, if given, runs in this process while the workers compute (before the items when
-    they run here): work of the caller's that does not need their results, which would otherwise
-    wait for them. It runs after the fork, so the workers do not see what it does.
-    """
-    check_workers(workers)
-    if meanwhile is not None and not callable(meanwhile):
-        raise ValueError(f"meanwhile must be a function of no arguments, got {meanwhile!r}")
-    items = list(items)
-    workers = min(workers, len(items), os.cpu_count() or 1)
-    # A daemonic process (a Dask worker, say) may not have children: its runs stay in it.
-    if workers < 2 or not sys.platform.startswith("linux") or multiprocessing.current_process().daemon:
-        if meanwhile is not None:
-            meanwhile()
-        return [function(item) for item in items]
-    pool = concurrent.futures.ProcessPoolExecutor(
-        workers,
-        mp_context=multiprocessing.get_context("fork"),
-        initializer=_set_forked_function,
-        initargs=(function,),
-    )
-    try:
-        with sigint_held(spawn=False):
-            results = pool.map(_call_forked_function, items)
-        if meanwhile is not None:
-            meanwhile()
-        results = list(results)
-    except BaseException:  # a Ctrl-C or a failure: wait for no running item
-        _stop_process_pool(pool)
-        raise
-    pool.shutdown()
-    return results
-
-
-class Workers:
-    """Where runs go: this process, a local process pool or a Dask cluster, started once and reused
-    (an envelope's bisection rounds share one pool). Use as a context manager, or `close()`.
-
-    When `map` or `run` raises (a Ctrl-C in this process, a run that failed), the runs still queued
-    are cancelled and the local processes stopped at once; the next call starts new ones."""
-
-    def __init__(self, scheduler: str = "processes", workers: int | None = None):
-        self.scheduler = _scheduler_name(scheduler)
-        if workers is not None:
-            check_workers(workers)
-        self.workers = workers
-        self._pool = None
-        self._client = None
-        self._cluster = None
-
-    def __enter__(self) -> Workers:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-    def close(self, now: bool = False) -> None:
-        """Stop the workers; `now`: without waiting for running runs (killed: local processes)."""
-        if self._pool is not None:
-            if now:
-                _stop_process_pool(self._pool)
-            else:
-                self._pool.shutdown()
-            self._pool = None
-        if self._client is None and self._cluster is None:
-            return
-        import logging
-
-        log = logging.getLogger("distributed")
-        level = log.level
-        if now:  # the connections a kill breaks are logged with tracebacks; the user stopped it all
-            log.setLevel(logging.CRITICAL)
-        try:
-            if now and self._cluster is not None:
-                _kill_dask_workers(self._cluster)
-            if self._client is not None:
-                self._client.close()
-                self._client = None
-            if self._cluster is not None:
-                self._cluster.close()
-                self._cluster = None
-        finally:
-            log.setLevel(level)
-
-    def describe(self) -> str:
-        """'2 worker processes', 'this process' or the Dask scheduler, for progress lines."""
-        if self.scheduler == "serial" or (self.scheduler == "processes" and self.workers == 1):
-            return "this process"
-        if self.scheduler == "processes":
-            return f"{self.workers or os.cpu_count() or 1} worker processes"
-        return f"Dask ({self.scheduler})"
-
-    def map(self, function, items) -> list:
-        """[function(item) for item in items] on these workers, in order (a picklable function)."""
-        items = list(items)
-        if (
-            self.scheduler == "serial"
-            or (self.scheduler == "processes" and self.workers == 1)
-            or len(items) < 2
-        ):
-            return [function(item) for item in items]
-        try:
-            if self.scheduler == "processes":
-                pool = self._process_pool()
-                with sigint_held():
-                    results = pool.map(function, items)
-                return list(results)
-            client = self._dask()
-            return client.gather(client.map(function, items, pure=False))
-        except BaseException:
-            self.close(now=True)
-            raise
-
-    def _process_pool(self):
-        if self._pool is None:
-            _worker_init()  # spawned workers inherit this process's environment (before numpy loads)
-            self._pool = concurrent.futures.ProcessPoolExecutor(
-                max_workers=self.workers or os.cpu_count() or 1,
-                mp_context=multiprocessing.get_context("spawn"),
-                initializer=_ignore_sigint,
-            )
-        return self._pool
-
-    def run(self, todo: dict, finished) -> None:
-        """run_one on each (key -> scenario dict); finished(key, result) as they complete."""
-        if not todo:
-            return
-        if self.scheduler == "serial" or (self.scheduler == "processes" and self.workers == 1):
-            for key, data in todo.items():
-                finished(key, run_one(data))
-            return
-        try:
-            if self.scheduler == "processes":
-                pool = self._process_pool()
-                with sigint_held():
-                    futures = {pool.submit(run_one, data): key for key, data in todo.items()}
-                for future in concurrent.futures.as_completed(futures):
-                    finished(futures[future], future.result())
-            else:
-                from distributed import as_completed
-
-                client = self._dask()
-                futures = {
-                    client.submit(run_one, data, key=f"rabbit-drake-{key}", pure=False): key
-                    for key, data in todo.items()
-                }
-                for future in as_completed(futures):
-                    finished(futures[future], future.result())
-        except BaseException:
-            self.close(now=True)
-            raise
-
-    def _dask(self):
-        if self._client is None:
-            try:
-                from distributed import Client, LocalCluster
-            except ImportError:
-                raise ValueError(
-                    f"scheduler {self.scheduler!r} needs dask and distributed: "
-                    "pip install 'rabbit-drake[cluster]'"
-                ) from None
-            if self.scheduler == "dask-local":
-                _worker_init()
-                # The cluster's thread starts its processes: with SIGINT blocked, as they inherit.
-                with sigint_held():
-                    self._cluster = LocalCluster(
-                        n_workers=self.workers or os.cpu_count() or 1,
-                        threads_per_worker=1,
-                        processes=True,
-                        dashboard_address=None,
-                    )
-                self._client = Client(self._cluster)
-            else:
-                self._client = Client(self.scheduler)
-        return self._client
 
 
 def run_sweep(
@@ -595,7 +348,7 @@ def run_sweep(
             on_result(*value)
 
     try:
-        pool.run(todo, finished)
+        pool.run(run_one, todo, finished)
     finally:
         bar.close()
         if own:
@@ -835,7 +588,6 @@ __all__ = [
     "Workers",
     "check_workers",
     "journal_path",
-    "map_forked",
     "read_table",
     "run_one",
     "run_sweep",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
 import json
 import math
 from dataclasses import dataclass, field
@@ -260,6 +261,30 @@ class Gait:
     def with_delta_alpha(self, delta_alpha, name: str | None = None) -> Gait:
         """The same gait with another delta_alpha (validated: eq. 12)."""
         return dataclasses.replace(self, delta_alpha=delta_alpha, name=self.name if name is None else name)
+
+    def at(self, w: float) -> Gait:
+        """The gait the PI supervisor walks at offset `w`: alpha + w delta_alpha (eq. 13), with the same
+        delta_alpha, named for the offset ("wgk2003-0.50 at w = +0.1"). delta_alpha vanishes in
+        columns 0, 1, M-1 and M (eq. 12), so the shifted gait keeps theta+, theta- and impact
+        invariance. Its report is empty: the figures of this gait's report are those of w = 0."""
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w):
+            raise ValueError(f"Gait.at: w must be a finite number, got {w!r}")
+        return dataclasses.replace(
+            self,
+            alpha=self.alpha + w * self.delta_alpha,
+            name=f"{self.name} at w = {w:+g}",
+            report={},
+        )
+
+    def key(self) -> str:
+        """A stable identifier of the gait (the hash of its JSON, `to_json`), equal for equal gaits
+        wherever they were made or loaded."""
+        return self._key
+
+    @functools.cached_property
+    def _key(self) -> str:
+        text = json.dumps(self.to_json(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     # --------------------------------------------------------------- outputs
     def outputs(self, q, qdot, alpha=None):

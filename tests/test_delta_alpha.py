@@ -157,19 +157,25 @@ def test_invalid_delta_alpha_in_a_gait_file_is_a_clear_error(tmp_path, change, m
         Gait.load(tmp_path / "shape.json")
 
 
-def test_compare_pairs_each_delta_alpha_with_its_gains_on_forked_workers(gait, monkeypatch):
+def test_compare_pairs_each_delta_alpha_with_its_gains(gait, monkeypatch):
     """`compare`'s four experiment A walks (faked here: each answers what it was given) go to the
-    right delta_alpha and gains, back in order from the forked workers."""
+    right delta_alpha and gains, back in order; each is a picklable item (a Gait and gains) that a
+    pool's worker runs as it is."""
+    import pickle
+
     from rabbit_drake import delta_alpha
 
+    jobs = []
+
     def fake_run(job):
+        jobs.append(pickle.loads(pickle.dumps(job)))
         walked, gains = job
         return {"delta_alpha": walked.delta_alpha.tolist(), "Kp": None if gains is None else gains.Kp}
 
     monkeypatch.setattr(delta_alpha, "_experiment_a_run", fake_run)
     with pytest.raises(ValueError, match="workers"):
         delta_alpha.compare(gait, workers=0)  # before any work
-    result = delta_alpha.compare(gait, workers=2)
+    result = delta_alpha.compare(gait, workers=1)  # in this process, where the fake is
     assert result["paper"]["delta_alpha"] != result["optimised"]["delta_alpha"]
     for label in ("paper", "optimised"):
         entry = result[label]
@@ -177,3 +183,4 @@ def test_compare_pairs_each_delta_alpha_with_its_gains_on_forked_workers(gait, m
         assert runs["paper_gains"] == {"delta_alpha": entry["delta_alpha"], "Kp": None}
         recommended = entry["recommended_gains"]["Kp"]
         assert runs["recommended_gains"] == {"delta_alpha": entry["delta_alpha"], "Kp": recommended}
+    assert len(jobs) == 4 and all(np.array_equal(job[0].alpha, gait.alpha) for job in jobs)

@@ -154,8 +154,8 @@ def test_realistic_runs_sit_beside_the_ideal_ones(tmp_path):
 def test_reproduce_gives_the_same_report_serially_and_on_a_process_pool(tmp_path):
     import dataclasses
 
-    from rabbit_drake.envelopes import Runner
     from rabbit_drake.experiments import EXPERIMENTS
+    from rabbit_drake.parallel import Workers
     from rabbit_drake.reproduce import reproduce
 
     short = {
@@ -163,9 +163,9 @@ def test_reproduce_gives_the_same_report_serially_and_on_a_process_pool(tmp_path
         for key in ("A", "B")
     }
     serial = reproduce(tmp_path / "serial", progress=lambda m: None, experiments=short, realistic=False)
-    with Runner("processes", 2, progress=False) as runner:
+    with Workers("processes", 2) as workers:
         pooled = reproduce(
-            tmp_path / "pool", progress=lambda m: None, experiments=short, realistic=False, runner=runner
+            tmp_path / "pool", progress=lambda m: None, experiments=short, realistic=False, workers=workers
         )
     assert serial["experiments"] == pooled["experiments"]
     assert len(pooled["experiments"]["B"]["runs"]["with_pi"]["steps"]) == 3

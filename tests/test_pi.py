@@ -81,52 +81,64 @@ def test_full_order_poincare_map_theorem_2(gait, lin):
     assert np.all(eig[1:] < 1e-3)
 
 
-def test_forked_workers_give_the_serial_numbers(gait):
-    # `full_order_jacobian(workers=...)` forks workers that inherit a closure over a Drake diagram:
-    # here 1-step walks from perturbed states of one closed loop, forked and in this process.
-    from rabbit_drake.closed_loop import fixed_point_state
-    from rabbit_drake.sweep import map_forked
-
-    loop = build_closed_loop(gait)
-    q0, v0 = fixed_point_state(gait)
-
-    def one_step(k):
-        run = walk(loop, 1, initial_state=(q0, v0 * (1 + 1e-3 * k)))
-        return np.array([run.steps[0].rate, run.steps[0].step_time])
-
-    serial = map_forked(one_step, range(3), workers=1)
-    forked = map_forked(one_step, range(3), workers=2)
-    assert all(np.array_equal(a, b) for a, b in zip(serial, forked))
-    # `meanwhile` runs once, in this process, while the forked workers are there (`analyze` does
-    # the reduced-order analysis so); without workers, before the items.
+def test_pool_workers_give_the_serial_numbers(gait):
+    # The full-order Jacobian's columns are data (a gait and numbers): each spawned worker builds its
+    # own closed loop and walks from fresh contexts, so the columns are bit for bit the serial ones.
     import multiprocessing
     import os
 
-    seen = []
+    from rabbit_drake.parallel import Workers
+
+    serial = full_order_jacobian(gait, workers=1)
+    seen = []  # `meanwhile` runs once, in this process, while the workers compute
     meanwhile = lambda: seen.append((os.getpid(), len(multiprocessing.active_children())))  # noqa: E731
-    again = map_forked(one_step, range(3), workers=2, meanwhile=meanwhile)
-    assert all(np.array_equal(a, b) for a, b in zip(serial, again))
-    assert len(seen) == 1 and seen[0][0] == os.getpid() and seen[0][1] == 2
-    order = []
-    map_forked(order.append, range(2), workers=1, meanwhile=lambda: order.append("meanwhile"))
-    assert order == ["meanwhile", 0, 1]
-    with pytest.raises(ValueError, match="meanwhile must be a function of no arguments, got 5"):
-        map_forked(order.append, range(2), workers=2, meanwhile=5)  # before any work
-    assert order == ["meanwhile", 0, 1]
-    assert not np.array_equal(serial[0], serial[2])  # the items differ, and so do their results
-    # In a daemonic process (a Dask worker, say), which may not have children, the runs stay in it.
-    fork = multiprocessing.get_context("fork")
-    answers = fork.Queue()
-    daemon = fork.Process(target=lambda: answers.put(map_forked(lambda k: k * k, range(4), 2)), daemon=True)
-    daemon.start()
-    assert answers.get(timeout=60) == [0, 1, 4, 9]
-    daemon.join(timeout=60)
-    assert daemon.exitcode == 0
+    with Workers("processes", 2) as pool:
+        pooled = full_order_jacobian(gait, workers=pool, meanwhile=meanwhile)
+        assert len(seen) == 1 and seen[0][0] == os.getpid() and seen[0][1] == 2
+        again = verify_linearisation(gait, table=False, workers=pool)
+    assert np.array_equal(serial, pooled)
+    assert again == verify_linearisation(gait, table=False, workers=1)
+    assert len(np.unique(serial)) > 10  # the columns differ, and so do their runs
     for bad in (0, 1.5, True):
         with pytest.raises(ValueError, match="workers must be an integer >= 1"):
             full_order_jacobian(gait, workers=bad)
         with pytest.raises(ValueError, match="workers must be an integer >= 1"):
             verify_linearisation(gait, workers=bad)
+
+
+def test_workers_map_in_order_with_meanwhile_and_in_a_daemon():
+    import math
+
+    from rabbit_drake.parallel import Workers
+
+    order = []
+    with Workers("serial") as here:  # without workers, `meanwhile` before the items
+        here.map(order.append, range(2), meanwhile=lambda: order.append("meanwhile"))
+        assert order == ["meanwhile", 0, 1]
+        with pytest.raises(ValueError, match="meanwhile must be a function of no arguments, got 5"):
+            here.map(order.append, range(2), meanwhile=5)  # before any work
+    assert order == ["meanwhile", 0, 1]
+    # In a daemonic process (a Dask worker, say), which may not have children, the items stay in it.
+    import multiprocessing
+
+    context = multiprocessing.get_context("spawn")
+    answers = context.Queue()
+    daemon = context.Process(target=_squares_in_a_pool, args=(answers,), daemon=True)
+    daemon.start()
+    assert answers.get(timeout=60) == [0.0, 1.0, 2.0, 3.0]
+    daemon.join(timeout=60)
+    assert daemon.exitcode == 0
+    assert math.isclose(Workers("processes", 2).map(math.sqrt, [4.0])[0], 2.0)
+
+
+def _squares_in_a_pool(answers):
+    import math
+
+    from rabbit_drake.parallel import Workers
+
+    with Workers("processes", 2) as pool:
+        assert pool.here
+        answers.put(pool.map(math.sqrt, [0.0, 1.0, 4.0, 9.0]))
 
 
 def estimated_spectral_radius(errors: np.ndarray) -> float:

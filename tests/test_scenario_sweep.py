@@ -13,6 +13,7 @@ from rabbit_drake.plant import RabbitPlant
 from rabbit_drake.scenario import Scenario, run_scenario
 from rabbit_drake.supervisor import PiGains, SetpointSchedule
 from rabbit_drake.sweep import SweepSpec, read_table, run_sweep, steps_path, sweep_to_file
+from rabbit_drake.virtual_constraints import Gait
 
 
 def test_scenario_json_round_trip_and_validation(tmp_path):
@@ -193,9 +194,45 @@ def test_sweep_on_a_running_dask_scheduler_by_address():
 def test_workers_map_keeps_the_order():
     import math
 
-    from rabbit_drake.sweep import Workers
+    from rabbit_drake.parallel import Workers
 
     items = [4.0, 9.0, 16.0, 25.0]
     for scheduler in ("serial", "processes"):
         with Workers(scheduler, 2) as workers:
             assert workers.map(math.sqrt, items) == [2.0, 3.0, 4.0, 5.0]
+
+
+def test_a_scenario_with_a_gait_object_serialises_it_inline_and_runs_anywhere(tmp_path):
+    """A Gait in memory (here the paper's gait at a PI offset): its Scenario's file holds the gait, runs
+    again as it is, and gives the same rows serially, on the process pool and on Dask."""
+    gait = load_gait("wgk2003-0.50").at(0.05)
+    s = Scenario(gait=gait, steps=2)
+    assert s.gait is gait and s.gait_name == "wgk2003-0.50 at w = +0.05"
+    assert s.to_json()["gait"] == gait.to_json()  # inline, as its JSON object
+    loaded = Scenario.load(s.save(tmp_path / "s.json"))
+    assert loaded == s and loaded.key() == s.key() and loaded.gait is not gait
+    assert np.array_equal(loaded.load_gait().alpha, gait.alpha)
+    assert Scenario.from_row(s.to_row()) == s  # a sweep's row holds the gait's JSON text
+    assert s != s.replace(gait="wgk2003-0.50") and s.replace(steps=3) != s
+    named = Scenario(steps=2)
+    assert named.to_dict()["gait"] == "wgk2003-0.50" and named.key() == Scenario(steps=2).key()
+    with pytest.raises(ValueError, match="scenario gait: must be a shipped gait name, a gait file or a Gait"):
+        Scenario(gait=3)
+    with pytest.raises(ValueError, match="violates the impact-invariance"):
+        Scenario(gait=Gait(gait.alpha + 1e-3, gait.theta_plus, gait.theta_minus, gait.params))
+    scenarios = [s, s.replace(kp=5.0, ki=2.0, setpoint="0.5"), named]
+    serial = run_sweep(scenarios, scheduler="serial", progress=False)
+    pool = run_sweep(scenarios, scheduler="processes", workers=2, progress=False)
+    dask = run_sweep(scenarios, scheduler="dask-local", workers=2, progress=False)
+    assert serial.rows == pool.rows == dask.rows and serial.steps == pool.steps == dask.steps
+    assert [r["status"] for r in serial.rows] == ["walking"] * 3
+    # The gait moved by w = +0.05 walks faster than the gait; with PI back to 0.5 m/s from w = 0.05.
+    assert serial.rows[0]["final_rate"] > 0.52 > 0.5 == pytest.approx(serial.rows[2]["final_rate"], abs=1e-4)
+    # In a sweep's spec and table: the grid takes gaits too, the table keeps the gait as its JSON text.
+    spec = SweepSpec(Scenario(steps=1), grid={"gait": [gait, "wgk2003-0.50"]})
+    assert SweepSpec.from_json(json.loads(json.dumps(spec.to_json()))).scenarios() == spec.scenarios()
+    out = tmp_path / "runs.parquet"
+    sweep_to_file(spec, out, scheduler="serial", progress=False)
+    rows = read_table(out)
+    assert [Scenario.from_row(r) for r in rows] == spec.scenarios()
+    assert json.loads(rows[0]["gait"])["name"] == gait.name and rows[1]["gait"] == "wgk2003-0.50"
