@@ -14,7 +14,6 @@ import numpy as np
 from rabbit_drake import load_gait
 from rabbit_drake.speed_band import speed_band
 from rabbit_drake.step_map import linearise, spectral_radius
-from rabbit_drake.virtual_constraints import Gait
 
 NODES = 1024
 
@@ -27,15 +26,7 @@ print(f"{name}: orbits for w in {span} walk at {band.rate_low:.4f}-{band.rate_hi
 print(f"  low edge: {band.limit_low}; high edge: {band.limit_high}")
 print(f"{'w':>8}{'rate m/s':>10}{'b1':>10}{'a21':>10}{'b2':>9}{'radius':>9}  (Kp = {kp:g}, KI = {ki:g})")
 for w in np.linspace(band.w_low, band.w_high, 12):
-    shifted = Gait(
-        gait.alpha + w * gait.delta_alpha,
-        gait.theta_plus,
-        gait.theta_minus,
-        gait.params,
-        name,
-        delta_alpha=gait.delta_alpha,
-    )
-    lin = linearise(shifted, nodes=NODES)
+    lin = linearise(gait.at(float(w)), nodes=NODES)
     radius = spectral_radius(lin, kp, ki)
     print(
         f"{w:>8.3f}{lin.rate_star:>10.4f}{lin.b1:>10.3f}{lin.a21:>10.2e}{lin.b2:>9.4f}{radius:>9.3f}"

@@ -161,7 +161,6 @@ def gain_stable_band(
     hold a speed outside it. The edges to `tolerance` in w (1e-5: the rates to 1e-5 m/s), the
     linearisation on LINEARISATION_NODES nodes (converged, `orbit.INTERPOLATION_TOLERANCE`)."""
     from .step_map import linearise, spectral_radius
-    from .virtual_constraints import Gait
 
     gait = load_gait(gait_name)
     model = RabbitModel(gait.params)
@@ -169,21 +168,14 @@ def gain_stable_band(
     band = _speed_band(gait_name, delta_alpha) if band is _COMPUTE else band
     if band is None:
         return None
+    along = gait.with_delta_alpha(delta_alpha)
 
     @functools.cache
     def rate_if_stable(w: float) -> float | None:
         rate, _ = admissible_orbit(gait, w, delta_alpha, model)
         if rate is None:
             return None
-        shifted = Gait(
-            gait.alpha + w * delta_alpha,
-            gait.theta_plus,
-            gait.theta_minus,
-            gait.params,
-            gait.name,
-            delta_alpha=delta_alpha,
-        )
-        lin = linearise(shifted, delta_alpha, model, nodes=LINEARISATION_NODES)
+        lin = linearise(along.at(w), model=model, nodes=LINEARISATION_NODES)
         return rate if spectral_radius(lin, gains[0], gains[1]) < 1 else None
 
     if rate_if_stable(0.0) is None:

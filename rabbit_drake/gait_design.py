@@ -262,7 +262,7 @@ class WarmStart:
                 w_good = lo
                 break
             w_good = w
-        free = (gait.alpha + w_good * d)[:, 2:]
+        free = gait.with_delta_alpha(d).at(w_good).alpha[:, 2:]
         return cls(free, f"gait {gait.name} ({v0:.4g} m/s) moved along its delta_alpha to {speed:.4g} m/s")
 
     def alpha_free(self, model: RabbitModel, order: int) -> np.ndarray:

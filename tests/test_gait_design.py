@@ -208,7 +208,7 @@ def test_progress_says_where_the_gait_stands():
         unstable
     )
     # Beyond the speed band's lower edge (w = -0.32) the orbit is gone: said so, no merit-function values.
-    gone = line(gait.alpha + -0.5 * gait.delta_alpha)
+    gone = line(gait.at(-0.5).alpha)
     assert "no periodic orbit yet" in gone and "cost" not in gone
 
 

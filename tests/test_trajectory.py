@@ -21,7 +21,6 @@ from rabbit_drake.trajectory import (
     trajectory_format,
     write_trajectory,
 )
-from rabbit_drake.virtual_constraints import default_delta_alpha
 
 NAMES = (
     ["t", "q31", "q32", "q41", "q42", "q1", "dq31", "dq32", "dq41", "dq42", "dq1"]
@@ -174,13 +173,13 @@ def test_stance_foot_jumps_by_the_step_length_to_where_the_swing_foot_struck(run
 
 def test_w_is_the_supervisors_for_each_step_and_y_is_eq_3_at_q_and_w(run):
     gait, result, traj = run
-    delta_alpha = default_delta_alpha(gait.order)
+    assert gait.has_default_delta_alpha  # the loop walks on alpha + w delta_alpha: Gait.at(w)
     assert result.steps[1].w == pytest.approx(5.0 * (0.45 - result.steps[0].rate))
     for s in result.steps:
         inside = traj.step == s.step
         assert np.all(traj.w[inside] == s.w)
     for j in np.linspace(0, len(traj) - 1, 25).astype(int):
-        y, ydot = gait.outputs(traj.q[:, j], traj.qdot[:, j], gait.alpha + traj.w[j] * delta_alpha)
+        y, ydot = gait.outputs(traj.q[:, j], traj.qdot[:, j], gait.at(traj.w[j]).alpha)
         np.testing.assert_allclose(traj.y[:, j], y, atol=1e-14)
         np.testing.assert_allclose(traj.ydot[:, j], ydot, atol=1e-13)
 
@@ -209,8 +208,8 @@ def test_without_pi_w_is_the_fixed_one_and_a_loop_without_outputs_is_refused():
     result = walk(build_closed_loop(gait, trajectory=True), 1, w=0.1)
     traj = trajectory(result, w=0.1)
     np.testing.assert_array_equal(traj.w, 0.1)
-    delta_alpha = default_delta_alpha(gait.order)
-    y, _ = gait.outputs(traj.q[:, -1], traj.qdot[:, -1], gait.alpha + 0.1 * delta_alpha)
+    assert gait.has_default_delta_alpha
+    y, _ = gait.outputs(traj.q[:, -1], traj.qdot[:, -1], gait.at(0.1).alpha)
     np.testing.assert_allclose(traj.y[:, -1], y, atol=1e-14)
     with pytest.raises(ValueError, match="trajectory=True"):
         trajectory(walk(build_closed_loop(gait), 1))

@@ -90,3 +90,23 @@ def test_unreadable_and_unknown_gaits(tmp_path):
         Gait.load(tmp_path / "missing.json")
     with pytest.raises(GaitFileError, match="unknown gait 'rabbit-9'"):
         load_gait("rabbit-9")
+
+
+def test_gait_at_an_offset_is_alpha_plus_w_delta_alpha():
+    from rabbit_drake.gaits import load_gait
+
+    gait = load_gait("wgk2003-0.50")
+    moved = gait.at(0.1)
+    assert np.array_equal(moved.alpha, gait.alpha + 0.1 * gait.delta_alpha)
+    assert np.array_equal(moved.delta_alpha, gait.delta_alpha) and moved.name == "wgk2003-0.50 at w = +0.1"
+    assert (moved.theta_plus, moved.theta_minus) == (gait.theta_plus, gait.theta_minus)
+    assert moved.report == {} and gait.report  # the report's figures are those of w = 0
+    ends = [0, 1, gait.order - 1, gait.order]  # eq. (12): the offset leaves them, and impact invariance
+    assert (
+        np.array_equal(moved.alpha[:, ends], gait.alpha[:, ends]) and moved.check_impact_invariance() < 1e-12
+    )
+    assert gait.at(0.0).key() != gait.key() and gait.at(0.1).key() == moved.key()
+    assert np.array_equal(gait.at(-0.25).alpha, gait.alpha - 0.25 * gait.delta_alpha)
+    for bad in (float("nan"), "0.1", True):
+        with pytest.raises(ValueError, match="Gait.at: w must be a finite number"):
+            gait.at(bad)
