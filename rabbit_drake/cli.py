@@ -771,10 +771,7 @@ def cmd_simulate(args) -> int:
     )
     written = None
     if args.trajectory is not None:
-        from .trajectory import write_trajectory
-
-        meta = {"gait": run.loop.gait.name, "scenario": scenario.to_dict()}
-        written = write_trajectory(args.trajectory, run.walk, meta)
+        written = run.write_trajectory(args.trajectory)
     if args.json:
         data = {"scenario": scenario.to_dict(), **run.walk.to_dict()}
         if written is not None:
@@ -831,12 +828,17 @@ def cmd_analyze(args) -> int:
         check_figure_path("--figure", args.figure)
     gait = load_gait(args.gait)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
-    result = analyze(gait, gains, full_order=not args.no_full_order, verify=args.verify, workers=workers)
+    result = analyze(
+        gait,
+        gains,
+        full_order=not args.no_full_order,
+        verify=args.verify,
+        delta_alpha=args.optimise_delta_alpha,
+        experiment=not args.no_experiment,
+        workers=workers,
+    ).to_json()
     if args.optimise_delta_alpha:
-        from .delta_alpha import compare
-
-        comparison = compare(gait, experiment=not args.no_experiment, workers=workers)
-        result["delta_alpha_comparison"] = comparison
+        comparison = result["delta_alpha_comparison"]
         if args.save_gait:
             optimised = [list(row) for row in comparison["optimised"]["delta_alpha"]]
             name = f"{gait.name}-optimised-delta-alpha"
@@ -1046,7 +1048,7 @@ def cmd_reproduce(args) -> int:
             workers=workers,
         )
     print(f"report: {out / 'report.md'}")
-    return 0 if report["experiments"] else 1
+    return 0 if report.experiments else 1
 
 
 def _duration(seconds: float) -> str:
@@ -1135,7 +1137,7 @@ def cmd_envelope(args) -> int:
         options["samples"] = args.samples
     with keeps_on_interrupt("the envelope's runs were stopped; nothing written"):
         with Runner(args.scheduler, args.workers, progress=not args.quiet) as runner:
-            result = envelope(args.kind, args.gait, runner=runner, **options)
+            result = envelope(args.kind, args.gait, runner=runner, **options).to_json()
     if args.figure:
         draw = {
             "speed-range": lambda: figures.speed_range_figure(args.figure, result),

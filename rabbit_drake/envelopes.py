@@ -17,7 +17,9 @@ stayed within RABBIT's 150 N m.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -25,6 +27,7 @@ from .gaits import load_gait
 from .model import RabbitModel
 from .parallel import Workers
 from .params import RABBIT_TORQUE_LIMIT
+from .provenance import provenance
 from .scenario import Scenario
 from .speed_band import admissible_orbit, speed_band
 from .sweep import SweepSpec, run_sweep
@@ -38,6 +41,163 @@ HOLD_TOLERANCE = 0.01  # m/s: a rate held against a force, or recovered after a 
 RECOVERY_STEPS = 15
 PAPER_GAINS = (5.0, 2.0)
 LINEARISATION_NODES = 64  # the shipped gaits' interpolants are converged to 1e-12 at 64 nodes
+
+
+@dataclass(frozen=True, kw_only=True)
+class Envelope:
+    """What an envelope found, for one gait and one PI's gains (``kind`` names which; `KINDS`).
+    `figure` and `wall_time_s` are set by whoever drew it and timed it (`with_figure`, reproduce's
+    report); `provenance` records the versions and the seed (`provenance.provenance`)."""
+
+    kind: str
+    gait: str
+    gains: tuple[float, float]
+    figure: str | None = None
+    wall_time_s: float | None = None
+    provenance: dict = field(default_factory=dict)
+
+    def with_figure(self, figure, wall_time_s: float | None = None) -> Envelope:
+        """The same result with the file name of its figure (and the seconds it took)."""
+        changes = {"figure": str(figure)}
+        if wall_time_s is not None:
+            changes["wall_time_s"] = wall_time_s
+        return dataclasses.replace(self, **changes)
+
+    def line(self) -> str:
+        """One line of what it found (reproduce's progress and report.md: `envelope_line`)."""
+        return envelope_line(self.to_json())
+
+    def summary(self) -> str:
+        """What `rabbit-drake envelope KIND` prints (`envelope_summary`)."""
+        return envelope_summary(self.to_json())
+
+    def to_json(self) -> dict:
+        """The envelope as JSON (`rabbit-drake envelope --json`, and report.json's ``envelopes``)."""
+        out = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name in ("figure", "wall_time_s", "provenance"):
+                continue
+            out[f.name] = list(value) if isinstance(value, tuple) else value
+        for name in ("figure", "wall_time_s"):
+            if getattr(self, name) is not None:
+                out[name] = getattr(self, name)
+        out["provenance"] = self.provenance
+        return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class SpeedRange(Envelope):
+    """`speed_range`: the set-points reached in simulation (``simulated``, [low, high] m/s or None),
+    each edge's last set-point reached, first missed and why (``edges``), the band the zero dynamics
+    predict (``predicted``), what ends it (``predicted_limits``), the part of it where the gains
+    stabilise the linearised step map (``predicted_gain_stable``), and every set-point run
+    (``points``)."""
+
+    stabiliser: str
+    ramp_steps: int
+    steps: int
+    simulated: list | None
+    edges: dict
+    predicted: list | None
+    predicted_limits: dict | None
+    predicted_gain_stable: list | None
+    points: list
+
+
+@dataclass(frozen=True, kw_only=True)
+class HipForceEnvelope(Envelope):
+    """`hip_force`: the largest force, N, ``backward`` and ``forward``, that the walker survives
+    without PI (``without_pi``), holds its rate against with PI (``with_pi``) and survives with PI
+    (``with_pi_survived``); ``limit_tried``, the largest force of the doubling grid."""
+
+    stabiliser: str
+    from_step: int
+    without_pi: dict
+    with_pi: dict
+    with_pi_survived: dict
+    limit_tried: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class MismatchEnvelope(Envelope):
+    """`mismatch`: for ``without_pi`` and ``with_pi``, the ``walking_fraction`` of the draws that
+    passed, the 95th percentile of their rate errors (``rate_error_p95``, m/s) and every draw
+    (``runs``: its factors, whether it passed, its steady rate and why)."""
+
+    samples: int
+    seed: int
+    spread: float
+    without_pi: dict
+    with_pi: dict
+
+
+@dataclass(frozen=True, kw_only=True)
+class PushEnvelope(Envelope):
+    """`push`: for ``without_pi`` and ``with_pi``, every cell of the impulse x phase grid (``grid``:
+    recovered, and why) and the largest impulse recovered at each phase, ``backward`` and ``forward``
+    (``largest_recovered``, N s, by the phase's text)."""
+
+    push_step: int
+    duration: float
+    impulses: list
+    phases: list
+    without_pi: dict
+    with_pi: dict
+
+
+def envelope_line(data: dict) -> str:
+    """One line of what an envelope found, from its JSON (`Envelope.to_json`, as report.json keeps it)."""
+    kind = data["kind"]
+    if kind == "speed-range":
+        band = lambda b: "none" if b is None else f"{b[0]:.3f}-{b[1]:.3f} m/s"  # noqa: E731
+        return f"set-points reached {band(data['simulated'])}, predicted {band(data['predicted'])}"
+    if kind == "hip-force":
+        w, p, s = data["without_pi"], data["with_pi"], data["with_pi_survived"]
+        return (
+            f"survived without PI {w['backward']:.1f} N back / {w['forward']:.1f} N forward; with PI "
+            f"survived {s['backward']:.1f} / {s['forward']:.1f} N and held the rate against "
+            f"{p['backward']:.1f} / {p['forward']:.1f} N"
+        )
+    parts = []
+    for key in ("without_pi", "with_pi"):
+        r, name = data[key], key.replace("_", " ")
+        if kind == "mismatch":
+            p95 = "-" if r["rate_error_p95"] is None else f"{r['rate_error_p95']:.2g} m/s"
+            parts.append(f"{name}: {100 * r['walking_fraction']:.0f} % walk, p95 error {p95}")
+        else:
+            low = {d: min(v.values()) for d, v in r["largest_recovered"].items()}
+            parts.append(
+                f"{name}: every phase recovers {low['backward']:g} N s back, {low['forward']:g} forward"
+            )
+    return "; ".join(parts)
+
+
+def envelope_summary(data: dict) -> str:
+    """Two or three lines saying what an envelope found, from its JSON (`rabbit-drake envelope`)."""
+    kind, gait = data["kind"], data["gait"]
+    if kind == "speed-range":
+        fmt = lambda band: "none" if band is None else f"{band[0]:.3f} to {band[1]:.3f} m/s"  # noqa: E731
+        reached, predicted = fmt(data["simulated"]), fmt(data["predicted"])
+        return f"{gait}: set-points reached {reached}; predicted by the zero dynamics {predicted}"
+    if kind == "hip-force":
+        return f"{gait}: {envelope_line(data)}"
+    if kind == "mismatch":
+        spread = data["spread"]
+        lines = [f"{gait}: {data['samples']} draws of link factors in [{1 - spread:g}, {1 + spread:g}]"]
+        for key in ("without_pi", "with_pi"):
+            r = data[key]
+            p95 = "-" if r["rate_error_p95"] is None else f"{r['rate_error_p95']:.3g} m/s"
+            walking = f"{100 * r['walking_fraction']:.1f} % walk 40 steps"
+            lines.append(f"  {key.replace('_', ' ')}: {walking}, rate error p95 {p95}")
+        return "\n".join(lines)
+    lines = [f"{gait}: largest push recovered at each phase (N s over {data['duration'] * 1000:g} ms)"]
+    for key in ("without_pi", "with_pi"):
+        largest = data[key]["largest_recovered"]
+        for direction in ("backward", "forward"):
+            cells = ", ".join(f"s={s}: {v:g}" for s, v in largest[direction].items())
+            lines.append(f"  {key.replace('_', ' ')}, {direction}: {cells}")
+    return "\n".join(lines)
 
 
 class Runner:
@@ -229,7 +389,7 @@ def speed_range(
     ramp_steps: int = 20,
     steps: int = STEPS,
     runner: Runner | None = None,
-) -> dict:
+) -> SpeedRange:
     """The set-points event-based PI reaches from the gait's fixed point, simulated and predicted.
 
     The set-point moves linearly from the gait's rate to the target over the first `ramp_steps`
@@ -284,19 +444,19 @@ def speed_range(
             # The schedule carries the target to 6 decimals: that is the run's key in `tried`.
             row = tried[min(tried, key=lambda v, first=first: abs(v - first))]
             edges[side] = {"last_reached": last, "first_missed": first, "reason": missed(row, first)}
-    return {
-        "kind": "speed-range",
-        "gait": gait,
-        "gains": list(gains),
-        "stabiliser": stabiliser,
-        "ramp_steps": ramp_steps,
-        "steps": steps,
-        "simulated": simulated,
-        "edges": edges,
-        "predicted": None if predicted is None else [float(predicted[0]), float(predicted[1])],
-        "predicted_limits": None if band is None else {"low": band.limit_low, "high": band.limit_high},
-        "predicted_gain_stable": None if stable is None else [float(stable[0]), float(stable[1])],
-        "points": [
+    return SpeedRange(
+        kind="speed-range",
+        gait=gait,
+        gains=tuple(gains),
+        stabiliser=stabiliser,
+        ramp_steps=ramp_steps,
+        steps=steps,
+        simulated=simulated,
+        edges=edges,
+        predicted=None if predicted is None else [float(predicted[0]), float(predicted[1])],
+        predicted_limits=None if band is None else {"low": band.limit_low, "high": band.limit_high},
+        predicted_gain_stable=None if stable is None else [float(stable[0]), float(stable[1])],
+        points=[
             {
                 "setpoint": v,
                 "reached": reached(v),
@@ -305,7 +465,8 @@ def speed_range(
             }
             for v in sorted(tried)
         ],
-    }
+        provenance=provenance(),
+    )
 
 
 # ------------------------------------------------------------------ hip force
@@ -320,7 +481,7 @@ def hip_force(
     start: float = 2.0,
     limit: float = 200.0,
     runner: Runner | None = None,
-) -> dict:
+) -> HipForceEnvelope:
     """The largest constant horizontal hip force (from step `from_step`), backward and forward, to
     `tolerance` N, that the walker survives for STEPS steps without PI (``without_pi``), holds its
     rate against within HOLD_TOLERANCE with PI (``with_pi``), and survives with PI whatever its
@@ -354,17 +515,19 @@ def hip_force(
         last_ok = ok[-1] if ok else 0.0
         brackets[case] = (last_ok, first_fail) if first_fail is not None else (grid[-1], grid[-1])
     edges = bisect(runner, brackets, make, passes, tolerance)
-    result = {
-        "kind": "hip-force",
-        "gait": gait,
-        "gains": list(gains),
-        "stabiliser": stabiliser,
-        "from_step": from_step,
+    found = {
+        label: {d: float(edges[(label, d)][0]) for d in ("backward", "forward")} for label, _ in criteria
     }
-    for label, _ in criteria:
-        result[label] = {d: float(edges[(label, d)][0]) for d in ("backward", "forward")}
-    result["limit_tried"] = grid[-1]  # the largest force of the doubling grid, N
-    return result
+    return HipForceEnvelope(
+        kind="hip-force",
+        gait=gait,
+        gains=tuple(gains),
+        stabiliser=stabiliser,
+        from_step=from_step,
+        **found,
+        limit_tried=grid[-1],  # the largest force of the doubling grid, N
+        provenance=provenance(),
+    )
 
 
 # ------------------------------------------------------------------ mismatch
@@ -378,7 +541,7 @@ def mismatch(
     seed: int = 0,
     spread: float = 0.2,
     runner: Runner | None = None,
-) -> dict:
+) -> MismatchEnvelope:
     """Monte Carlo of independent factors on the torso's, femurs' and tibias' masses and inertias,
     uniform in [1 - spread, 1 + spread] (a `SweepSpec`'s seeded draws): the fraction of
     runs that pass STEPS steps, and the 95th percentile of |steady rate - gait rate| over them,
@@ -390,14 +553,7 @@ def mismatch(
     without = spec.scenarios()
     draws = [{k: getattr(s, k) for k in links} for s in without]
     rows = runner(without + [s.replace(kp=gains[0], ki=gains[1]) for s in without])
-    result = {
-        "kind": "mismatch",
-        "gait": gait,
-        "gains": list(gains),
-        "samples": samples,
-        "seed": seed,
-        "spread": spread,
-    }
+    result = {}
     for label, part in (("without_pi", rows[:samples]), ("with_pi", rows[samples:])):
         ok = [r for r in part if passed(r)]
         errors = np.array([abs(r["steady_rate"] - own) for r in ok])
@@ -409,7 +565,16 @@ def mismatch(
                 for d, r in zip(draws, part)
             ],
         }
-    return result
+    return MismatchEnvelope(
+        kind="mismatch",
+        gait=gait,
+        gains=tuple(gains),
+        samples=samples,
+        seed=seed,
+        spread=spread,
+        **result,
+        provenance=provenance(seed),
+    )
 
 
 # ------------------------------------------------------------------ push
@@ -424,7 +589,7 @@ def push(
     push_step: int = 2,
     duration: float = 0.05,
     runner: Runner | None = None,
-) -> dict:
+) -> PushEnvelope:
     """Horizontal pushes on the hips (each impulse both ways, N s, as a `duration` s pulse) at
     phases of step `push_step`: recovered when the run passed and its last steps are within
     HOLD_TOLERANCE of the gait's rate RECOVERY_STEPS steps after the push, with and without PI."""
@@ -438,15 +603,7 @@ def push(
     )
     signed = [-p for p in sorted(impulses, reverse=True)] + sorted(impulses)
     grid = [(p, s) for p in signed for s in phases]
-    result = {
-        "kind": "push",
-        "gait": gait,
-        "gains": list(gains),
-        "push_step": push_step,
-        "duration": duration,
-        "impulses": signed,
-        "phases": list(phases),
-    }
+    result = {}
     for label, pi in (("without_pi", False), ("with_pi", True)):
         scenarios = [base.replace(push_impulse=p, push_phase=s) for p, s in grid]
         if pi:
@@ -467,10 +624,20 @@ def push(
                     best = p
                 largest.setdefault(direction, {})[str(s)] = best
         result[label] = {"grid": cells, "largest_recovered": largest}
-    return result
+    return PushEnvelope(
+        kind="push",
+        gait=gait,
+        gains=tuple(gains),
+        push_step=push_step,
+        duration=duration,
+        impulses=signed,
+        phases=list(phases),
+        **result,
+        provenance=provenance(),
+    )
 
 
-def envelope(kind: str, gait: str = "wgk2003-0.50", runner: Runner | None = None, **options) -> dict:
+def envelope(kind: str, gait: str = "wgk2003-0.50", runner: Runner | None = None, **options) -> Envelope:
     """One envelope by name (`KINDS`)."""
     functions = {"speed-range": speed_range, "hip-force": hip_force, "mismatch": mismatch, "push": push}
     if kind not in functions:
@@ -481,8 +648,15 @@ def envelope(kind: str, gait: str = "wgk2003-0.50", runner: Runner | None = None
 
 __all__ = [
     "KINDS",
+    "Envelope",
+    "HipForceEnvelope",
+    "MismatchEnvelope",
+    "PushEnvelope",
     "Runner",
+    "SpeedRange",
     "envelope",
+    "envelope_line",
+    "envelope_summary",
     "hip_force",
     "mismatch",
     "predicted_speed_band",

@@ -216,8 +216,23 @@ def torque_figure(path, result, title: str, limit: float = 150.0) -> Path:
 
 
 # ------------------------------------------------------------------ envelopes
-def speed_range_figure(path, result: dict) -> Path:
+def _envelope_data(result) -> dict:
+    """An envelope's JSON: of an `envelopes.Envelope`, or the JSON itself (as report.json keeps it)."""
+    return result.to_json() if hasattr(result, "to_json") else result
+
+
+def envelope_figure(path, result, gait_rate: float | None = None) -> Path:
+    """The figure of an envelope (an `envelopes.Envelope` or its JSON), by its kind."""
+    kind = _envelope_data(result)["kind"]
+    if kind == "mismatch":
+        return mismatch_figure(path, result, gait_rate)
+    draw = {"speed-range": speed_range_figure, "hip-force": hip_force_figure, "push": push_figure}
+    return draw[kind](path, result)
+
+
+def speed_range_figure(path, result) -> Path:
     """Set-point against the steady rate reached; the simulated and predicted bands."""
+    result = _envelope_data(result)
     fig, ax = subplots(figsize=(7, 4.5))
     pts = result["points"]
     x = np.array([p["setpoint"] for p in pts])
@@ -252,8 +267,9 @@ def speed_range_figure(path, result: dict) -> Path:
     return _save(fig, path)
 
 
-def hip_force_figure(path, result: dict) -> Path:
+def hip_force_figure(path, result) -> Path:
     """The largest hip forces survived without PI, survived with PI, and held against with PI."""
+    result = _envelope_data(result)
     fig, ax = subplots(figsize=(7, 4.2))
     labels = ["backward", "forward"]
     x = np.arange(2)
@@ -280,8 +296,14 @@ def hip_force_figure(path, result: dict) -> Path:
     return _save(fig, path)
 
 
-def mismatch_figure(path, result: dict, gait_rate: float) -> Path:
-    """Histograms of the steady rate error with and without PI over the Monte Carlo draws."""
+def mismatch_figure(path, result, gait_rate: float | None = None) -> Path:
+    """Histograms of the steady rate error with and without PI over the Monte Carlo draws (from
+    `gait_rate`, default the rate of the gait's own orbit)."""
+    result = _envelope_data(result)
+    if gait_rate is None:
+        from .envelopes import orbit_rate
+
+        gait_rate = orbit_rate(result["gait"])
     fig, ax = subplots(figsize=(7, 4.2))
     errors = {}
     for key in ("without_pi", "with_pi"):
@@ -306,8 +328,9 @@ def mismatch_figure(path, result: dict, gait_rate: float) -> Path:
     return _save(fig, path)
 
 
-def push_figure(path, result: dict) -> Path:
+def push_figure(path, result) -> Path:
     """Recovered or not over impulse x phase, without and with PI."""
+    result = _envelope_data(result)
     fig, axes = subplots(1, 2, figsize=(10, 4.2), sharey=True)
     impulses, phases = result["impulses"], result["phases"]
     for ax, (key, text) in zip(axes, (("without_pi", "without PI"), ("with_pi", "with PI"))):

@@ -34,6 +34,7 @@ from .autodiff import matmul, value
 from .model import H0, NQ, NU, R, RabbitModel, c
 from .orbit import converged_orbit
 from .params import RABBIT_FRICTION, RabbitParams
+from .provenance import provenance
 from .virtual_constraints import DEFAULT_ORDER, Gait, complete_alpha
 from .zero_dynamics import ZeroDynamics, chebyshev_rule
 
@@ -645,6 +646,7 @@ def design_gait(
         "initial_guess": guess.describe(),
         "active": solve.active,
         "spec": spec.describe(),
+        "provenance": provenance(),
     }
     if node_limit != spec.torque_limit:
         report["design"]["torque_limit_at_nodes"] = node_limit

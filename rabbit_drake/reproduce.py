@@ -4,7 +4,9 @@ report.json, schema_version 1 (rates in m/s, torques in N m, times in s; null wh
 no value, never NaN):
 
 - ``schema_version`` (int, 1), ``citation`` (str), ``wall_time_s`` (float),
-  ``experiments``: {key ("A", "B", "C"): experiment}.
+  ``experiments``: {key ("A", "B", "C"): experiment}, ``provenance``: {``rabbit_drake_version``,
+  ``python_version``, ``drake_version``, ``numpy_version``, ``scipy_version``: str, ``seed``: null
+  (no run draws random numbers)} (`provenance.provenance`).
 - experiment: ``title``, ``setup`` (str); ``paper``, the paper's figures:
   {``steady_rate_with_pi``: float | null (null where the paper gives no single steady rate,
   as in experiment C), ``with_pi``: str, ``steady_rate_without_pi``: float | null,
@@ -26,7 +28,7 @@ no value, never NaN):
   ``csv`` (file name), ``steps`` ([step]: the fields of `closed_loop.StepResult`).
 - ``envelopes`` (with ``--beyond`` only): {kind: envelope} for ``speed-range``, ``hip-force``,
   ``mismatch`` and ``push`` of the paper's gait and gains (`rabbit_drake.envelopes`), each with
-  its ``figure``.
+  its ``figure``, ``wall_time_s`` and ``provenance``.
 - segment, one per set-point of the schedule: ``setpoint`` (float), ``from_step`` (int: first
   step the supervisor acts with it), ``to_step`` (int | null: the step before the next
   set-point, null for the last one), ``steps_walked`` (int: steps of the run in the segment),
@@ -40,7 +42,7 @@ import csv
 import json
 import math
 import time
-from dataclasses import fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +60,7 @@ from .experiments import (
 from .files import replacing, write_text
 from .gaits import load_gait
 from .parallel import Workers, workers_for
+from .provenance import provenance
 from .step_map import linearise, recommend_gains, spectral_radius
 from .supervisor import PiGains
 
@@ -219,8 +222,9 @@ def reproduce(
     realistic: bool = True,
     beyond: bool = False,
     workers: Workers | None = None,
-) -> dict:
-    """Run the experiments, write every artefact into `out_dir`, return report.json's content.
+) -> Report:
+    """Run the experiments, write every artefact into `out_dir`, return the report (report.json:
+    `Report.to_json`).
 
     `realistic`: also run each experiment's PI run with a digital controller as on RABBIT (run
     ``realistic``: experiments.REALISTIC). `beyond`: add the four robustness envelopes of
@@ -232,7 +236,7 @@ def reproduce(
     out.mkdir(parents=True, exist_ok=True)
     experiments = experiments if experiments is not None else EXPERIMENTS
     started = time.perf_counter()
-    report = {"schema_version": REPORT_SCHEMA_VERSION, "citation": CITATION, "experiments": {}}
+    entries = {}
     plans = {key: _plan(key, exp, realistic, progress) for key, exp in experiments.items()}
     tasks = [(key, label, gains) for key, (_, runs) in plans.items() for label, gains in runs]
     with workers_for(workers) as pool:
@@ -260,16 +264,47 @@ def reproduce(
             out / f"torques-{key}-{main}.png", results[main], f"Experiment {key}, {LABELS[main]}"
         ).name
         panels.append((shown, title))
-        report["experiments"][key] = entry
+        entries[key] = entry
     figures.fig2(out / "fig2.png", panels)
-    if beyond:
-        report["envelopes"] = beyond_the_paper(out, progress, workers)
-    report["wall_time_s"] = round(time.perf_counter() - started, 1)
-    report = json_ready(report)
-    write_text(out / "report.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
-    write_text(out / "report.md", report_markdown(report))
-    progress(f"wrote {out}/report.md, report.json, fig2.png and per-run CSVs in {report['wall_time_s']} s")
+    envelopes = beyond_the_paper(out, progress, workers) if beyond else None
+    report = Report(
+        citation=CITATION,
+        experiments=json_ready(entries),
+        wall_time_s=round(time.perf_counter() - started, 1),
+        envelopes=envelopes,
+        provenance=provenance(),
+    )
+    data = report.to_json()
+    write_text(out / "report.json", json.dumps(data, indent=2, allow_nan=False) + "\n")
+    write_text(out / "report.md", report_markdown(data))
+    progress(f"wrote {out}/report.md, report.json, fig2.png and per-run CSVs in {report.wall_time_s} s")
     return report
+
+
+@dataclass(frozen=True)
+class Report:
+    """What `reproduce` found: report.json is `to_json()` (its schema in the module docstring), report.md
+    `report_markdown` of it. ``experiments``: key -> the experiment's entry, as report.json has it;
+    ``envelopes``: kind -> `envelopes.Envelope` (with ``--beyond``, else None)."""
+
+    citation: str
+    experiments: dict
+    wall_time_s: float
+    envelopes: dict | None = None
+    provenance: dict = field(default_factory=dict)
+    schema_version: int = REPORT_SCHEMA_VERSION
+
+    def to_json(self) -> dict:
+        out = {
+            "schema_version": self.schema_version,
+            "citation": self.citation,
+            "experiments": self.experiments,
+        }
+        if self.envelopes is not None:
+            out["envelopes"] = {kind: e.to_json() for kind, e in self.envelopes.items()}
+        out["wall_time_s"] = self.wall_time_s
+        out["provenance"] = self.provenance
+        return json_ready(out)
 
 
 def _plan(key: str, exp: Experiment, realistic: bool, progress) -> tuple[dict, list]:
@@ -328,7 +363,7 @@ BEYOND_GAIT = "wgk2003-0.50"
 def beyond_the_paper(out: Path, progress, workers: Workers | None = None) -> dict:
     """The four robustness envelopes of the paper's gait and gains, with their figures (their runs on
     `workers`; None: each envelope's own process pool, `envelopes.Runner`)."""
-    from .envelopes import KINDS, Runner, envelope, orbit_rate
+    from .envelopes import KINDS, Runner, envelope
 
     runner = Runner(pool=workers, progress=False) if workers is not None else None
 
@@ -338,51 +373,11 @@ def beyond_the_paper(out: Path, progress, workers: Workers | None = None) -> dic
         progress(f"[envelope] {kind} of {BEYOND_GAIT}")
         result = envelope(kind, BEYOND_GAIT, runner=runner)
         name = f"envelope-{kind}.png"
-        draw = {
-            "speed-range": figures.speed_range_figure,
-            "hip-force": figures.hip_force_figure,
-            "push": figures.push_figure,
-        }
-        if kind == "mismatch":
-            figures.mismatch_figure(out / name, result, orbit_rate(BEYOND_GAIT))
-        else:
-            draw[kind](out / name, result)
-        result["figure"] = name
-        result["wall_time_s"] = round(time.perf_counter() - t0, 1)
+        figures.envelope_figure(out / name, result)
+        result = result.with_figure(name, round(time.perf_counter() - t0, 1))
         entries[kind] = result
-        progress(f"[envelope] {kind}: {envelope_line(result)} ({result['wall_time_s']} s)")
+        progress(f"[envelope] {kind}: {result.line()} ({result.wall_time_s} s)")
     return entries
-
-
-def envelope_line(result: dict) -> str:
-    """One line of what an envelope found."""
-    kind = result["kind"]
-    if kind == "speed-range":
-        band = lambda b: "none" if b is None else f"{b[0]:.3f}-{b[1]:.3f} m/s"  # noqa: E731
-        return f"set-points reached {band(result['simulated'])}, predicted {band(result['predicted'])}"
-    if kind == "hip-force":
-        w, p, s = result["without_pi"], result["with_pi"], result["with_pi_survived"]
-        return (
-            f"survived without PI {w['backward']:.1f} N back / {w['forward']:.1f} N forward; with PI "
-            f"survived {s['backward']:.1f} / {s['forward']:.1f} N and held the rate against "
-            f"{p['backward']:.1f} / {p['forward']:.1f} N"
-        )
-    if kind == "mismatch":
-        parts = []
-        for key in ("without_pi", "with_pi"):
-            r = result[key]
-            p95 = "-" if r["rate_error_p95"] is None else f"{r['rate_error_p95']:.2g} m/s"
-            parts.append(
-                f"{key.replace('_', ' ')}: {100 * r['walking_fraction']:.0f} % walk, p95 error {p95}"
-            )
-        return "; ".join(parts)
-    parts = []
-    for key in ("without_pi", "with_pi"):
-        largest = result[key]["largest_recovered"]
-        low = {d: min(v.values()) for d, v in largest.items()}
-        name = key.replace("_", " ")
-        parts.append(f"{name}: every phase recovers {low['backward']:g} N s back, {low['forward']:g} forward")
-    return "; ".join(parts)
 
 
 def _rate(x) -> str:
@@ -486,6 +481,8 @@ def report_markdown(report: dict) -> str:
             "",
         ]
     if "envelopes" in report:
+        from .envelopes import envelope_line
+
         lines += ["## Beyond the paper: robustness envelopes", ""]
         for kind, e in report["envelopes"].items():
             kp, ki = e["gains"]

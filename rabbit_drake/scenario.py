@@ -631,6 +631,14 @@ class RunResult:
             "accuracy_used": self.walk.stats.get("accuracy"),
         }
 
+    def write_trajectory(self, path):
+        """The run's time series to `path` (`trajectory.write_trajectory`; the run needs
+        ``trajectory=True``), its metadata the gait, the scenario and the provenance with its seed."""
+        from .trajectory import write_trajectory
+
+        meta = {"gait": self.loop.gait.name, "scenario": self.scenario.to_dict()}
+        return write_trajectory(path, self.walk, meta, seed=self.scenario.seed)
+
 
 def build(scenario: Scenario, trajectory: bool = False, meshcat=None):
     """(ClosedLoop, initial state, set-point schedule) of a scenario; `meshcat` draws it live."""

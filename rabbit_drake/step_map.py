@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff
@@ -17,9 +17,11 @@ from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff
 from .autodiff import split
 from .closed_loop import build_closed_loop, pre_impact_states, walk
 from .controller import PD, FiniteTime
+from .errors import ArgumentError
 from .impact import rigid_impact
 from .model import NQ, NU, RabbitModel
 from .parallel import Workers, workers_for
+from .provenance import provenance
 from .speed_band import (  # noqa: F401 - their home is speed_band; importable from here as before
     REACH_FRICTION,
     REACH_TORQUE_LIMIT,
@@ -371,18 +373,77 @@ def _complex_list(values) -> list[dict]:
     return [{"re": float(np.real(v)), "im": float(np.imag(v)), "abs": float(abs(v))} for v in values]
 
 
+@dataclass(frozen=True)
+class Analysis:
+    """What `analyze` found for one gait (`rabbit-drake analyze`; its --json is `to_json`): the step map
+    linearised (eqs. 15-17), the sensitivity table (22-23), the closed loop of `gains` (19) and the
+    gains that minimise its spectral radius; optionally the full-order Poincare map's eigenvalues
+    (Theorem 2), the finite-difference check of every derivative, and delta_alpha's comparison
+    (`delta_alpha.compare`). `figure`: the gain-region figure's file, when drawn."""
+
+    gait: str
+    linearisation: StepMapLinearisation
+    sensitivity: tuple[Sensitivity, ...]
+    gains: PiGains
+    eigenvalues: tuple[complex, ...]  # of the closed loop with `gains`, largest first
+    recommended_gains: dict  # `recommend_gains`: Kp, KI, spectral_radius
+    full_order_eigenvalues: tuple[complex, ...] | None = None
+    finite_difference_check: dict | None = None
+    delta_alpha_comparison: dict | None = None
+    figure: str | None = None
+    provenance: dict = field(default_factory=dict)
+
+    @property
+    def spectral_radius(self) -> float:
+        """Of the closed loop with `gains`."""
+        return float(np.abs(np.asarray(self.eigenvalues)).max())
+
+    def to_json(self) -> dict:
+        lin = self.linearisation
+        out = {
+            "gait": self.gait,
+            **lin.to_dict(),
+            "dc_gain_nonzero": abs(lin.dc_gain) > 1e-12,
+            "sensitivity": [s.to_dict() for s in self.sensitivity],
+            "closed_loop": {
+                "Kp": self.gains.Kp,
+                "KI": self.gains.KI,
+                "eigenvalues": _complex_list(self.eigenvalues),
+                "spectral_radius": self.spectral_radius,
+            },
+            "recommended_gains": self.recommended_gains,
+        }
+        optional = {
+            "full_order_eigenvalues": None
+            if self.full_order_eigenvalues is None
+            else _complex_list(self.full_order_eigenvalues),
+            "finite_difference_check": self.finite_difference_check,
+            "delta_alpha_comparison": self.delta_alpha_comparison,
+            "figure": self.figure,
+        }
+        out.update({k: v for k, v in optional.items() if v is not None})
+        out["provenance"] = self.provenance
+        return out
+
+
 def analyze(
     gait: Gait,
     gains: PiGains | None = None,
     *,
     full_order: bool = True,
     verify: bool = False,
+    delta_alpha: bool = False,
+    experiment: bool = True,
     settings: FullModelSettings | None = None,
     workers: int | Workers = 1,
-) -> dict:
-    """Everything `rabbit-drake analyze` reports, as a JSON-ready dict (`workers`: see
-    `full_order_jacobian`; the reduced-order analysis runs here while they compute)."""
+) -> Analysis:
+    """Everything `rabbit-drake analyze` reports (`workers`: see `full_order_jacobian`; the
+    reduced-order analysis runs here while they compute). `delta_alpha`: also compare the paper's
+    delta_alpha with the optimised one (`delta_alpha.compare`, with experiment A when `experiment`,
+    its walks on the same workers)."""
     gains = gains if gains is not None else PiGains(5.0, 2.0)
+    if gains.K3:
+        raise ArgumentError("gains", f"takes Kp and KI only, got K3 = {gains.K3:g}")
     reduced = {}  # filled by reduced_order, here, while the workers compute the full-order map
 
     def reduced_order() -> None:
@@ -392,30 +453,22 @@ def analyze(
         eig = sorted_eigenvalues(closed_loop_matrix(lin, gains.Kp, gains.KI))
         reduced.update(lin=lin, table=table, gains=recommend_gains(lin), eig=eig)
 
+    J = fd = comparison = None
     with workers_for(workers) as pool:
         if full_order:
             J = full_order_jacobian(gait, settings, workers=pool, meanwhile=reduced_order)
         else:
             reduced_order()
-        fd = verify_linearisation(gait, settings, workers=pool) if verify else None
-    lin, table, eig = reduced["lin"], reduced["table"], reduced["eig"]
-    out = {
-        "gait": gait.name,
-        **lin.to_dict(),
-        "dc_gain_nonzero": abs(lin.dc_gain) > 1e-12,
-        "sensitivity": [s.to_dict() for s in table],
-        "closed_loop": {
-            "Kp": gains.Kp,
-            "KI": gains.KI,
-            "eigenvalues": _complex_list(eig),
-            "spectral_radius": float(np.abs(eig).max()),
-        },
-        "recommended_gains": reduced["gains"],
-    }
-    if full_order:
-        out["full_order_eigenvalues"] = _complex_list(sorted_eigenvalues(J))
-    if verify:
-        out["finite_difference_check"] = {
+        if verify:
+            fd = verify_linearisation(gait, settings, workers=pool)
+        if delta_alpha:
+            from .delta_alpha import compare
+
+            comparison = compare(gait, experiment=experiment, workers=pool)
+    lin, table = reduced["lin"], reduced["table"]
+    check = None
+    if fd is not None:
+        check = {
             **{
                 k: {
                     "autodiff": getattr(lin, k),
@@ -429,10 +482,22 @@ def analyze(
                 for s, f in zip(table, fd["sensitivity"])
             ),
         }
-    return out
+    return Analysis(
+        gait=gait.name,
+        linearisation=lin,
+        sensitivity=tuple(table),
+        gains=gains,
+        eigenvalues=tuple(complex(v) for v in reduced["eig"]),
+        recommended_gains=reduced["gains"],
+        full_order_eigenvalues=None if J is None else tuple(complex(v) for v in sorted_eigenvalues(J)),
+        finite_difference_check=check,
+        delta_alpha_comparison=comparison,
+        provenance=provenance(),
+    )
 
 
 __all__ = [
+    "Analysis",
     "analyze",
     "FiniteTime",
     "FullModelSettings",

@@ -22,6 +22,8 @@ import numpy as np
 from .files import Interrupted, read_json, replacing
 from .parallel import SCHEDULERS, Workers, check_workers  # noqa: F401 - importable from here as before
 from .progress import ProgressBar
+from .provenance import FIELDS as PROVENANCE_FIELDS
+from .provenance import provenance
 from .scenario import (
     Scenario,
     ScenarioError,
@@ -296,16 +298,38 @@ def run_one(scenario: dict) -> tuple[dict, list[dict]]:
         steps = []
     key = s.key()
     row = {"run_id": key, **s.to_row(), **{k: summary[k] for k in ROW_FIGURES}}
+    row.update(provenance(s.seed))  # the versions of the process that ran it; its seed is the row's
     return row, [{"run_id": key, **step} for step in steps]
 
 
 @dataclass(frozen=True)
 class SweepResult:
+    """A sweep's runs: one row per Scenario (its fields, its figures `ROW_FIGURES` and its provenance)
+    and the per-step table (`STEP_COLUMNS`); `out` and `steps_out`, the tables `sweep_to_file` wrote."""
+
     rows: list[dict]
     steps: list[dict]
+    out: Path | None = None
+    steps_out: Path | None = None
 
     def by_id(self) -> dict:
         return {r["run_id"]: r for r in self.rows}
+
+    @property
+    def statuses(self) -> dict[str, int]:
+        """How many runs ended with each status, by status."""
+        counts: dict[str, int] = {}
+        for row in self.rows:
+            counts[row["status"]] = counts.get(row["status"], 0) + 1
+        return counts
+
+    def to_json(self) -> dict:
+        """{"runs", "statuses"} and, when written, the tables' files {"out", "steps"}
+        (`rabbit-drake sweep --json`)."""
+        out = {"runs": len(self.rows), "statuses": self.statuses}
+        if self.out is not None:
+            out.update(out=str(self.out), steps=str(self.steps_out))
+        return out
 
 
 def run_sweep(
@@ -455,7 +479,9 @@ def read_table(path) -> list[dict]:
         ]
 
 
-ROW_COLUMNS = ["run_id", *field_names(), *ROW_FIGURES, "sweep_hash"]
+# The provenance of each row (`provenance.provenance`; its seed is the run's `seed` column).
+PROVENANCE_COLUMNS = tuple(name for name in PROVENANCE_FIELDS if name != "seed")
+ROW_COLUMNS = ["run_id", *field_names(), *ROW_FIGURES, *PROVENANCE_COLUMNS, "sweep_hash"]
 STEP_TABLE_COLUMNS = ["run_id", *STEP_COLUMNS]
 
 
@@ -571,7 +597,7 @@ def sweep_to_file(
             scenarios, scheduler=scheduler, workers=workers, progress=progress, done=done, on_result=keep
         )
         rows = [{**row, "sweep_hash": tag} for row in {row["run_id"]: row for row in result.rows}.values()]
-        result = SweepResult(rows, result.steps)
+        result = SweepResult(rows, result.steps, out, steps_path(out))
         write_table(out, result.rows, ROW_COLUMNS)
         write_table(steps_path(out), result.steps, STEP_TABLE_COLUMNS)
         journal.unlink(missing_ok=True)

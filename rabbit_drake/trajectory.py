@@ -242,7 +242,9 @@ def _pyarrow(path):
     return pyarrow, pyarrow.parquet
 
 
-def write_trajectory(path, result, metadata: dict | None = None, *, w: float | None = None) -> Trajectory:
+def write_trajectory(
+    path, result, metadata: dict | None = None, *, w: float | None = None, seed: int | None = None
+) -> Trajectory:
     """Writes the time series of `result` (a WalkResult or a Trajectory) to `path`; returns it.
 
     The format follows the extension (`FORMATS`): CSV with a header row of column names and one
@@ -251,11 +253,14 @@ def write_trajectory(path, result, metadata: dict | None = None, *, w: float | N
     and ``_columns``, ``_units`` and ``_metadata`` (JSON) arrays;
     Parquet with each column's unit and description in its field metadata and the units and
     metadata (JSON) in the schema's ``rabbit_drake`` entry. `metadata` (JSON-serialisable) is
-    added to the run's; `w` as in `trajectory`.
+    added to the run's, and ``provenance`` (`provenance.provenance` of `seed`, the run's noise seed)
+    unless it gives one; `w` as in `trajectory`.
     """
+    from .provenance import provenance
+
     kind = trajectory_format(path)
     traj = result if isinstance(result, Trajectory) else trajectory(result, w=w)
-    meta = {**traj.metadata, **(metadata or {})}
+    meta = {**traj.metadata, "provenance": provenance(seed), **(metadata or {})}
     columns = traj.columns()
     with replacing(path) as tmp:  # a file of the whole run or none (the old one stays)
         if kind == "csv":

@@ -9,6 +9,7 @@ import pytest
 import rabbit_drake.gait_design as gait_design
 from rabbit_drake.cli import main
 from rabbit_drake.gaits import load_gait
+from rabbit_drake.provenance import provenance
 from rabbit_drake.virtual_constraints import Gait
 
 
@@ -28,6 +29,7 @@ def test_design_one_speed_starts_from_the_shipped_gaits(capsys, tmp_path):
     gait = Gait.load(path)
     assert gait.name == "slow" and gait.report["rate"] == pytest.approx(0.2, abs=1e-7)
     assert np.abs(gait.alpha - load_gait("wgk2003-0.20").alpha).max() < 1e-6
+    assert gait.report["design"]["provenance"] == provenance()  # what designed it
 
 
 def test_design_family_writes_table_csv_json_and_figure(capsys, tmp_path, monkeypatch):

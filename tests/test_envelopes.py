@@ -56,10 +56,26 @@ def test_hip_force_edges_are_found_to_the_tolerance():
     result = hip_force("wgk2003-0.50", runner=runner, tolerance=0.1)
     for key, pi in (("without_pi", False), ("with_pi_survived", True)):
         for direction, name in ((-1, "backward"), (1, "forward")):
-            assert survive[(pi, direction)] - 0.1 <= result[key][name] <= survive[(pi, direction)]
+            assert survive[(pi, direction)] - 0.1 <= getattr(result, key)[name] <= survive[(pi, direction)]
     for direction, name in ((-1, "backward"), (1, "forward")):
-        assert hold[direction] - 0.1 <= result["with_pi"][name] <= hold[direction]
+        assert hold[direction] - 0.1 <= result.with_pi[name] <= hold[direction]
     assert runner.runs < 150
+    # Its JSON, as `envelope --json` and report.json have it: the same keys as ever, and its provenance.
+    assert list(result.to_json()) == [
+        "kind",
+        "gait",
+        "gains",
+        "stabiliser",
+        "from_step",
+        "without_pi",
+        "with_pi",
+        "with_pi_survived",
+        "limit_tried",
+        "provenance",
+    ]
+    assert (
+        result.to_json()["gains"] == [5.0, 2.0] and result.with_figure("f.png").to_json()["figure"] == "f.png"
+    )
 
 
 def test_speed_range_edges_and_prediction():
@@ -80,19 +96,19 @@ def test_speed_range_edges_and_prediction():
 
     result = speed_range("wgk2003-0.50", runner=Fake(rule), tolerance=0.005)
     # Below about 0.29 m/s the paper's gains no longer stabilise the linearised step map.
-    stable = result["predicted_gain_stable"]
+    stable = result.predicted_gain_stable
     assert band[0] < stable[0] < 0.3 and stable[1] == pytest.approx(band[1], abs=1e-3)
-    low, high = result["simulated"]
+    low, high = result.simulated
     assert 0.33 <= low <= 0.335 and 0.765 <= high <= 0.77
-    assert result["predicted"] == pytest.approx(list(band))
-    assert {p["reached"] for p in result["points"]} == {True, False}
+    assert result.predicted == pytest.approx(list(band))
+    assert {p["reached"] for p in result.points} == {True, False}
     # Each edge says what ended it: the check that failed, or how far the rate stayed from the target.
-    edges = result["edges"]
+    edges = result.edges
     assert edges["high"]["last_reached"] <= 0.77 < edges["high"]["first_missed"]
     assert edges["high"]["reason"] == "foot_slipped: synthetic"
     assert edges["low"]["first_missed"] < 0.33 <= edges["low"]["last_reached"]
     assert "stay up to" in edges["low"]["reason"] and "more than 0.001" in edges["low"]["reason"]
-    assert result["predicted_limits"]["high"].startswith("friction ratio above 0.6")
+    assert result.predicted_limits["high"].startswith("friction ratio above 0.6")
     with pytest.raises(ValueError, match="ramp_steps must be in"):
         speed_range("wgk2003-0.50", runner=Fake(rule), ramp_steps=40, steps=40)
 
@@ -107,24 +123,24 @@ def test_mismatch_statistics():
         return row(s, rate=own + (0.0 if s.has_pi else 0.1 * (s.mismatch_femur - 1)))
 
     result = mismatch("wgk2003-0.50", samples=40, seed=3, runner=Fake(rule))
-    draws = [r["mismatch_torso"] for r in result["without_pi"]["runs"]]
-    assert result["without_pi"]["walking_fraction"] == pytest.approx(np.mean(np.array(draws) <= 1.1))
-    assert result["with_pi"]["walking_fraction"] == 1.0 and result["with_pi"]["rate_error_p95"] == 0.0
-    errors = [abs(0.1 * (r["mismatch_femur"] - 1)) for r in result["without_pi"]["runs"] if r["passed"]]
-    assert result["without_pi"]["rate_error_p95"] == pytest.approx(np.percentile(errors, 95))
+    draws = [r["mismatch_torso"] for r in result.without_pi["runs"]]
+    assert result.without_pi["walking_fraction"] == pytest.approx(np.mean(np.array(draws) <= 1.1))
+    assert result.with_pi["walking_fraction"] == 1.0 and result.with_pi["rate_error_p95"] == 0.0
+    errors = [abs(0.1 * (r["mismatch_femur"] - 1)) for r in result.without_pi["runs"] if r["passed"]]
+    assert result.without_pi["rate_error_p95"] == pytest.approx(np.percentile(errors, 95))
     again = mismatch("wgk2003-0.50", samples=40, seed=3, runner=Fake(rule))
-    assert again == result  # seeded
+    assert again == result and result.provenance["seed"] == 3  # seeded
 
 
 def test_push_envelope_on_real_runs():
     result = push(
         "wgk2003-0.50", impulses=(2.0, 30.0), phases=(0.5,), runner=Runner("serial", progress=False)
     )
-    cells = {(c["impulse"], c["phase"]): c for c in result["with_pi"]["grid"]}
+    cells = {(c["impulse"], c["phase"]): c for c in result.with_pi["grid"]}
     assert cells[(2.0, 0.5)]["recovered"] and cells[(-2.0, 0.5)]["recovered"]
     assert not cells[(30.0, 0.5)]["recovered"] and not cells[(-30.0, 0.5)]["recovered"]
-    assert result["with_pi"]["largest_recovered"] == {"backward": {"0.5": 2.0}, "forward": {"0.5": 2.0}}
-    json.dumps(result)
+    assert result.with_pi["largest_recovered"] == {"backward": {"0.5": 2.0}, "forward": {"0.5": 2.0}}
+    assert json.loads(json.dumps(result.to_json()))["provenance"]["seed"] is None
 
 
 def test_push_is_a_force_pulse_of_the_given_impulse():

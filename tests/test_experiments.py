@@ -9,6 +9,7 @@ import pytest
 from rabbit_drake.cli import main
 from rabbit_drake.compliant import CompliantRabbit
 from rabbit_drake.plant import RabbitPlant
+from rabbit_drake.provenance import provenance
 from rabbit_drake.reproduce import REPORT_SCHEMA_VERSION, report_markdown
 
 
@@ -26,6 +27,7 @@ def report(run_once):
 def test_report_follows_its_schema(report):
     out, data = report
     assert data["schema_version"] == REPORT_SCHEMA_VERSION == 1
+    assert data["provenance"] == provenance()  # the versions that computed it; no run draws noise
     assert set(data["experiments"]) == {"A", "B", "C"}
     for key, entry in data["experiments"].items():
         paper = entry["paper"]
@@ -137,7 +139,7 @@ def test_realistic_runs_sit_beside_the_ideal_ones(tmp_path):
 
     short = {"A": dataclasses.replace(EXPERIMENTS["A"], scenario=EXPERIMENTS["A"].scenario.replace(steps=4))}
     report = reproduce(tmp_path, progress=lambda m: None, experiments=short)
-    runs = report["experiments"]["A"]["runs"]
+    runs = report.experiments["A"]["runs"]
     assert set(runs) == {"with_pi", "without_pi", "realistic"}
     real, ideal = runs["realistic"], runs["with_pi"]
     assert real["status"] == "walking" and real["peak_torque"] <= REALISTIC["torque_limit"] + 1e-9
@@ -167,5 +169,5 @@ def test_reproduce_gives_the_same_report_serially_and_on_a_process_pool(tmp_path
         pooled = reproduce(
             tmp_path / "pool", progress=lambda m: None, experiments=short, realistic=False, workers=workers
         )
-    assert serial["experiments"] == pooled["experiments"]
-    assert len(pooled["experiments"]["B"]["runs"]["with_pi"]["steps"]) == 3
+    assert serial.experiments == pooled.experiments
+    assert len(pooled.experiments["B"]["runs"]["with_pi"]["steps"]) == 3
