@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import ArgumentError
 from .params import RabbitParams
 
 # World to view for the planar visualiser: view x = world x, view y = world z (the sagittal plane).
@@ -120,6 +121,25 @@ def _scene_limits(params: RabbitParams, times, positions):
     return xlim, (top - SCENE_HEIGHT, top), (times[columns], hip_x)
 
 
+MAX_FPS = 60.0  # frames per second: more than a screen shows
+
+
+def check_animation(gif_path=None, html_path=None, fps: float = 25) -> float:
+    """`fps` as `animate` uses it, or ArgumentError naming what is wrong: `fps` in (0, MAX_FPS], at
+    least one file to write, a GIF path ending in .gif."""
+    if (
+        isinstance(fps, bool)
+        or not isinstance(fps, (int, float))
+        or not (math.isfinite(fps) and 0 < fps <= MAX_FPS)
+    ):
+        raise ArgumentError("fps", f"must be in (0, {MAX_FPS:g}], got {fps!r}")
+    if gif_path is None and html_path is None:
+        raise ArgumentError("gif_path", "and/or html_path must be given")
+    if gif_path is not None and Path(gif_path).suffix.lower() != ".gif":
+        raise ArgumentError("gif_path", f"{gif_path}: give a file name ending in .gif")
+    return float(fps)
+
+
 def animate(
     result,
     params: RabbitParams,
@@ -135,11 +155,7 @@ def animate(
     number of steps to show (default: the whole run). Frames are at t = k / fps.
     Meshcat serves on localhost only, one instance per call, closed on return.
     """
-    if gif_path is None and html_path is None:
-        raise ValueError("give gif_path and/or html_path")
-    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not (math.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be a positive number, got {fps!r}")
-    fps = float(fps)
+    fps = check_animation(gif_path, html_path, fps)
     times, positions = floating_positions(result, params, steps)
     if len(times) < 2:
         raise ValueError("the walk has fewer than two logged samples: nothing to animate")

@@ -245,6 +245,12 @@ def add_experiment_a(gait: Gait, entries: list[dict], workers: int | Workers = 1
         entry["experiment_A"] = {"paper_gains": paper, "recommended_gains": recommended}
 
 
+def optimised_gait(gait: Gait, comparison: dict) -> Gait:
+    """`gait` with the optimised delta_alpha of `comparison` (`compare`), named for it."""
+    optimised = [list(row) for row in comparison["optimised"]["delta_alpha"]]
+    return gait.with_delta_alpha(optimised, name=f"{gait.name}-optimised-delta-alpha")
+
+
 def compare(gait: Gait, experiment: bool = True, workers: int | Workers = 1) -> dict:
     """The paper's delta_alpha_3^2 = 1 beside the optimised one, for `analyze --optimise-delta-alpha`
     (its four experiment A walks on `workers`: `add_experiment_a`)."""

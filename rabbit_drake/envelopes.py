@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import ArgumentError
 from .gaits import load_gait
 from .model import RabbitModel
 from .parallel import Workers
@@ -546,6 +547,8 @@ def mismatch(
     uniform in [1 - spread, 1 + spread] (a `SweepSpec`'s seeded draws): the fraction of
     runs that pass STEPS steps, and the 95th percentile of |steady rate - gait rate| over them,
     with and without PI."""
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise ArgumentError("samples", f"must be >= 1, got {samples!r}")
     own = orbit_rate(gait)
     links = ("mismatch_torso", "mismatch_femur", "mismatch_tibia")
     base = Scenario(gait=gait, steps=STEPS, stabiliser=stabiliser)
@@ -638,12 +641,38 @@ def push(
 
 
 def envelope(kind: str, gait: str = "wgk2003-0.50", runner: Runner | None = None, **options) -> Envelope:
-    """One envelope by name (`KINDS`)."""
+    """One envelope by name (`KINDS`), with the options of its function (`gains`: (Kp, KI) or PiGains
+    without K3); ArgumentError naming an option that is not its kind's, before any run."""
+    import inspect
+
     functions = {"speed-range": speed_range, "hip-force": hip_force, "mismatch": mismatch, "push": push}
     if kind not in functions:
-        raise ValueError(f"unknown envelope {kind!r}; valid: {', '.join(KINDS)}")
+        raise ArgumentError("kind", f"{kind!r} is not an envelope; valid: {', '.join(KINDS)}")
+    takes = {k: set(inspect.signature(f).parameters) - {"gait", "runner"} for k, f in functions.items()}
+    for name in options:
+        if name not in takes[kind]:
+            kinds = [k for k in KINDS if name in takes[k]]
+            where = f"the {' and '.join(kinds)} envelope" if kinds else "no envelope"
+            raise ArgumentError(name, f"is for {where}")
+    if "gains" in options:
+        options["gains"] = _pi_gains(options["gains"])
     load_gait(gait)  # a clear error for an unknown gait before any run
     return functions[kind](gait, runner=runner, **options)
+
+
+def _pi_gains(gains) -> tuple[float, float]:
+    """(Kp, KI) of PI gains given as a pair or as PiGains (Remark 5's K3 is not for the envelopes)."""
+    from .supervisor import PiGains
+
+    if isinstance(gains, PiGains):
+        if gains.K3:
+            raise ArgumentError("gains", "takes KP,KI for the envelopes")
+        return (gains.Kp, gains.KI)
+    try:
+        kp, ki = (float(g) for g in gains)
+    except (TypeError, ValueError):
+        raise ArgumentError("gains", f"must be (Kp, KI), got {gains!r}") from None
+    return (kp, ki)
 
 
 __all__ = [

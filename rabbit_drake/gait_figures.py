@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from .canvas import subplots
+from .errors import ArgumentError
 from .figures import TORQUE_LABELS
 from .model import NQ, H_inv, RabbitModel, c
 from .params import RABBIT_FRICTION, RABBIT_TORQUE_LIMIT, RabbitParams
@@ -95,14 +96,21 @@ class GaitCurves:
         return self.zd.theta_dot(zeta_plus)
 
 
-def _positive(name: str, value) -> float:
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, (int, float))
-        or not (math.isfinite(value) and value > 0)
-    ):
-        raise ValueError(f"{name} must be a positive number, got {value!r}")
-    return float(value)
+def check_options(nodes, torque_limit, friction_coefficient) -> tuple[int, float, float]:
+    """The options of `gait_curves` and `plot_gait` as they are used, or ArgumentError naming the one
+    that is wrong: `nodes` an integer in [16, 512], the limits positive numbers."""
+    if isinstance(nodes, bool) or not isinstance(nodes, int) or not 16 <= nodes <= 512:
+        raise ArgumentError("nodes", f"must be an integer in [16, 512], got {nodes!r}")
+    limits = []
+    for name, value in (("torque_limit", torque_limit), ("friction_coefficient", friction_coefficient)):
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, (int, float))
+            or not (math.isfinite(value) and value > 0)
+        ):
+            raise ArgumentError(name, f"must be a positive number, got {value!r}")
+        limits.append(float(value))
+    return nodes, limits[0], limits[1]
 
 
 def gait_curves(
@@ -114,10 +122,7 @@ def gait_curves(
     """The periodic orbit of `gait` on Z and what it needs (torques, ground reaction), at `nodes` nodes."""
     if not isinstance(gait, Gait):
         raise ValueError(f"gait must be a Gait, got {type(gait).__name__}")
-    if isinstance(nodes, bool) or not isinstance(nodes, int) or not 16 <= nodes <= 512:
-        raise ValueError(f"nodes must be an integer in [16, 512], got {nodes!r}")
-    torque_limit = _positive("torque_limit", torque_limit)
-    friction_coefficient = _positive("friction_coefficient", friction_coefficient)
+    nodes, torque_limit, friction_coefficient = check_options(nodes, torque_limit, friction_coefficient)
     model = RabbitModel(gait.params)
     zd = ZeroDynamics.of(gait, model, nodes=nodes).require_fixed_point(gait.name, "nothing to plot")
     zeta_minus = float(zd.zeta_star)

@@ -111,6 +111,35 @@ def seed_gaits() -> list[Gait]:
     return [Gait.load(gait_path(name)) for name in SHIPPED if gait_path(name).exists()]
 
 
+TABLE_FIGURES = (
+    "rate",
+    "step_length",
+    "step_time",
+    "delta_zero_sq",
+    "peak_torque",
+    "min_normal_force",
+    "max_friction_ratio",
+)
+
+
+def gait_table() -> list[dict]:
+    """One row per shipped gait (`rabbit-drake gaits`): its name, parameter set, whether its periodic
+    orbit is stable, and the figures of its report (`TABLE_FIGURES`: m/s, m, s, N m, N)."""
+    rows = []
+    for name in SHIPPED:
+        gait = load_gait(name)
+        r = gait.report
+        rows.append(
+            {
+                "name": name,
+                "params": gait.params.name,
+                "stable": r.get("has_stable_orbit"),
+                **{k: r.get(k) for k in TABLE_FIGURES},
+            }
+        )
+    return rows
+
+
 def load_gait(name_or_path: str | Path) -> Gait:
     """A shipped gait by name, or a gait file by path; GaitFileError says what is wrong."""
     text = str(name_or_path)

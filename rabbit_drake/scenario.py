@@ -34,12 +34,14 @@ MAX_STEPS = 100_000
 
 class ScenarioError(ValueError):
     """A bad Scenario field: ``fields`` names it (or the fields that conflict), ``why`` says what is
-    wrong and what is valid. The message is "scenario FIELD: WHY"."""
+    wrong and what is valid. The message is "scenario FIELD: WHY". ``needs``: for fields that do
+    nothing without others, those others (as `NEEDS` names them), else ()."""
 
-    def __init__(self, fields: str, why: str):
+    def __init__(self, fields: str, why: str, needs: tuple[str, ...] = ()):
         super().__init__(f"scenario {fields}: {why}")
         self.fields = tuple(fields.split("/"))
         self.why = why
+        self.needs = tuple(needs)
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,8 +116,12 @@ class Scenario:
                 object.__setattr__(self, f.name, check_field(f.name, getattr(self, f.name), self.gait))
         if (self.kp is None) != (self.ki is None):
             fail("kp/ki", "give both PI gains or neither")
-        if self.kp is None and (self.k3 or self.setpoint is not None):
-            fail("k3/setpoint", "need the PI gains kp and ki")
+        pi_only = [
+            name for name, given in (("k3", self.k3), ("setpoint", self.setpoint is not None)) if given
+        ]
+        if self.kp is None and pi_only:
+            verb = "needs" if len(pi_only) == 1 else "need"
+            raise ScenarioError("/".join(pi_only), f"{verb} the PI gains kp and ki", needs=("kp", "ki"))
         if self.control_period is None and (
             self.control_delay or self.encoder_resolution is not None or self.sensor_noise is not None
         ):
@@ -552,7 +558,9 @@ def check_needs(values: dict, varied=()) -> None:
         if set_ and not any(n in varied or present(values.get(n, defaults[n])) for n in needed):
             verb = "does" if len(set_) == 1 else "do"
             raise ScenarioError(
-                "/".join(set_), f"{verb} nothing without {what}: give {what}, or leave {'/'.join(set_)} out"
+                "/".join(set_),
+                f"{verb} nothing without {what}: give {what}, or leave {'/'.join(set_)} out",
+                needs=needed,
             )
 
 
@@ -638,6 +646,46 @@ class RunResult:
 
         meta = {"gait": self.loop.gait.name, "scenario": self.scenario.to_dict()}
         return write_trajectory(path, self.walk, meta, seed=self.scenario.seed)
+
+
+def run_warnings(scenario: Scenario) -> list[str]:
+    """What a user should be told before `scenario` runs: each set-point outside the rates of the
+    periodic orbits that w can move its gait to (`speed_band.speed_band`), and PI gains that do not
+    stabilise the gait's linearised step map (`step_map.check_gains`). Empty without PI."""
+    if not scenario.has_pi:
+        return []
+    import warnings
+
+    from .step_map import check_gains, linearise
+
+    gait = scenario.load_gait()
+    out = []
+    if scenario.setpoint is not None:
+        out += _unreachable_setpoints(gait, SetpointSchedule.parse(scenario.setpoint))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_gains(linearise(gait), PiGains(scenario.kp, scenario.ki, scenario.k3))
+    return out + [str(w.message) for w in caught]
+
+
+def _unreachable_setpoints(gait: Gait, schedule: SetpointSchedule) -> list[str]:
+    """A warning for each set-point outside the gait's predicted speed band."""
+    from .speed_band import speed_band
+
+    try:
+        band = speed_band(gait)
+        span = (
+            f"the periodic orbits that w can move this gait to walk at {band.rate_low:.3f} to "
+            f"{band.rate_high:.3f} m/s (below: {band.limit_low}; above: {band.limit_high})"
+        )
+    except ValueError as err:
+        band, span = None, str(err)
+    return [
+        f"set-point {value:g} m/s (from step {step}) is out of reach: {span}; the robot cannot "
+        "settle there and will slow to a stop, fall or the run will fail"
+        for step, value in schedule.changes
+        if band is None or not (band.rate_low - 1e-9 <= value <= band.rate_high + 1e-9)
+    ]
 
 
 def build(scenario: Scenario, trajectory: bool = False, meshcat=None):
@@ -731,7 +779,8 @@ __all__ = [
     "check_needs",
     "field_bound",
     "field_names",
-    "run_scenario",
     "gait_data",
+    "run_scenario",
+    "run_warnings",
     "scenario_gait",
 ]

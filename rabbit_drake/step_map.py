@@ -443,7 +443,9 @@ def analyze(
     its walks on the same workers)."""
     gains = gains if gains is not None else PiGains(5.0, 2.0)
     if gains.K3:
-        raise ArgumentError("gains", f"takes Kp and KI only, got K3 = {gains.K3:g}")
+        raise ArgumentError(
+            "gains", "takes KP,KI here; Remark 5's K3 is reported by analysis/remark5_unstable_gait.py"
+        )
     reduced = {}  # filled by reduced_order, here, while the workers compute the full-order map
 
     def reduced_order() -> None:

@@ -13,14 +13,16 @@ import hashlib
 import itertools
 import json
 import math
+import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from .errors import ArgumentError
 from .files import Interrupted, read_json, replacing
-from .parallel import SCHEDULERS, Workers, check_workers  # noqa: F401 - importable from here as before
+from .parallel import SCHEDULERS, Workers, check_scheduler, check_workers  # noqa: F401 - as before
 from .progress import ProgressBar
 from .provenance import FIELDS as PROVENANCE_FIELDS
 from .provenance import provenance
@@ -195,6 +197,26 @@ class SweepSpec:
         ]
         return self.size() * sum(costs) / len(costs)
 
+    def estimate(self, scheduler: str = "processes", workers: int | None = None) -> SweepEstimate:
+        """How large the sweep is and how long it would take where it would run (`SweepEstimate`),
+        without building its runs."""
+        scheduler = check_scheduler(scheduler)
+        if workers is not None:
+            check_workers(workers)
+        runs = self.size()
+        shape = " x ".join(
+            [f"{len(v)} {k}" for k, v in self.grid] + ([f"{self.samples} draws"] if self.random else [])
+        )
+        cpu = self.estimated_cpu_seconds() if runs <= MAX_RUNS else float("nan")
+        if scheduler == "serial" or workers == 1:
+            parallel, where = 1, "in one process"
+        elif scheduler.startswith("tcp://"):
+            parallel, where = 1, "of CPU (divided among the cluster's workers)"
+        else:
+            parallel = min(workers or os.cpu_count() or 1, max(runs, 1))
+            where = f"on {parallel} worker processes"
+        return SweepEstimate(runs, shape, cpu, parallel, where)
+
     def scenarios(self) -> list[Scenario]:
         """Every run of the sweep, in a fixed order (grid in the order given, then the draws)."""
         if self.size() > MAX_RUNS:
@@ -273,6 +295,34 @@ class SweepSpec:
     @classmethod
     def load(cls, path) -> SweepSpec:
         return cls.from_json(read_json(path, "sweep"), str(path))
+
+
+@dataclass(frozen=True)
+class SweepEstimate:
+    """A sweep's size and its estimated time (`SweepSpec.estimate`): `runs`, the `shape` of its grid
+    and draws ("10 seed x 2 stabiliser"), its CPU seconds (`SweepSpec.estimated_cpu_seconds`; NaN
+    for a sweep too large to hold), the `workers` sharing them and `where` they run, in words."""
+
+    runs: int
+    shape: str
+    cpu_seconds: float
+    workers: int
+    where: str
+
+    @property
+    def seconds(self) -> float:
+        """The estimated wall time: the CPU seconds over the workers."""
+        return self.cpu_seconds / self.workers
+
+    @property
+    def too_large(self) -> bool:
+        """More runs than a sweep holds (`MAX_RUNS`)."""
+        return self.runs > MAX_RUNS
+
+    @property
+    def needs_confirmation(self) -> bool:
+        """More than ASK_ABOVE_RUNS runs or ASK_ABOVE_SECONDS estimated: one to confirm first."""
+        return self.runs > ASK_ABOVE_RUNS or self.seconds > ASK_ABOVE_SECONDS
 
 
 def _step_seconds(ground, stabiliser, control_period, per_step: dict) -> float:
@@ -413,16 +463,18 @@ def sweep_hash(sweep) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def _check_table_path(path) -> Path:
+def check_table_path(path) -> Path:
+    """`path` as a Path if a sweep's table can be written there (.parquet, with pyarrow, or .csv), else
+    ArgumentError (argument ``out``)."""
     path = Path(path)
     if path.suffix not in (".parquet", ".csv"):
-        raise ValueError(f"{path}: give a .parquet or .csv file for the sweep's table")
+        raise ArgumentError("out", f"{path}: give a .parquet or .csv file")
     if path.suffix == ".parquet":
         try:
             import pyarrow  # noqa: F401
         except ImportError:
-            raise ValueError(
-                f"{path}: Parquet needs pyarrow: pip install 'rabbit-drake[parquet]', or use .csv"
+            raise ArgumentError(
+                "out", f"{path}: Parquet needs pyarrow: pip install 'rabbit-drake[parquet]', or use .csv"
             ) from None
     return path
 
@@ -430,7 +482,7 @@ def _check_table_path(path) -> Path:
 def write_table(path, records: list[dict], columns: list[str]) -> Path:
     """Records as a Parquet or CSV table (by the file's extension), columns in the given order; the
     file is whole or as it was (`files.replacing`)."""
-    path = _check_table_path(path)
+    path = check_table_path(path)
     with replacing(path) as tmp:
         if path.suffix == ".parquet":
             import pyarrow as pa
@@ -455,7 +507,7 @@ TEXT_COLUMNS = ("run_id", "sweep_hash")
 
 def read_table(path) -> list[dict]:
     """A table written by `write_table`, as records (CSV values parsed back to numbers and None)."""
-    path = _check_table_path(path)
+    path = check_table_path(path)
     if path.suffix == ".parquet":
         import pyarrow.parquet as pq
 
@@ -575,7 +627,7 @@ def sweep_to_file(
     call (after a kill), and removed once merged. Every row carries the sweep's `sweep_hash`: a
     table or journal of another sweep is refused with a ValueError and left as it is.
     """
-    out = _check_table_path(out)
+    out = check_table_path(out)
     scenarios = (
         spec_or_scenarios.scenarios() if isinstance(spec_or_scenarios, SweepSpec) else list(spec_or_scenarios)
     )
@@ -609,9 +661,11 @@ def sweep_to_file(
 __all__ = [
     "MAX_RUNS",
     "SECONDS_PER_STEP",
+    "SweepEstimate",
     "SweepResult",
     "SweepSpec",
     "Workers",
+    "check_table_path",
     "check_workers",
     "journal_path",
     "read_table",

@@ -109,7 +109,7 @@ def test_bad_arguments_are_clear(two_steps):
         animate(result, gait.params)
     with pytest.raises(ValueError, match="completed only 2 steps"):
         animate(result, gait.params, html_path="x.html", steps=3)
-    with pytest.raises(ValueError, match="fps must be a positive number"):
+    with pytest.raises(ValueError, match=r"fps must be in \(0, 60\], got 0"):
         animate(result, gait.params, html_path="x.html", fps=0)
     with pytest.raises(ValueError, match="must be a WalkResult"):
         animate(result.to_dict(), gait.params, html_path="x.html")

@@ -368,3 +368,24 @@ def test_gaits_table_has_the_stability_of_each_orbit(capsys):
 def test_workers_below_one_is_an_error_naming_the_option(capsys, argv):
     code, _, err = run(capsys, *argv)
     assert code == 2 and err.startswith(f"rabbit-drake {argv[0]}: error: --workers must be an integer >= 1")
+
+
+def test_the_cli_is_a_package_of_commands_that_loads_no_pydrake():
+    """`import rabbit_drake.cli` loads the standard library and light modules only (a Ctrl-C while
+    pydrake initialises would be an ImportError otherwise); each command has its module."""
+    code = (
+        "import sys, rabbit_drake.cli as cli;"
+        "big = ('numpy', 'pydrake', 'scipy', 'matplotlib');"
+        "heavy = sorted(m for m in sys.modules if m.split('.')[0] in big);"
+        "assert not heavy, heavy;"
+        "print(' '.join(c.__name__.rsplit('.', 1)[1] for c in cli.COMMANDS))"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    names = "gaits design urdf plot simulate animate sweep envelope diagram reproduce analyze".split()
+    assert done.stdout.split() == names
+    subcommands = next(a for a in make_parser()._actions if isinstance(a, argparse._SubParsersAction)).choices
+    assert list(subcommands) == names
+    for argv in (["-m", "rabbit_drake", "gaits", "--json"], ["-m", "rabbit_drake.cli", "gaits", "--json"]):
+        ran = subprocess.run([sys.executable, *argv], capture_output=True, text=True)
+        assert ran.returncode == 0 and json.loads(ran.stdout)[0]["name"] == "wgk2003-0.50", ran.stderr

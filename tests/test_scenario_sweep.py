@@ -24,7 +24,7 @@ def test_scenario_json_round_trip_and_validation(tmp_path):
     for changes, message in (
         ({"steps": 0}, r"scenario steps: must be in \[1, 100000\], got 0"),
         ({"kp": 5.0}, "give both PI gains or neither"),
-        ({"setpoint": "0.5"}, "need the PI gains"),
+        ({"setpoint": "0.5"}, "scenario setpoint: needs the PI gains kp and ki"),
         ({"ground": "ice"}, "scenario ground: must be one of rigid, compliant"),
         ({"control_delay": 2}, "need a control_period"),
         ({"push_phase": 1.0}, r"must be in \(0, 1\), got 1.0 \(a phase inside the step\)"),
