@@ -11,7 +11,7 @@ package's classes (RabbitPlant, HzdController, ...), Diagrams, MultibodyPlants a
 pydrake lets the collector see). A run's result is dropped before the next one starts.
 
 On the pool (`--sweep` N > 0): N runs of `sweep.run_one` (what a sweep's worker does) through
-`sweep.Workers` (spawned processes, or a Dask LocalCluster), each run reporting its worker's VmRSS
+`parallel.Workers` (spawned processes, or a Dask LocalCluster), each run reporting its worker's VmRSS
 and peak VmHWM afterwards. Printed per worker: runs done, RSS after its first run, RSS after its
 last and the peak.
 
@@ -115,7 +115,7 @@ def sweep_task(data: dict) -> tuple[int, int, int, str]:
 
 
 def on_pool(n: int, steps: int, workers: int, scheduler: str) -> dict:
-    from rabbit_drake.sweep import Workers
+    from rabbit_drake.parallel import Workers
 
     items = [scenario(i, n, steps, False) for i in range(n)]
     start = time.perf_counter()
