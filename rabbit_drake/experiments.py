@@ -34,7 +34,8 @@ class Experiment:
 
     @property
     def gait(self) -> str:
-        return self.scenario.gait
+        """The gait's name (its scenario's gait may be a name, a file or a Gait)."""
+        return self.scenario.gait_name
 
     @property
     def gains(self) -> PiGains:
@@ -68,7 +69,7 @@ class Experiment:
 
     def describe(self) -> str:
         s = self.scenario
-        parts = [f"gait {s.gait}"]
+        parts = [f"gait {s.gait_name}"]
         if s.force_x or s.force_z:
             parts.append(f"hip force ({s.force_x:g}, {s.force_z:g}) N from step {s.force_from_step}")
         factors = {"torso": s.mismatch_torso, "femur": s.mismatch_femur, "tibia": s.mismatch_tibia}

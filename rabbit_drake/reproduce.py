@@ -58,7 +58,6 @@ from .experiments import (
     steady_rate,
 )
 from .files import replacing, write_text
-from .gaits import load_gait
 from .parallel import Workers, workers_for
 from .provenance import provenance
 from .step_map import linearise, recommend_gains, spectral_radius
@@ -181,7 +180,7 @@ def paper_figures(paper: dict) -> dict:
 
 def gains_check(experiment: Experiment) -> dict:
     """How the paper's gains do on our gait's linearised step map, and the analysis' choice."""
-    lin = linearise(load_gait(experiment.gait))
+    lin = linearise(experiment.scenario.load_gait())
     radius = spectral_radius(lin, experiment.gains.Kp, experiment.gains.KI)
     return {
         "paper_gains": {"Kp": experiment.gains.Kp, "KI": experiment.gains.KI, "spectral_radius": radius},

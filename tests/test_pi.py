@@ -98,6 +98,8 @@ def test_pool_workers_give_the_serial_numbers(gait):
         again = verify_linearisation(gait, table=False, workers=pool)
     assert np.array_equal(serial, pooled)
     assert again == verify_linearisation(gait, table=False, workers=1)
+    with Workers("dask-local", 2) as cluster:  # the same items on Dask
+        assert np.array_equal(serial, full_order_jacobian(gait, workers=cluster))
     assert len(np.unique(serial)) > 10  # the columns differ, and so do their runs
     for bad in (0, 1.5, True):
         with pytest.raises(ValueError, match="workers must be an integer >= 1"):
