@@ -17,16 +17,21 @@ stayed within RABBIT's 150 N m.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import ArgumentError
 from .gaits import load_gait
 from .model import RabbitModel
+from .parallel import Workers
 from .params import RABBIT_TORQUE_LIMIT
+from .provenance import provenance
 from .scenario import Scenario
 from .speed_band import admissible_orbit, speed_band
-from .sweep import SweepSpec, Workers, run_sweep
+from .sweep import SweepSpec, run_sweep
 from .zero_dynamics import ZeroDynamics
 
 KINDS = ("speed-range", "hip-force", "mismatch", "push")
@@ -39,12 +44,177 @@ PAPER_GAINS = (5.0, 2.0)
 LINEARISATION_NODES = 64  # the shipped gaits' interpolants are converged to 1e-12 at 64 nodes
 
 
-class Runner:
-    """Where an envelope's runs go (`rabbit_drake.sweep.Workers`, started on first use and kept for
-    every round of the envelope's searches); `close()` when done, or use as a context manager."""
+@dataclass(frozen=True, kw_only=True)
+class Envelope:
+    """What an envelope found, for one gait and one PI's gains (``kind`` names which; `KINDS`).
+    `figure` and `wall_time_s` are set by whoever drew it and timed it (`with_figure`, reproduce's
+    report); `provenance` records the versions and the seed (`provenance.provenance`)."""
 
-    def __init__(self, scheduler: str = "processes", workers: int | None = None, progress: bool = True):
-        self.pool = Workers(scheduler, workers)
+    kind: str
+    gait: str
+    gains: tuple[float, float]
+    figure: str | None = None
+    wall_time_s: float | None = None
+    provenance: dict = field(default_factory=dict)
+
+    def with_figure(self, figure, wall_time_s: float | None = None) -> Envelope:
+        """The same result with the file name of its figure (and the seconds it took)."""
+        changes = {"figure": str(figure)}
+        if wall_time_s is not None:
+            changes["wall_time_s"] = wall_time_s
+        return dataclasses.replace(self, **changes)
+
+    def line(self) -> str:
+        """One line of what it found (reproduce's progress and report.md: `envelope_line`)."""
+        return envelope_line(self.to_json())
+
+    def summary(self) -> str:
+        """What `rabbit-drake envelope KIND` prints (`envelope_summary`)."""
+        return envelope_summary(self.to_json())
+
+    def to_json(self) -> dict:
+        """The envelope as JSON (`rabbit-drake envelope --json`, and report.json's ``envelopes``)."""
+        out = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name in ("figure", "wall_time_s", "provenance"):
+                continue
+            out[f.name] = list(value) if isinstance(value, tuple) else value
+        for name in ("figure", "wall_time_s"):
+            if getattr(self, name) is not None:
+                out[name] = getattr(self, name)
+        out["provenance"] = self.provenance
+        return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class SpeedRange(Envelope):
+    """`speed_range`: the set-points reached in simulation (``simulated``, [low, high] m/s or None),
+    each edge's last set-point reached, first missed and why (``edges``), the band the zero dynamics
+    predict (``predicted``), what ends it (``predicted_limits``), the part of it where the gains
+    stabilise the linearised step map (``predicted_gain_stable``), and every set-point run
+    (``points``)."""
+
+    stabiliser: str
+    ramp_steps: int
+    steps: int
+    simulated: list | None
+    edges: dict
+    predicted: list | None
+    predicted_limits: dict | None
+    predicted_gain_stable: list | None
+    points: list
+
+
+@dataclass(frozen=True, kw_only=True)
+class HipForceEnvelope(Envelope):
+    """`hip_force`: the largest force, N, ``backward`` and ``forward``, that the walker survives
+    without PI (``without_pi``), holds its rate against with PI (``with_pi``) and survives with PI
+    (``with_pi_survived``); ``limit_tried``, the largest force of the doubling grid."""
+
+    stabiliser: str
+    from_step: int
+    without_pi: dict
+    with_pi: dict
+    with_pi_survived: dict
+    limit_tried: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class MismatchEnvelope(Envelope):
+    """`mismatch`: for ``without_pi`` and ``with_pi``, the ``walking_fraction`` of the draws that
+    passed, the 95th percentile of their rate errors (``rate_error_p95``, m/s) and every draw
+    (``runs``: its factors, whether it passed, its steady rate and why)."""
+
+    samples: int
+    seed: int
+    spread: float
+    without_pi: dict
+    with_pi: dict
+
+
+@dataclass(frozen=True, kw_only=True)
+class PushEnvelope(Envelope):
+    """`push`: for ``without_pi`` and ``with_pi``, every cell of the impulse x phase grid (``grid``:
+    recovered, and why) and the largest impulse recovered at each phase, ``backward`` and ``forward``
+    (``largest_recovered``, N s, by the phase's text)."""
+
+    push_step: int
+    duration: float
+    impulses: list
+    phases: list
+    without_pi: dict
+    with_pi: dict
+
+
+def envelope_line(data: dict) -> str:
+    """One line of what an envelope found, from its JSON (`Envelope.to_json`, as report.json keeps it)."""
+    kind = data["kind"]
+    if kind == "speed-range":
+        band = lambda b: "none" if b is None else f"{b[0]:.3f}-{b[1]:.3f} m/s"  # noqa: E731
+        return f"set-points reached {band(data['simulated'])}, predicted {band(data['predicted'])}"
+    if kind == "hip-force":
+        w, p, s = data["without_pi"], data["with_pi"], data["with_pi_survived"]
+        return (
+            f"survived without PI {w['backward']:.1f} N back / {w['forward']:.1f} N forward; with PI "
+            f"survived {s['backward']:.1f} / {s['forward']:.1f} N and held the rate against "
+            f"{p['backward']:.1f} / {p['forward']:.1f} N"
+        )
+    parts = []
+    for key in ("without_pi", "with_pi"):
+        r, name = data[key], key.replace("_", " ")
+        if kind == "mismatch":
+            p95 = "-" if r["rate_error_p95"] is None else f"{r['rate_error_p95']:.2g} m/s"
+            parts.append(f"{name}: {100 * r['walking_fraction']:.0f} % walk, p95 error {p95}")
+        else:
+            low = {d: min(v.values()) for d, v in r["largest_recovered"].items()}
+            parts.append(
+                f"{name}: every phase recovers {low['backward']:g} N s back, {low['forward']:g} forward"
+            )
+    return "; ".join(parts)
+
+
+def envelope_summary(data: dict) -> str:
+    """Two or three lines saying what an envelope found, from its JSON (`rabbit-drake envelope`)."""
+    kind, gait = data["kind"], data["gait"]
+    if kind == "speed-range":
+        fmt = lambda band: "none" if band is None else f"{band[0]:.3f} to {band[1]:.3f} m/s"  # noqa: E731
+        reached, predicted = fmt(data["simulated"]), fmt(data["predicted"])
+        return f"{gait}: set-points reached {reached}; predicted by the zero dynamics {predicted}"
+    if kind == "hip-force":
+        return f"{gait}: {envelope_line(data)}"
+    if kind == "mismatch":
+        spread = data["spread"]
+        lines = [f"{gait}: {data['samples']} draws of link factors in [{1 - spread:g}, {1 + spread:g}]"]
+        for key in ("without_pi", "with_pi"):
+            r = data[key]
+            p95 = "-" if r["rate_error_p95"] is None else f"{r['rate_error_p95']:.3g} m/s"
+            walking = f"{100 * r['walking_fraction']:.1f} % walk 40 steps"
+            lines.append(f"  {key.replace('_', ' ')}: {walking}, rate error p95 {p95}")
+        return "\n".join(lines)
+    lines = [f"{gait}: largest push recovered at each phase (N s over {data['duration'] * 1000:g} ms)"]
+    for key in ("without_pi", "with_pi"):
+        largest = data[key]["largest_recovered"]
+        for direction in ("backward", "forward"):
+            cells = ", ".join(f"s={s}: {v:g}" for s, v in largest[direction].items())
+            lines.append(f"  {key.replace('_', ' ')}, {direction}: {cells}")
+    return "\n".join(lines)
+
+
+class Runner:
+    """Where an envelope's runs go: `parallel.Workers` (`pool`, kept open; or a pool of `scheduler` and
+    `workers` of its own, started on first use and kept for every round of the envelope's searches,
+    closed by `close()`), with a progress bar when `progress`. Use as a context manager."""
+
+    def __init__(
+        self,
+        scheduler: str = "processes",
+        workers: int | None = None,
+        progress: bool = True,
+        pool: Workers | None = None,
+    ):
+        self._own = pool is None
+        self.pool = Workers(scheduler, workers) if pool is None else pool
         self.progress = progress
 
     def __call__(self, scenarios: list[Scenario]) -> list[dict]:
@@ -53,7 +223,8 @@ class Runner:
         return run_sweep(scenarios, progress=self.progress, pool=self.pool).rows
 
     def close(self) -> None:
-        self.pool.close()
+        if self._own:
+            self.pool.close()
 
     def __enter__(self) -> Runner:
         return self
@@ -151,7 +322,6 @@ def gain_stable_band(
     hold a speed outside it. The edges to `tolerance` in w (1e-5: the rates to 1e-5 m/s), the
     linearisation on LINEARISATION_NODES nodes (converged, `orbit.INTERPOLATION_TOLERANCE`)."""
     from .step_map import linearise, spectral_radius
-    from .virtual_constraints import Gait
 
     gait = load_gait(gait_name)
     model = RabbitModel(gait.params)
@@ -159,21 +329,14 @@ def gain_stable_band(
     band = _speed_band(gait_name, delta_alpha) if band is _COMPUTE else band
     if band is None:
         return None
+    along = gait.with_delta_alpha(delta_alpha)
 
     @functools.cache
     def rate_if_stable(w: float) -> float | None:
         rate, _ = admissible_orbit(gait, w, delta_alpha, model)
         if rate is None:
             return None
-        shifted = Gait(
-            gait.alpha + w * delta_alpha,
-            gait.theta_plus,
-            gait.theta_minus,
-            gait.params,
-            gait.name,
-            delta_alpha=delta_alpha,
-        )
-        lin = linearise(shifted, delta_alpha, model, nodes=LINEARISATION_NODES)
+        lin = linearise(along.at(w), model=model, nodes=LINEARISATION_NODES)
         return rate if spectral_radius(lin, gains[0], gains[1]) < 1 else None
 
     if rate_if_stable(0.0) is None:
@@ -227,7 +390,7 @@ def speed_range(
     ramp_steps: int = 20,
     steps: int = STEPS,
     runner: Runner | None = None,
-) -> dict:
+) -> SpeedRange:
     """The set-points event-based PI reaches from the gait's fixed point, simulated and predicted.
 
     The set-point moves linearly from the gait's rate to the target over the first `ramp_steps`
@@ -282,19 +445,19 @@ def speed_range(
             # The schedule carries the target to 6 decimals: that is the run's key in `tried`.
             row = tried[min(tried, key=lambda v, first=first: abs(v - first))]
             edges[side] = {"last_reached": last, "first_missed": first, "reason": missed(row, first)}
-    return {
-        "kind": "speed-range",
-        "gait": gait,
-        "gains": list(gains),
-        "stabiliser": stabiliser,
-        "ramp_steps": ramp_steps,
-        "steps": steps,
-        "simulated": simulated,
-        "edges": edges,
-        "predicted": None if predicted is None else [float(predicted[0]), float(predicted[1])],
-        "predicted_limits": None if band is None else {"low": band.limit_low, "high": band.limit_high},
-        "predicted_gain_stable": None if stable is None else [float(stable[0]), float(stable[1])],
-        "points": [
+    return SpeedRange(
+        kind="speed-range",
+        gait=gait,
+        gains=tuple(gains),
+        stabiliser=stabiliser,
+        ramp_steps=ramp_steps,
+        steps=steps,
+        simulated=simulated,
+        edges=edges,
+        predicted=None if predicted is None else [float(predicted[0]), float(predicted[1])],
+        predicted_limits=None if band is None else {"low": band.limit_low, "high": band.limit_high},
+        predicted_gain_stable=None if stable is None else [float(stable[0]), float(stable[1])],
+        points=[
             {
                 "setpoint": v,
                 "reached": reached(v),
@@ -303,7 +466,8 @@ def speed_range(
             }
             for v in sorted(tried)
         ],
-    }
+        provenance=provenance(),
+    )
 
 
 # ------------------------------------------------------------------ hip force
@@ -318,7 +482,7 @@ def hip_force(
     start: float = 2.0,
     limit: float = 200.0,
     runner: Runner | None = None,
-) -> dict:
+) -> HipForceEnvelope:
     """The largest constant horizontal hip force (from step `from_step`), backward and forward, to
     `tolerance` N, that the walker survives for STEPS steps without PI (``without_pi``), holds its
     rate against within HOLD_TOLERANCE with PI (``with_pi``), and survives with PI whatever its
@@ -352,17 +516,19 @@ def hip_force(
         last_ok = ok[-1] if ok else 0.0
         brackets[case] = (last_ok, first_fail) if first_fail is not None else (grid[-1], grid[-1])
     edges = bisect(runner, brackets, make, passes, tolerance)
-    result = {
-        "kind": "hip-force",
-        "gait": gait,
-        "gains": list(gains),
-        "stabiliser": stabiliser,
-        "from_step": from_step,
+    found = {
+        label: {d: float(edges[(label, d)][0]) for d in ("backward", "forward")} for label, _ in criteria
     }
-    for label, _ in criteria:
-        result[label] = {d: float(edges[(label, d)][0]) for d in ("backward", "forward")}
-    result["limit_tried"] = grid[-1]  # the largest force of the doubling grid, N
-    return result
+    return HipForceEnvelope(
+        kind="hip-force",
+        gait=gait,
+        gains=tuple(gains),
+        stabiliser=stabiliser,
+        from_step=from_step,
+        **found,
+        limit_tried=grid[-1],  # the largest force of the doubling grid, N
+        provenance=provenance(),
+    )
 
 
 # ------------------------------------------------------------------ mismatch
@@ -376,11 +542,13 @@ def mismatch(
     seed: int = 0,
     spread: float = 0.2,
     runner: Runner | None = None,
-) -> dict:
+) -> MismatchEnvelope:
     """Monte Carlo of independent factors on the torso's, femurs' and tibias' masses and inertias,
     uniform in [1 - spread, 1 + spread] (a `SweepSpec`'s seeded draws): the fraction of
     runs that pass STEPS steps, and the 95th percentile of |steady rate - gait rate| over them,
     with and without PI."""
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise ArgumentError("samples", f"must be >= 1, got {samples!r}")
     own = orbit_rate(gait)
     links = ("mismatch_torso", "mismatch_femur", "mismatch_tibia")
     base = Scenario(gait=gait, steps=STEPS, stabiliser=stabiliser)
@@ -388,14 +556,7 @@ def mismatch(
     without = spec.scenarios()
     draws = [{k: getattr(s, k) for k in links} for s in without]
     rows = runner(without + [s.replace(kp=gains[0], ki=gains[1]) for s in without])
-    result = {
-        "kind": "mismatch",
-        "gait": gait,
-        "gains": list(gains),
-        "samples": samples,
-        "seed": seed,
-        "spread": spread,
-    }
+    result = {}
     for label, part in (("without_pi", rows[:samples]), ("with_pi", rows[samples:])):
         ok = [r for r in part if passed(r)]
         errors = np.array([abs(r["steady_rate"] - own) for r in ok])
@@ -407,7 +568,16 @@ def mismatch(
                 for d, r in zip(draws, part)
             ],
         }
-    return result
+    return MismatchEnvelope(
+        kind="mismatch",
+        gait=gait,
+        gains=tuple(gains),
+        samples=samples,
+        seed=seed,
+        spread=spread,
+        **result,
+        provenance=provenance(seed),
+    )
 
 
 # ------------------------------------------------------------------ push
@@ -422,7 +592,7 @@ def push(
     push_step: int = 2,
     duration: float = 0.05,
     runner: Runner | None = None,
-) -> dict:
+) -> PushEnvelope:
     """Horizontal pushes on the hips (each impulse both ways, N s, as a `duration` s pulse) at
     phases of step `push_step`: recovered when the run passed and its last steps are within
     HOLD_TOLERANCE of the gait's rate RECOVERY_STEPS steps after the push, with and without PI."""
@@ -436,15 +606,7 @@ def push(
     )
     signed = [-p for p in sorted(impulses, reverse=True)] + sorted(impulses)
     grid = [(p, s) for p in signed for s in phases]
-    result = {
-        "kind": "push",
-        "gait": gait,
-        "gains": list(gains),
-        "push_step": push_step,
-        "duration": duration,
-        "impulses": signed,
-        "phases": list(phases),
-    }
+    result = {}
     for label, pi in (("without_pi", False), ("with_pi", True)):
         scenarios = [base.replace(push_impulse=p, push_phase=s) for p, s in grid]
         if pi:
@@ -465,22 +627,65 @@ def push(
                     best = p
                 largest.setdefault(direction, {})[str(s)] = best
         result[label] = {"grid": cells, "largest_recovered": largest}
-    return result
+    return PushEnvelope(
+        kind="push",
+        gait=gait,
+        gains=tuple(gains),
+        push_step=push_step,
+        duration=duration,
+        impulses=signed,
+        phases=list(phases),
+        **result,
+        provenance=provenance(),
+    )
 
 
-def envelope(kind: str, gait: str = "wgk2003-0.50", runner: Runner | None = None, **options) -> dict:
-    """One envelope by name (`KINDS`)."""
+def envelope(kind: str, gait: str = "wgk2003-0.50", runner: Runner | None = None, **options) -> Envelope:
+    """One envelope by name (`KINDS`), with the options of its function (`gains`: (Kp, KI) or PiGains
+    without K3); ArgumentError naming an option that is not its kind's, before any run."""
+    import inspect
+
     functions = {"speed-range": speed_range, "hip-force": hip_force, "mismatch": mismatch, "push": push}
     if kind not in functions:
-        raise ValueError(f"unknown envelope {kind!r}; valid: {', '.join(KINDS)}")
+        raise ArgumentError("kind", f"{kind!r} is not an envelope; valid: {', '.join(KINDS)}")
+    takes = {k: set(inspect.signature(f).parameters) - {"gait", "runner"} for k, f in functions.items()}
+    for name in options:
+        if name not in takes[kind]:
+            kinds = [k for k in KINDS if name in takes[k]]
+            where = f"the {' and '.join(kinds)} envelope" if kinds else "no envelope"
+            raise ArgumentError(name, f"is for {where}")
+    if "gains" in options:
+        options["gains"] = _pi_gains(options["gains"])
     load_gait(gait)  # a clear error for an unknown gait before any run
     return functions[kind](gait, runner=runner, **options)
 
 
+def _pi_gains(gains) -> tuple[float, float]:
+    """(Kp, KI) of PI gains given as a pair or as PiGains (Remark 5's K3 is not for the envelopes)."""
+    from .supervisor import PiGains
+
+    if isinstance(gains, PiGains):
+        if gains.K3:
+            raise ArgumentError("gains", "takes KP,KI for the envelopes")
+        return (gains.Kp, gains.KI)
+    try:
+        kp, ki = (float(g) for g in gains)
+    except (TypeError, ValueError):
+        raise ArgumentError("gains", f"must be (Kp, KI), got {gains!r}") from None
+    return (kp, ki)
+
+
 __all__ = [
     "KINDS",
+    "Envelope",
+    "HipForceEnvelope",
+    "MismatchEnvelope",
+    "PushEnvelope",
     "Runner",
+    "SpeedRange",
     "envelope",
+    "envelope_line",
+    "envelope_summary",
     "hip_force",
     "mismatch",
     "predicted_speed_band",

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff
@@ -17,8 +17,11 @@ from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff
 from .autodiff import split
 from .closed_loop import build_closed_loop, pre_impact_states, walk
 from .controller import PD, FiniteTime
+from .errors import ArgumentError
 from .impact import rigid_impact
 from .model import NQ, NU, RabbitModel
+from .parallel import Workers, workers_for
+from .provenance import provenance
 from .speed_band import (  # noqa: F401 - their home is speed_band; importable from here as before
     REACH_FRICTION,
     REACH_TORQUE_LIMIT,
@@ -28,7 +31,6 @@ from .speed_band import (  # noqa: F401 - their home is speed_band; importable f
     reachable_rates,
 )
 from .supervisor import PiGains
-from .sweep import check_workers, map_forked
 from .virtual_constraints import Gait, pre_impact_configuration, validate_delta_alpha
 from .zero_dynamics import DEFAULT_NODES, ZeroDynamics
 
@@ -227,40 +229,74 @@ def _one_step(loop, initial_state, settings, w=0.0):
     return pre_impact_states(result)[0], result.steps[0].rate
 
 
+# What a worker built for the last gait it was given: its model, zero dynamics and closed loops (one
+# per delta_alpha direction), reused by the items of one check (each walk from a fresh context).
+_BUILT: dict = {}
+
+
+def _built(gait: Gait, settings: FullModelSettings, direction: tuple[int, int] | None = None):
+    """(model, zero dynamics with its fixed point, closed loop) of `gait` under `settings`; with
+    `direction` (i, k), the loop walks on delta_alpha = e_ik."""
+    key = (gait.key(), settings)
+    if _BUILT.get("key") != key:
+        _BUILT.clear()
+        model = RabbitModel(gait.params)
+        _BUILT.update(key=key, model=model, zd=_zero_dynamics_with_fixed_point(gait, model), loops={})
+    loops = _BUILT["loops"]
+    if direction not in loops:
+        delta_alpha = None
+        if direction is not None:
+            delta_alpha = np.zeros((NU, gait.order + 1))
+            delta_alpha[direction] = 1.0
+        loops[direction] = build_closed_loop(gait, delta_alpha=delta_alpha, stabiliser=settings.stabiliser)
+    return _BUILT["model"], _BUILT["zd"], loops[direction]
+
+
+@dataclass(frozen=True)
+class _StepRun:
+    """One one-step run of `verify_linearisation`, as data a worker takes: from the impact at zeta- =
+    `zeta_minus` on the closed loop of `gait` (along delta_alpha = e_ik of `direction`, or the gait's
+    own), with the supervisor's parameter at `w`."""
+
+    gait: Gait
+    settings: FullModelSettings
+    zeta_minus: float
+    direction: tuple[int, int] | None
+    w: float
+
+
+def _step_run(run: _StepRun) -> tuple[float, float]:
+    """zeta- and the rate at the end of the step of `run` (for `parallel.Workers`)."""
+    model, zd, loop = _built(run.gait, run.settings, run.direction)
+    x, rate = _one_step(loop, zd.post_impact_state(run.zeta_minus), run.settings, run.w)
+    return _zeta(model, x), rate
+
+
 def verify_linearisation(
     gait: Gait,
     settings: FullModelSettings | None = None,
     h_zeta: float = 1e-3,
     h_w: float = 1e-3,
     table: bool = True,
-    workers: int = 1,
+    workers: int | Workers = 1,
 ) -> dict:
     """a11, b1, a21, b2 and every sensitivity from central differences of one-step full-model simulations
     (`workers`: see `full_order_jacobian`)."""
     settings = settings or FullModelSettings()
-    model = RabbitModel(gait.params)
-    zd = _zero_dynamics_with_fixed_point(gait, model)
-    zeta_star = float(zd.zeta_star)
-    dz = h_zeta * zeta_star
-
-    nominal = build_closed_loop(gait, stabiliser=settings.stabiliser)
-    # The one-step runs, as (zeta-, the delta_alpha direction (i, k) or None, w), in +/- pairs.
-    runs = [(zeta_star + dz, None, 0.0), (zeta_star - dz, None, 0.0)]
-    runs += [(zeta_star, None, h_w), (zeta_star, None, -h_w)]
-    directions = [(i, k) for i in range(NU if table else 0) for k in range(2, gait.order - 1)]
-    runs += [(zeta_star, d, w) for d in directions for w in (h_w, -h_w)]
-
-    def step(run):
-        zeta_minus, direction, w = run
-        loop = nominal
-        if direction is not None:
-            e = np.zeros((NU, gait.order + 1))
-            e[direction] = 1.0
-            loop = build_closed_loop(gait, delta_alpha=e, stabiliser=settings.stabiliser)
-        x, rate = _one_step(loop, zd.post_impact_state(zeta_minus), settings, w)
-        return _zeta(model, x), rate
-
-    (zp, rp), (zm, rm), (zwp, rwp), (zwm, rwm), *rest = map_forked(step, runs, workers)
+    with workers_for(workers) as pool:
+        zd = _zero_dynamics_with_fixed_point(gait, RabbitModel(gait.params))
+        zeta_star = float(zd.zeta_star)
+        dz = h_zeta * zeta_star
+        # The one-step runs, as (zeta-, the delta_alpha direction (i, k) or None, w), in +/- pairs.
+        runs = [(zeta_star + dz, None, 0.0), (zeta_star - dz, None, 0.0)]
+        runs += [(zeta_star, None, h_w), (zeta_star, None, -h_w)]
+        directions = [(i, k) for i in range(NU if table else 0) for k in range(2, gait.order - 1)]
+        runs += [(zeta_star, d, w) for d in directions for w in (h_w, -h_w)]
+        items = [_StepRun(gait, settings, *run) for run in runs]
+        try:
+            (zp, rp), (zm, rm), (zwp, rwp), (zwm, rwm), *rest = pool.map(_step_run, items)
+        finally:
+            _BUILT.clear()  # what this process built (when the runs ran here) goes with the check
     out = {"a11": (zp - zm) / (2 * dz), "a21": (rp - rm) / (2 * dz)}
     out["b1"], out["b2"] = (zwp - zwm) / (2 * h_w), (rwp - rwm) / (2 * h_w)
     out["sensitivity"] = [
@@ -270,11 +306,38 @@ def verify_linearisation(
     return out
 
 
+@dataclass(frozen=True)
+class _Column:
+    """Column `j` of `full_order_jacobian` with step `h`, as data a worker takes."""
+
+    gait: Gait
+    settings: FullModelSettings
+    h: float
+    j: int
+
+
+def _column(column: _Column) -> np.ndarray:
+    """The central difference of the full-order Poincare map along coordinate j (two one-step runs)."""
+    model, zd, loop = _built(column.gait, column.settings)
+    q_star, v_star = zd.pre_impact_state(zd.zeta_star)
+    x_star = np.concatenate([q_star[:NU], v_star])
+
+    def poincare(coords):
+        q = pre_impact_configuration(model, coords[:NU])
+        impact = rigid_impact(model, q, coords[NU:])
+        x, _ = _one_step(loop, (impact.q_plus, impact.v_plus), column.settings)
+        return np.concatenate([x[:NU], x[NQ:]])
+
+    e = np.zeros(2 * NQ - 1)
+    e[column.j] = column.h
+    return (poincare(x_star + e) - poincare(x_star - e)) / (2 * column.h)
+
+
 def full_order_jacobian(
     gait: Gait,
     settings: FullModelSettings | None = None,
     h: float = 1e-3,
-    workers: int = 1,
+    workers: int | Workers = 1,
     meanwhile: Callable[[], None] | None = None,
 ) -> np.ndarray:
     """Jacobian of the full-order Poincare map on S at the fixed point, by central differences.
@@ -287,29 +350,18 @@ def full_order_jacobian(
     2e-4 with h = 1e-3 and up to 6e-3 with h = 1e-4, where the integration
     error divided by h dominates.
 
-    `workers` > 1 computes the columns on that many processes forked from this one (Linux; each
-    column is two independent runs from fresh contexts, so J is bit for bit the serial one;
-    `sweep.map_forked`, which runs `meanwhile` here as they compute).
+    `workers`: `parallel.Workers` to compute the columns on, or a number of local processes (1: this
+    process). Each column is two independent runs from fresh contexts, so J is bit for bit the serial
+    one. `meanwhile()` runs here as they compute (`Workers.map`).
     """
     settings = settings or FullModelSettings()
-    model = RabbitModel(gait.params)
-    zd = _zero_dynamics_with_fixed_point(gait, model)
-    q_star, v_star = zd.pre_impact_state(zd.zeta_star)
-    x_star = np.concatenate([q_star[:NU], v_star])
-    loop = build_closed_loop(gait, stabiliser=settings.stabiliser)
-
-    def poincare(coords):
-        q = pre_impact_configuration(model, coords[:NU])
-        impact = rigid_impact(model, q, coords[NU:])
-        x, _ = _one_step(loop, (impact.q_plus, impact.v_plus), settings)
-        return np.concatenate([x[:NU], x[NQ:]])
-
-    def column(j: int) -> np.ndarray:
-        e = np.zeros(2 * NQ - 1)
-        e[j] = h
-        return (poincare(x_star + e) - poincare(x_star - e)) / (2 * h)
-
-    return np.column_stack(map_forked(column, range(2 * NQ - 1), workers, meanwhile))
+    with workers_for(workers) as pool:
+        _zero_dynamics_with_fixed_point(gait, RabbitModel(gait.params))  # before any work: an orbit
+        columns = [_Column(gait, settings, h, j) for j in range(2 * NQ - 1)]
+        try:
+            return np.column_stack(pool.map(_column, columns, meanwhile))
+        finally:
+            _BUILT.clear()
 
 
 def sorted_eigenvalues(J: np.ndarray) -> np.ndarray:
@@ -321,19 +373,79 @@ def _complex_list(values) -> list[dict]:
     return [{"re": float(np.real(v)), "im": float(np.imag(v)), "abs": float(abs(v))} for v in values]
 
 
+@dataclass(frozen=True)
+class Analysis:
+    """What `analyze` found for one gait (`rabbit-drake analyze`; its --json is `to_json`): the step map
+    linearised (eqs. 15-17), the sensitivity table (22-23), the closed loop of `gains` (19) and the
+    gains that minimise its spectral radius; optionally the full-order Poincare map's eigenvalues
+    (Theorem 2), the finite-difference check of every derivative, and delta_alpha's comparison
+    (`delta_alpha.compare`). `figure`: the gain-region figure's file, when drawn."""
+
+    gait: str
+    linearisation: StepMapLinearisation
+    sensitivity: tuple[Sensitivity, ...]
+    gains: PiGains
+    eigenvalues: tuple[complex, ...]  # of the closed loop with `gains`, largest first
+    recommended_gains: dict  # `recommend_gains`: Kp, KI, spectral_radius
+    full_order_eigenvalues: tuple[complex, ...] | None = None
+    finite_difference_check: dict | None = None
+    delta_alpha_comparison: dict | None = None
+    figure: str | None = None
+    provenance: dict = field(default_factory=dict)
+
+    @property
+    def spectral_radius(self) -> float:
+        """Of the closed loop with `gains`."""
+        return float(np.abs(np.asarray(self.eigenvalues)).max())
+
+    def to_json(self) -> dict:
+        lin = self.linearisation
+        out = {
+            "gait": self.gait,
+            **lin.to_dict(),
+            "dc_gain_nonzero": abs(lin.dc_gain) > 1e-12,
+            "sensitivity": [s.to_dict() for s in self.sensitivity],
+            "closed_loop": {
+                "Kp": self.gains.Kp,
+                "KI": self.gains.KI,
+                "eigenvalues": _complex_list(self.eigenvalues),
+                "spectral_radius": self.spectral_radius,
+            },
+            "recommended_gains": self.recommended_gains,
+        }
+        optional = {
+            "full_order_eigenvalues": None
+            if self.full_order_eigenvalues is None
+            else _complex_list(self.full_order_eigenvalues),
+            "finite_difference_check": self.finite_difference_check,
+            "delta_alpha_comparison": self.delta_alpha_comparison,
+            "figure": self.figure,
+        }
+        out.update({k: v for k, v in optional.items() if v is not None})
+        out["provenance"] = self.provenance
+        return out
+
+
 def analyze(
     gait: Gait,
     gains: PiGains | None = None,
     *,
     full_order: bool = True,
     verify: bool = False,
+    delta_alpha: bool = False,
+    experiment: bool = True,
     settings: FullModelSettings | None = None,
-    workers: int = 1,
-) -> dict:
-    """Everything `rabbit-drake analyze` reports, as a JSON-ready dict (`workers`: see
-    `full_order_jacobian`; the reduced-order analysis runs here while they compute)."""
-    check_workers(workers)  # before the work
+    workers: int | Workers = 1,
+) -> Analysis:
+    """Everything `rabbit-drake analyze` reports (`workers`: see `full_order_jacobian`; the
+    reduced-order analysis runs here while they compute). `delta_alpha`: also compare the paper's
+    delta_alpha with the optimised one (`delta_alpha.compare`, with experiment A when `experiment`,
+    its walks on the same workers)."""
     gains = gains if gains is not None else PiGains(5.0, 2.0)
+    if gains.K3:
+        raise ArgumentError(
+            "gains", "takes KP,KI here; Remark 5's K3 is reported by analysis/remark5_unstable_gait.py"
+        )
     reduced = {}  # filled by reduced_order, here, while the workers compute the full-order map
 
     def reduced_order() -> None:
@@ -343,29 +455,22 @@ def analyze(
         eig = sorted_eigenvalues(closed_loop_matrix(lin, gains.Kp, gains.KI))
         reduced.update(lin=lin, table=table, gains=recommend_gains(lin), eig=eig)
 
-    if full_order:
-        J = full_order_jacobian(gait, settings, workers=workers, meanwhile=reduced_order)
-    else:
-        reduced_order()
-    lin, table, eig = reduced["lin"], reduced["table"], reduced["eig"]
-    out = {
-        "gait": gait.name,
-        **lin.to_dict(),
-        "dc_gain_nonzero": abs(lin.dc_gain) > 1e-12,
-        "sensitivity": [s.to_dict() for s in table],
-        "closed_loop": {
-            "Kp": gains.Kp,
-            "KI": gains.KI,
-            "eigenvalues": _complex_list(eig),
-            "spectral_radius": float(np.abs(eig).max()),
-        },
-        "recommended_gains": reduced["gains"],
-    }
-    if full_order:
-        out["full_order_eigenvalues"] = _complex_list(sorted_eigenvalues(J))
-    if verify:
-        fd = verify_linearisation(gait, settings, workers=workers)
-        out["finite_difference_check"] = {
+    J = fd = comparison = None
+    with workers_for(workers) as pool:
+        if full_order:
+            J = full_order_jacobian(gait, settings, workers=pool, meanwhile=reduced_order)
+        else:
+            reduced_order()
+        if verify:
+            fd = verify_linearisation(gait, settings, workers=pool)
+        if delta_alpha:
+            from .delta_alpha import compare
+
+            comparison = compare(gait, experiment=experiment, workers=pool)
+    lin, table = reduced["lin"], reduced["table"]
+    check = None
+    if fd is not None:
+        check = {
             **{
                 k: {
                     "autodiff": getattr(lin, k),
@@ -379,10 +484,22 @@ def analyze(
                 for s, f in zip(table, fd["sensitivity"])
             ),
         }
-    return out
+    return Analysis(
+        gait=gait.name,
+        linearisation=lin,
+        sensitivity=tuple(table),
+        gains=gains,
+        eigenvalues=tuple(complex(v) for v in reduced["eig"]),
+        recommended_gains=reduced["gains"],
+        full_order_eigenvalues=None if J is None else tuple(complex(v) for v in sorted_eigenvalues(J)),
+        finite_difference_check=check,
+        delta_alpha_comparison=comparison,
+        provenance=provenance(),
+    )
 
 
 __all__ = [
+    "Analysis",
     "analyze",
     "FiniteTime",
     "FullModelSettings",
