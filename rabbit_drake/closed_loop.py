@@ -382,6 +382,9 @@ def walk(
     system that ended the run (`walking.Endings`). A failure of Drake's integrator (a RuntimeError)
     ends the run with status ``numerical_failure`` and its message; any other exception, from a
     system's Python code say, propagates.
+
+    :raises ValueError: `steps` is not an integer >= 1, or `w` is given to a loop with a supervisor.
+    :raises UnrecordedEnding: a system ended the walk without recording how (a defect).
     """
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ValueError(f"steps must be an integer >= 1, got {steps!r}")

@@ -141,7 +141,10 @@ def gait_table() -> list[dict]:
 
 
 def load_gait(name_or_path: str | Path) -> Gait:
-    """A shipped gait by name, or a gait file by path; GaitFileError says what is wrong."""
+    """A shipped gait by name, or a gait file by path; GaitFileError says what is wrong.
+
+    :raises GaitFileError: (a ValueError) an unknown name, or a file that is not a valid gait.
+    """
     text = str(name_or_path)
     if text in SHIPPED:
         return Gait.load(gait_path(text))

@@ -75,6 +75,9 @@ class Scenario:
     number must be within `field_bound`, the one place the valid values of a run are set (the
     physical ones from the gait's robot: a hip force within its weight, a set-point below its
     Froude speed sqrt(g L), ...); the CLI and the sweeps report these errors in their own words.
+
+    :raises ScenarioError: (a ValueError) a field that is not valid, named by the error's ``fields``:
+        an unknown gait, a number outside `field_bound`, fields that need others (``kp``/``ki``).
     """
 
     gait: str | Gait = "wgk2003-0.50"
@@ -752,6 +755,10 @@ def run_scenario(scenario: Scenario, *, trajectory: bool = False, progress=None,
     """Build the closed loop a Scenario describes and walk it: the one path from description to result.
 
     `meshcat` (a pydrake.geometry.Meshcat) draws the robot there while it walks.
+
+    :raises ValueError: `scenario` is not a Scenario.
+    :raises UnrecordedEnding: a system ended the walk without recording how (a defect). A fall or a
+        failure of Drake's integrator is a result (`RunResult.status`), not an exception.
     """
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")

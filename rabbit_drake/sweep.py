@@ -97,7 +97,11 @@ class SweepSpec:
     """A base Scenario and its variations: a grid (every combination of the listed values), and
     `samples` random draws of fields uniformly in [low, high], seeded by `seed` (draw i uses
     ``numpy.random.default_rng((seed, i))``). With both, every grid point gets every draw. A random
-    integer field (such as ``seed``, the noise seed) is drawn as an integer in [low, high]."""
+    integer field (such as ``seed``, the noise seed) is drawn as an integer in [low, high].
+
+    :raises ValueError: a base that is not a Scenario, an unknown field in ``grid`` or ``random``, an
+        empty grid, a random range that is not finite low <= high, or bad ``samples`` / ``seed``.
+    """
 
     base: Scenario
     grid: tuple[tuple[str, tuple], ...] = ()
@@ -399,6 +403,9 @@ def run_sweep(
     sweep into an existing output skips what it has). `on_result(row, steps)` is called as each
     run finishes (in completion order), e.g. to save partial results. `pool`: `Workers` to use
     (and keep) instead of starting `scheduler` with `workers` for this sweep alone.
+
+    :raises ValueError: an item of `scenarios` is not a Scenario.
+    :raises ArgumentError: `scheduler` or `workers` is not valid (`parallel.Workers`).
     """
     scenarios = list(scenarios)
     for s in scenarios:

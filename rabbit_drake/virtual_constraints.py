@@ -177,12 +177,17 @@ class Gait:
 
     alpha is 4 x (M+1); alpha_0, alpha_1, theta+ and theta- follow from the
     last columns by the impact-invariance conditions (9)-(10): build gaits
-    with `Gait.from_free`, and the constructor checks them.
+    with `Gait.from_free`, and the constructor checks them. ``alpha[i, k]`` is the
+    Bezier coefficient alpha_k^i of eq. (5): row i the actuated joint i of H0 q
+    (q31, q32, q41, q42), column k = 0..M along the step (rad).
 
     delta_alpha is the direction alpha + w delta_alpha along which the
     event-based PI supervisor moves the constraints (eq. 13); it must vanish
     in columns 0, 1, M-1 and M (eq. 12). None gives the paper's
     delta_alpha_3^2 = 1.
+
+    :raises ValueError: alpha is not a finite 4 x (M+1) array with M >= 3, theta+ >= theta-, params
+        are not RabbitParams, or delta_alpha does not vanish where eq. (12) says.
     """
 
     alpha: np.ndarray

@@ -94,6 +94,8 @@ class ZeroDynamics:
     On Z, q = Phi(theta) = H^-1 [hd(theta); theta]; with xi1 = theta and
     xi2 = gamma0(q) q' (angular momentum about the stance foot),
     xi1' = kappa1 xi2 and xi2' = kappa2 (WGK eq. 56); zeta = xi2^2 / 2.
+
+    :raises ValueError: alpha is not of shape (4, M+1).
     """
 
     def __init__(self, model: RabbitModel, alpha, theta_plus, theta_minus, nodes: int = DEFAULT_NODES):

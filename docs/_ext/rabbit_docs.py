@@ -103,8 +103,8 @@ def summary_line(obj) -> str:
 
 def defined_names(module) -> list[str]:
     """The public names `module` defines, in source order: its ``__all__`` where it has one (less what
-    it re-exports from another module of the package, documented there), else every public function,
-    class and constant assigned at its top level."""
+    it re-exports from another module of the package, documented there; plus the exceptions it
+    defines), else every public function, class and constant assigned at its top level."""
     exported = getattr(module, "__all__", None)
     tree = ast.parse(Path(module.__file__).read_text())
     order = []
@@ -119,6 +119,17 @@ def defined_names(module) -> list[str]:
         public = [n for n in dict.fromkeys(order) if not n.startswith("_") and n != "TYPE_CHECKING"]
         return [n for n in public if home(module, n) is None]
     names = [n for n in exported if not n.startswith("_") and home(module, n) is None]
+    # An exception the module defines is public even where __all__ leaves it out: its functions
+    # raise it to their callers (closed_loop.UnrecordedEnding, say).
+    names += [
+        n
+        for n in order
+        if n not in names
+        and not n.startswith("_")
+        and inspect.isclass(getattr(module, n, None))
+        and issubclass(getattr(module, n), BaseException)
+        and home(module, n) is None
+    ]
     return sorted(names, key=lambda n: order.index(n) if n in order else len(order))
 
 
