@@ -12,6 +12,7 @@ notebook of examples/, executed by MyST-NB) cannot drift from the code.
 
 from __future__ import annotations
 
+import os
 import sys
 from importlib.metadata import version as installed_version
 from pathlib import Path
@@ -47,6 +48,9 @@ nitpick_ignore_regex = [
     (r"py:.*", r"(NDArray|ArrayLike|AutoDiffXd|Meshcat|Diagram|Context|LeafSystem|Simulator|MultibodyPlant)"),
 ]
 
+# "--out" stays two hyphens (in the help texts and the docstrings), quotes stay straight.
+smartquotes = False
+
 # Docstrings write `name` for code (as Markdown does): show it as code, not as a title.
 default_role = "code"
 
@@ -62,6 +66,7 @@ myst_heading_anchors = 3
 
 # The tutorial runs at every build, as in the tests (a fresh kernel, a scratch directory); an error
 # in any cell fails the build.
+os.environ.setdefault("JUPYTER_PREFER_ENV_PATH", "1")  # this environment's kernel, as the tests use
 nb_execution_mode = "force"
 nb_execution_timeout = 300
 nb_execution_raise_on_error = True

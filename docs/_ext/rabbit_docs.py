@@ -287,17 +287,21 @@ def plain_docstring(app, what, name, obj, options, lines):
 
 def cli_parser():
     """`rabbit_drake.cli.make_parser()` as sphinx-argparse reads it: the same commands, options and
-    help, with the bars of the help texts (|u|^2) escaped, since sphinx-argparse reads help as reST."""
+    help, with the bars of the help texts (|u|^2) and their URLs' colons escaped, since sphinx-argparse
+    reads help as reST."""
     from rabbit_drake.cli import make_parser
 
     parser = make_parser()
 
+    def plain(text):  # |u|^2 is no substitution, tcp://HOST:PORT no link
+        return _escape_bars(text).replace("://", "\\://") if text else text
+
     def escape(p):
-        p.description = _escape_bars(p.description) if p.description else p.description
-        p.epilog = _escape_bars(p.epilog) if p.epilog else p.epilog
+        p.description = plain(p.description)
+        p.epilog = plain(p.epilog)
         for action in p._actions:
             if isinstance(action.help, str):
-                action.help = _escape_bars(action.help)
+                action.help = plain(action.help)
             if isinstance(action, argparse._SubParsersAction):
                 for sub in action.choices.values():
                     escape(sub)
