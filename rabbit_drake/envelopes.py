@@ -122,11 +122,15 @@ class HipForceEnvelope(Envelope):
 
 @dataclass(frozen=True, kw_only=True)
 class MismatchEnvelope(Envelope):
-    """`mismatch`: for ``without_pi`` and ``with_pi``, the ``walking_fraction`` of the draws that
-    passed, the 95th percentile of their rate errors (``rate_error_p95``, m/s) and every draw
-    (``runs``: its factors, whether it passed, its steady rate and why)."""
+    """`mismatch`: for ``without_pi`` and ``with_pi``, the draws run (``samples``), the
+    ``walking_fraction`` of them that passed with its Wilson 95 % interval (``walking_interval``),
+    the 95th percentile of their rate errors (``rate_error_p95``, m/s) and every draw (``runs``: its
+    factors, whether it passed, its steady rate and why). ``samples`` here is the cap on the draws
+    and ``precision`` the half-width at which each half stopped drawing (0: none, every half ran to
+    the cap)."""
 
     samples: int
+    precision: float
     seed: int
     spread: float
     without_pi: dict
@@ -147,6 +151,15 @@ class PushEnvelope(Envelope):
     with_pi: dict
 
 
+def _walking_text(half: dict, digits: str) -> str:
+    """ "73.5 % walk (95 % interval 67.0-79.2 %, 200 draws)" of one half of a mismatch envelope."""
+    low, high = (100 * x for x in half["walking_interval"])
+    return (
+        f"{100 * half['walking_fraction']:{digits}} % walk (95 % interval "
+        f"{low:{digits}}-{high:{digits}} %, {half['samples']} draws)"
+    )
+
+
 def envelope_line(data: dict) -> str:
     """One line of what an envelope found, from its JSON (`Envelope.to_json`, as report.json keeps it)."""
     kind = data["kind"]
@@ -165,7 +178,7 @@ def envelope_line(data: dict) -> str:
         r, name = data[key], key.replace("_", " ")
         if kind == "mismatch":
             p95 = "-" if r["rate_error_p95"] is None else f"{r['rate_error_p95']:.2g} m/s"
-            parts.append(f"{name}: {100 * r['walking_fraction']:.0f} % walk, p95 error {p95}")
+            parts.append(f"{name}: {_walking_text(r, '.0f')}, p95 error {p95}")
         else:
             low = {d: min(v.values()) for d, v in r["largest_recovered"].items()}
             parts.append(
@@ -184,12 +197,16 @@ def envelope_summary(data: dict) -> str:
     if kind == "hip-force":
         return f"{gait}: {envelope_line(data)}"
     if kind == "mismatch":
-        spread = data["spread"]
-        lines = [f"{gait}: {data['samples']} draws of link factors in [{1 - spread:g}, {1 + spread:g}]"]
+        spread, precision = data["spread"], data["precision"]
+        until = f"until the 95 % interval is within +-{precision:g}, " if precision else ""
+        lines = [
+            f"{gait}: draws of link factors in [{1 - spread:g}, {1 + spread:g}] "
+            f"({until}at most {data['samples']})"
+        ]
         for key in ("without_pi", "with_pi"):
             r = data[key]
             p95 = "-" if r["rate_error_p95"] is None else f"{r['rate_error_p95']:.3g} m/s"
-            walking = f"{100 * r['walking_fraction']:.1f} % walk 40 steps"
+            walking = _walking_text(r, ".1f").replace(" walk", f" walk {STEPS} steps")
             lines.append(f"  {key.replace('_', ' ')}: {walking}, rate error p95 {p95}")
         return "\n".join(lines)
     lines = [f"{gait}: largest push recovered at each phase (N s over {data['duration'] * 1000:g} ms)"]
@@ -532,6 +549,52 @@ def hip_force(
 
 
 # ------------------------------------------------------------------ mismatch
+# Draws per batch: fixed, so that where a Monte Carlo stops never depends on the workers.
+MONTE_CARLO_BATCH = 20
+CONFIDENCE = 0.95
+
+
+def wilson_interval(successes: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """The Wilson score interval of a binomial proportion, `successes` of `n` (scipy's binomtest)."""
+    from scipy.stats import binomtest
+
+    ci = binomtest(successes, n).proportion_ci(confidence_level=confidence, method="wilson")
+    return (float(ci.low), float(ci.high))
+
+
+def _check_monte_carlo(samples, precision) -> None:
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise ArgumentError("samples", f"must be an integer >= 1, got {samples!r}")
+    if isinstance(precision, bool) or not isinstance(precision, (int, float)) or not 0 <= precision <= 0.5:
+        raise ArgumentError(
+            "precision", f"must be a half-width in [0, 0.5] (0: run every draw), got {precision!r}"
+        )
+
+
+def monte_carlo(runner, draws: list[Scenario], halves: dict, precision: float) -> dict:
+    """Run the `draws` (in order) through each of the `halves` (label -> Scenario -> Scenario) in
+    batches of MONTE_CARLO_BATCH draws, one sweep per batch for all halves still drawing. A half stops
+    once the Wilson interval of its passing fraction is narrower than +-`precision` (checked after
+    each batch; 0: never) or when the draws run out. Returns label -> the rows run."""
+    rows = {label: [] for label in halves}
+    drawing = list(halves)
+    while drawing:
+        batch = []
+        for label in drawing:
+            start = len(rows[label])
+            batch += [(label, halves[label](s)) for s in draws[start : start + MONTE_CARLO_BATCH]]
+        for (label, _), row in zip(batch, runner([s for _, s in batch])):
+            rows[label].append(row)
+        still = []
+        for label in drawing:
+            n = len(rows[label])
+            low, high = wilson_interval(sum(passed(r) for r in rows[label]), n)
+            if n < len(draws) and not (precision and 0.5 * (high - low) < precision):
+                still.append(label)
+        drawing = still
+    return rows
+
+
 @_with_runner
 def mismatch(
     gait: str = "wgk2003-0.50",
@@ -539,33 +602,40 @@ def mismatch(
     gains=PAPER_GAINS,
     stabiliser: str = "pd",
     samples: int = 200,
+    precision: float = 0.05,
     seed: int = 0,
     spread: float = 0.2,
     runner: Runner | None = None,
 ) -> MismatchEnvelope:
     """Monte Carlo of independent factors on the torso's, femurs' and tibias' masses and inertias,
-    uniform in [1 - spread, 1 + spread] (a `SweepSpec`'s seeded draws): the fraction of
-    runs that pass STEPS steps, and the 95th percentile of |steady rate - gait rate| over them,
-    with and without PI."""
-    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
-        raise ArgumentError("samples", f"must be >= 1, got {samples!r}")
+    uniform in [1 - spread, 1 + spread] (a `SweepSpec`'s seeded draws, the same first ones whatever
+    the cap): the fraction of runs that pass STEPS steps, with its Wilson 95 % interval, and the
+    95th percentile of |steady rate - gait rate| over them, with and without PI. Each half draws
+    until its interval is within +-`precision` or `samples` draws are run (`monte_carlo`)."""
+    _check_monte_carlo(samples, precision)
     own = orbit_rate(gait)
     links = ("mismatch_torso", "mismatch_femur", "mismatch_tibia")
     base = Scenario(gait=gait, steps=STEPS, stabiliser=stabiliser)
     spec = SweepSpec(base, random={k: (1 - spread, 1 + spread) for k in links}, samples=samples, seed=seed)
-    without = spec.scenarios()
-    draws = [{k: getattr(s, k) for k in links} for s in without]
-    rows = runner(without + [s.replace(kp=gains[0], ki=gains[1]) for s in without])
+    draws = spec.scenarios()
+    halves = {"without_pi": lambda s: s, "with_pi": lambda s: s.replace(kp=gains[0], ki=gains[1])}
     result = {}
-    for label, part in (("without_pi", rows[:samples]), ("with_pi", rows[samples:])):
+    for label, part in monte_carlo(runner, draws, halves, precision).items():
         ok = [r for r in part if passed(r)]
         errors = np.array([abs(r["steady_rate"] - own) for r in ok])
         result[label] = {
-            "walking_fraction": len(ok) / samples,
+            "samples": len(part),
+            "walking_fraction": len(ok) / len(part),
+            "walking_interval": list(wilson_interval(len(ok), len(part))),
             "rate_error_p95": float(np.percentile(errors, 95)) if errors.size else None,
             "runs": [
-                {**d, "passed": passed(r), "steady_rate": r["steady_rate"], "reason": why(r)}
-                for d, r in zip(draws, part)
+                {
+                    **{k: getattr(s, k) for k in links},
+                    "passed": passed(r),
+                    "steady_rate": r["steady_rate"],
+                    "reason": why(r),
+                }
+                for s, r in zip(draws, part)
             ],
         }
     return MismatchEnvelope(
@@ -573,6 +643,7 @@ def mismatch(
         gait=gait,
         gains=tuple(gains),
         samples=samples,
+        precision=float(precision),
         seed=seed,
         spread=spread,
         **result,
@@ -688,7 +759,9 @@ __all__ = [
     "envelope_summary",
     "hip_force",
     "mismatch",
+    "monte_carlo",
     "predicted_speed_band",
     "push",
     "speed_range",
+    "wilson_interval",
 ]

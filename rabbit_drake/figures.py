@@ -312,8 +312,10 @@ def mismatch_figure(path, result, gait_rate: float | None = None) -> Path:
     bins = np.logspace(-7, np.log10(top) + 0.1, 40)
     for key, text, colour in (("without_pi", "without PI", "tab:gray"), ("with_pi", "with PI", "tab:blue")):
         r = result[key]
+        low, high = (100 * x for x in r["walking_interval"])
         label = (
-            f"{text}: {100 * r['walking_fraction']:.0f} % walk, p95 error {r['rate_error_p95'] or 0:.2g} m/s"
+            f"{text}: {100 * r['walking_fraction']:.0f} % walk ({low:.0f}-{high:.0f} %, "
+            f"{r['samples']} draws), p95 error {r['rate_error_p95'] or 0:.2g} m/s"
         )
         ax.hist(np.maximum(errors[key], 1e-7), bins=bins, color=colour, alpha=0.6, label=label)
     ax.set_xscale("log")
@@ -321,7 +323,7 @@ def mismatch_figure(path, result, gait_rate: float | None = None) -> Path:
     ax.set_ylabel("runs")
     f = result["spread"]
     ax.set_title(
-        f"{result['gait']}: link masses and inertias x U[{1 - f:g}, {1 + f:g}], {result['samples']} draws"
+        f"{result['gait']}: link masses and inertias x U[{1 - f:g}, {1 + f:g}] (Wilson 95 % intervals)"
     )
     ax.legend(loc="upper center", fontsize=8)
     fig.tight_layout()

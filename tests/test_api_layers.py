@@ -51,7 +51,7 @@ def test_the_sweep_estimate_is_the_one_the_cli_refuses_with():
 def test_each_input_is_checked_by_the_library_and_named_by_the_cli(capsys):
     for call, argument, why in (
         (lambda: envelope("push", samples=3), "samples", "is for the mismatch envelope"),
-        (lambda: envelope("mismatch", samples=0), "samples", "must be >= 1, got 0"),
+        (lambda: envelope("mismatch", samples=0), "samples", "must be an integer >= 1, got 0"),
         (
             lambda: envelope("hip-force", gains=PiGains(5.0, 2.0, 1.0)),
             "gains",

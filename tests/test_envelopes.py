@@ -122,14 +122,75 @@ def test_mismatch_statistics():
             return row(s, "fell", rate=0.0)
         return row(s, rate=own + (0.0 if s.has_pi else 0.1 * (s.mismatch_femur - 1)))
 
-    result = mismatch("wgk2003-0.50", samples=40, seed=3, runner=Fake(rule))
+    result = mismatch("wgk2003-0.50", samples=40, precision=0, seed=3, runner=Fake(rule))
+    assert result.without_pi["samples"] == result.with_pi["samples"] == 40
     draws = [r["mismatch_torso"] for r in result.without_pi["runs"]]
     assert result.without_pi["walking_fraction"] == pytest.approx(np.mean(np.array(draws) <= 1.1))
     assert result.with_pi["walking_fraction"] == 1.0 and result.with_pi["rate_error_p95"] == 0.0
     errors = [abs(0.1 * (r["mismatch_femur"] - 1)) for r in result.without_pi["runs"] if r["passed"]]
     assert result.without_pi["rate_error_p95"] == pytest.approx(np.percentile(errors, 95))
-    again = mismatch("wgk2003-0.50", samples=40, seed=3, runner=Fake(rule))
+    again = mismatch("wgk2003-0.50", samples=40, precision=0, seed=3, runner=Fake(rule))
     assert again == result and result.provenance["seed"] == 3  # seeded
+
+
+def wilson_closed_form(k, n, z=1.959963984540054):
+    """Wilson (1927): (p + z^2/2n -+ z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)."""
+    p = k / n
+    centre, half = p + z * z / (2 * n), z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return ((centre - half) / (1 + z * z / n), (centre + half) / (1 + z * z / n))
+
+
+@pytest.mark.parametrize("k, n", [(0, 20), (20, 20), (147, 200), (1, 7), (60, 120)])
+def test_wilson_interval_is_the_closed_form(k, n):
+    assert envelopes.wilson_interval(k, n) == pytest.approx(wilson_closed_form(k, n), abs=1e-12)
+
+
+def test_monte_carlo_stops_when_the_interval_is_narrow_enough():
+    """All draws walk with PI: its interval is within +-0.05 after 40 draws (z^2 / 2 (n + z^2) < 0.05
+    from n = 35 on, checked per batch of 20); without PI a torso over 1.0 falls, about half of the
+    draws: that half runs to the cap. A cap that the precision is not reached by ends the run there."""
+    z2 = 1.959963984540054**2
+    assert z2 / (2 * (34 + z2)) > 0.05 > z2 / (2 * (35 + z2))
+
+    def rule(s):
+        return row(s, "fell", rate=0.0) if not s.has_pi and s.mismatch_torso > 1.0 else row(s)
+
+    runner = Fake(rule)
+    result = mismatch("wgk2003-0.50", samples=200, seed=5, runner=runner)
+    assert result.with_pi["samples"] == 40 and result.with_pi["walking_fraction"] == 1.0
+    assert result.without_pi["samples"] == 200 and runner.runs == 240
+    for half in (result.with_pi, result.without_pi):
+        n, k = half["samples"], sum(r["passed"] for r in half["runs"])
+        assert half["walking_interval"] == pytest.approx(wilson_closed_form(k, n), abs=1e-12)
+    assert 0.5 * np.diff(result.with_pi["walking_interval"])[0] < 0.05
+    assert 0.5 * np.diff(result.without_pi["walking_interval"])[0] > 0.05  # 200 draws are not enough
+    # The draws are the same, in order, whatever the cap and the precision: the first 40 of the
+    # without-PI half are the with-PI half's draws.
+    keys = ("mismatch_torso", "mismatch_femur", "mismatch_tibia")
+    first = [tuple(r[k] for k in keys) for r in result.with_pi["runs"]]
+    assert first == [tuple(r[k] for k in keys) for r in result.without_pi["runs"][:40]]
+    short = mismatch("wgk2003-0.50", samples=30, seed=5, runner=Fake(rule))
+    assert short.with_pi["samples"] == short.without_pi["samples"] == 30  # the cap within a batch
+    assert [tuple(r[k] for k in keys) for r in short.with_pi["runs"]] == first[:30]
+    text = envelopes.envelope_summary(result.to_json())
+    assert "100.0 % walk 40 steps (95 % interval 91.2-100.0 %, 40 draws)" in text
+    assert "at most 200" in text and "+-0.05" in text
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        ({"samples": 0}, "samples must be an integer >= 1, got 0"),
+        ({"samples": 2.5}, "samples must be an integer >= 1, got 2.5"),
+        ({"precision": 0.7}, "precision must be a half-width in [0, 0.5]"),
+        ({"precision": -0.1}, "precision must be a half-width in [0, 0.5]"),
+    ],
+)
+def test_monte_carlo_options_are_checked_before_any_run(options, message):
+    runner = Fake(row)
+    with pytest.raises(ValueError) as error:
+        mismatch("wgk2003-0.50", runner=runner, **options)
+    assert message in str(error.value) and runner.runs == 0
 
 
 def test_push_envelope_on_real_runs():

@@ -12,7 +12,15 @@ def add_parser(sub) -> None:
     p.add_argument("kind", choices=["speed-range", "hip-force", "mismatch", "push"], help="which envelope")
     p.add_argument("--gait", default="wgk2003-0.50", help="a shipped gait name or a gait JSON file")
     p.add_argument("--gains", metavar="KP,KI", help="PI gains (default: the paper's 5,2)")
-    p.add_argument("--samples", type=int, help="Monte Carlo draws of the mismatch envelope (default 200)")
+    p.add_argument(
+        "--samples", type=int, help="the most Monte Carlo draws of the mismatch envelope (default 200)"
+    )
+    p.add_argument(
+        "--precision",
+        type=float,
+        help="the mismatch envelope draws in batches until the Wilson 95 %% interval of each walking "
+        "fraction is within +-PRECISION (default 0.05; 0: every one of --samples)",
+    )
     p.add_argument("--figure", help="write the envelope's figure to this image file")
     p.add_argument("--scheduler", default="processes", help=f"where the runs go: {SCHEDULERS_HELP}")
     p.add_argument("--workers", type=int, help="number of worker processes (default: all cores)")
@@ -35,6 +43,8 @@ def run(args) -> int:
         options["gains"] = parsed("--gains", PiGains.parse, args.gains)
     if args.samples is not None:
         options["samples"] = args.samples
+    if args.precision is not None:
+        options["precision"] = args.precision
     workers = workers_pool(args)
     with keeps_on_interrupt("the envelope's runs were stopped; nothing written"), workers:
         result = envelope(
