@@ -348,8 +348,15 @@ class PydrakeSystem(Directive):
         return [nodes.raw("", table, format="html"), nodes.raw("", text, format="latex")]
 
 
+def always_read(app, env, added, changed, removed):
+    """The CLI reference is read again at every build: sphinx-argparse records no dependency on the
+    parsers' modules, so an incremental build would keep an old parser's options."""
+    return ["reference/cli"]
+
+
 def setup(app):
     app.connect("builder-inited", generate)
+    app.connect("env-get-outdated", always_read)
     app.connect("autodoc-process-docstring", plain_docstring)
     app.add_directive("pydrake_system", PydrakeSystem)
     app.add_css_file("rabbit.css")
