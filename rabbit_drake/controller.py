@@ -10,6 +10,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 from scipy.linalg import lapack
 
+from . import autodiff
 from .impact import rigid_impact
 from .lifetimes import weak
 from .model import H0, NQ, NU, B, H_inv, R, RabbitModel, c
@@ -415,13 +416,19 @@ class HzdController(LeafSystem):
         """
         if not isinstance(curves, LawCurves):
             curves = LawCurves(curves, self._rate)
-        theta, theta_dot = self._phase.dot(x).tolist()
-        terms = curves.power.dot(((theta - self.gait.theta_plus) * self._rate) ** curves.exponents)
+        # On AutoDiffXd (`floquet`) the products with constant matrices go through the value and gradient
+        # arrays (`autodiff.matmul`), not an object operation per scalar.
+        ad = x.dtype == object
+        dot = autodiff.matmul if ad else np.ndarray.dot
+        theta, theta_dot = dot(self._phase, x).tolist()
+        s = (theta - self.gait.theta_plus) * self._rate
+        powers = autodiff.powers(s, curves.exponents.size) if ad else s**curves.exponents
+        terms = dot(curves.power, powers)
         dhd = terms[NU : 2 * NU]
-        J_y_X = X[:NU] - dhd[:, None] * c.dot(X)
+        J_y_X = X[:NU] - dhd[:, None] * dot(c, X)
         if isinstance(self.stabiliser, PD):
             weights = np.array((self.stabiliser.kp, self.stabiliser.kd * theta_dot, theta_dot * theta_dot))
-            rhs = self._pd_gain.dot(x) + weights.dot(terms.reshape(3, NU))
+            rhs = dot(self._pd_gain, x) + weights.dot(terms.reshape(3, NU))
         else:  # FiniteTime, in Python floats: y = q[:4] - hd, y' = q'[:4] - dhd/dtheta theta'
             xs, hd = x.tolist(), terms.tolist()
             y = [xs[i] - hd[i] for i in range(NU)]
@@ -429,6 +436,11 @@ class HzdController(LeafSystem):
             v = self.stabiliser.values(y, ydot)
             w2 = theta_dot * theta_dot
             rhs = np.array([v[i] + w2 * hd[2 * NU + i] for i in range(NU)])
+        if J_y_X.dtype == object:  # AutoDiffXd (the variational equations, `floquet`)
+            try:
+                return autodiff.solve(J_y_X[:, :NU], rhs + J_y_X[:, NU])
+            except np.linalg.LinAlgError:
+                return np.full(NU, np.nan)
         _, _, u, info = lapack.dgesv(J_y_X[:, :NU], rhs + J_y_X[:, NU])
         return u if info == 0 else np.full(NU, np.nan)
 

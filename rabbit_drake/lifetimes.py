@@ -79,16 +79,17 @@ def _holds_system(cell) -> bool:
     return isinstance(value, System) and _is_python(value)
 
 
-def release(diagram: Diagram) -> None:
+def release(diagram: System) -> None:
     """Take `diagram` apart so that Drake and Python can free it: the diagram and every system in it
     (in its subdiagrams too) lose their attributes (`__dict__`), and with them the ports, cache
     entries and witness functions a system keeps of itself and the builder's ref cycle peers (see
-    the module docstring; the callbacks of ports and cache entries are for `weak`).
+    the module docstring; the callbacks of ports and cache entries are for `weak`). A leaf system
+    simulated on its own is taken apart alike.
 
     Call it once the diagram, its systems and its Contexts will not be used again: the systems of
     Python classes are unusable after it.
     """
-    systems, stack = [diagram], [diagram]
+    systems, stack = [diagram], [diagram] if isinstance(diagram, Diagram) else []
     while stack:
         for sub in stack.pop().GetSystems():
             systems.append(sub)

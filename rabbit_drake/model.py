@@ -13,24 +13,30 @@ the same kind, so the zero dynamics and gait design can be differentiated.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import NamedTuple
 
 import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
 from pydrake.geometry import Cylinder, SceneGraph, Sphere
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform, RigidTransform_, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import (
     JacobianWrtVariable,
     MultibodyForces,
+    MultibodyForces_,
     PrismaticJoint,
     RevoluteJoint,
     RotationalInertia,
+    RotationalInertia_,
     SpatialInertia,
+    SpatialInertia_,
 )
 from scipy.linalg import lapack
 
+from . import autodiff
 from .autodiff import as_autodiff, is_autodiff, matmul
-from .params import RabbitParams
+from .params import MODEL_PARAMETERS, RabbitParams
 
 NQ = 5
 NU = 4
@@ -225,9 +231,11 @@ class _Scalar:
         # that the calls of one state share one plant update and the plant's own kinematics cache.
         self.key = None
         self.pv = None  # the plant positions and velocities at `key`
-        if isinstance(plant, MultibodyPlant):  # float: buffers of the inverse dynamics
-            self.forces = MultibodyForces(plant)
-            self.zero_v = np.zeros(plant.num_velocities())
+        # Buffers of the inverse dynamics.
+        self.forces = (
+            MultibodyForces if isinstance(plant, MultibodyPlant) else MultibodyForces_[AutoDiffXd]
+        )(plant)
+        self.zero_v = np.zeros(plant.num_velocities())
 
     def rhs(self, first_columns: np.ndarray, extra: int) -> np.ndarray:
         """A right-hand side buffer [first_columns, one free column, `extra` free columns], kept."""
@@ -271,9 +279,9 @@ class RabbitModel:
         self._T2 = np.kron(np.eye(2), self.T)  # (q, q') -> plant positions and velocities
         self._T_inv = np.linalg.inv(self.T)
         self._T_inv_T_B = self._T_inv.T @ B  # joint torques as plant generalized forces
-        self._foot = np.array([0.0, 0.0, -self.params.tibia_length])
         self._scratch = {}
         self._hot = None  # scratch("pinned") for the hot path, once made
+        self._parameter_gradients = {}  # name -> derivative vector (`with_parameter_gradients`)
 
     def fork(self) -> RabbitModel:
         """A RabbitModel on the same (immutable) plants with its own scratch contexts."""
@@ -290,6 +298,49 @@ class RabbitModel:
         Contexts; copying the plants too would cost a MultibodyPlant clone each time.
         """
         return self.fork()
+
+    def with_parameter_gradients(self, gradients: Mapping[str, np.ndarray]) -> RabbitModel:
+        """A fork of this model whose AutoDiffXd computations also differentiate with respect to the robot's
+        parameters: parameter `name` (one of `params.MODEL_PARAMETERS`) is an AutoDiffXd with derivative
+        vector gradients[name], in the plants' context parameters (the bodies' spatial inertias, the knee
+        and foot frames' offsets) and the swing foot's point. All vectors have one length, that of the
+        derivatives of the states and coefficients the model is called with. Float computations are the
+        model's own.
+        """
+        unknown = sorted(set(gradients) - set(MODEL_PARAMETERS))
+        if unknown:
+            raise ValueError(f"unknown model parameters {unknown}; valid: {', '.join(MODEL_PARAMETERS)}")
+        gradients = {name: np.asarray(g, dtype=float).reshape(-1) for name, g in gradients.items()}
+        if len({g.size for g in gradients.values()}) > 1:
+            raise ValueError("the parameters' derivative vectors must have one length")
+        other = self.fork()
+        other._parameter_gradients = gradients
+        return other
+
+    def _seed_parameters(self, s: _Scalar) -> None:
+        """The parameters with their derivatives (`with_parameter_gradients`) into an AutoDiffXd scratch."""
+
+        def seeded(name: str) -> AutoDiffXd:
+            gradient = self._parameter_gradients.get(name)
+            value = self.params.parameter_value(name)
+            return AutoDiffXd(value) if gradient is None else AutoDiffXd(value, gradient)
+
+        zero = AutoDiffXd(0.0)
+        for name in ("stance_tibia", "stance_femur", "torso", "swing_femur", "swing_tibia"):
+            kind = name.split("_")[-1]
+            mass, inertia, com = (seeded(f"{kind}_{field}") for field in ("mass", "inertia", "com"))
+            p_com = np.array([zero, zero, com if kind == "torso" else -com])
+            s.plant.GetBodyByName(name).SetSpatialInertiaInBodyFrame(
+                s.context,
+                SpatialInertia_[AutoDiffXd].MakeFromCentralInertia(
+                    mass, p_com, RotationalInertia_[AutoDiffXd](inertia, inertia, inertia)
+                ),
+            )
+        length = seeded("leg_link_length")
+        offset = RigidTransform_[AutoDiffXd](p=np.array([zero, zero, -length]))
+        for frame in ("stance_femur_knee", "swing_femur_knee", "stance_tibia_foot_frame"):
+            s.plant.GetFrameByName(frame).SetPoseInParentFrame(s.context, offset)
+        s.foot = np.array([[zero], [zero], [-length]])
 
     def _plant(self, kind: str, scalar) -> MultibodyPlant:
         plants = self._plants[kind]
@@ -309,7 +360,10 @@ class RabbitModel:
         """This model's own plant and context of one kind ("pinned" or "floating") and scalar type."""
         key = (kind, scalar)
         if key not in self._scratch:
-            self._scratch[key] = _Scalar(self._plant(kind, scalar))
+            s = _Scalar(self._plant(kind, scalar))
+            if scalar is not float and self._parameter_gradients:
+                self._seed_parameters(s)
+            self._scratch[key] = s
         return self._scratch[key]
 
     # ----------------------------------------------------------------- helpers
@@ -406,8 +460,11 @@ class RabbitModel:
         """D^-1 [B, C q' + G] (5 x 5) at x = (q, q'), with D^-1 J_hip' (5 x 2) appended if asked.
 
         One Cholesky solve in the plant's own coordinates: D = T' M T, so D^-1 T' = T^-1 M^-1; C q' + G
-        is the inverse dynamics at zero acceleration with gravity applied (one call).
+        is the inverse dynamics at zero acceleration with gravity applied (one call). For AutoDiffXd x
+        (an object array) the same solve with derivatives (`autodiff.solve`), never NaN.
         """
+        if x.dtype == object:
+            return self._support_solve_autodiff(x, hip_force)
         s = self._at(x)
         if s is None:
             return np.full((NQ, NU + 1 + (2 if hip_force else 0)), np.nan)
@@ -422,6 +479,20 @@ class RabbitModel:
             rhs[:, NU + 1 :] = J[0:3:2].T
         _, X, info = lapack.dposv(plant.CalcMassMatrix(ctx), rhs)
         return self._T_inv.dot(X) if info == 0 else np.full(rhs.shape, np.nan)
+
+    def _support_solve_autodiff(self, x: np.ndarray, hip_force: bool) -> np.ndarray:
+        s = self.scratch("pinned", object)
+        s.key = None
+        plant, ctx = s.plant, s.context
+        plant.SetPositionsAndVelocities(ctx, matmul(self._T2, x))
+        plant.CalcForceElementsContribution(ctx, s.forces)
+        columns = [self._T_inv_T_B, plant.CalcInverseDynamics(ctx, s.zero_v, s.forces)[:, None]]
+        if hip_force:
+            J = plant.CalcJacobianTranslationalVelocity(
+                ctx, JacobianWrtVariable.kV, s.torso, s.origin, s.world, s.world
+            )
+            columns.append(J[0:3:2].T)
+        return matmul(self._T_inv, autodiff.solve(plant.CalcMassMatrix(ctx), np.hstack(columns)))
 
     def walking_kinematics(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Swing foot (p2h, p2v) and its velocity, hip position and velocity at x = (q, q')."""
@@ -496,7 +567,7 @@ class RabbitModel:
             -matmul(T.T, plant.CalcGravityGeneralizedForces(ctx)),
             matmul(J_com[[0, 2], :], T),
             a_com[[0, 2]],
-            self._point(s, s.swing_tibia, self._foot),
+            self._point(s, s.swing_tibia, s.foot),
         )
 
     def kinetic_energy(self, q, v):
@@ -520,17 +591,17 @@ class RabbitModel:
     def swing_foot_position(self, q) -> np.ndarray:
         """(p2h, p2v) of the swing foot, stance foot at the origin."""
         s = self._pin(q)
-        return self._point(s, s.swing_tibia, self._foot)
+        return self._point(s, s.swing_tibia, s.foot)
 
     def swing_foot_jacobian(self, q) -> np.ndarray:
         s = self._pin(q)
-        return self._jacobian(s, s.swing_tibia, self._foot, self.T)
+        return self._jacobian(s, s.swing_tibia, s.foot, self.T)
 
     def swing_foot_bias_acceleration(self, q, v) -> np.ndarray:
         """J2'(q, q') q', so that the swing foot's acceleration is J2 q'' + this."""
         s = self._pin(q, v)
         a = s.plant.CalcBiasTranslationalAcceleration(
-            s.context, JacobianWrtVariable.kV, s.swing_tibia, self._foot, s.world, s.world
+            s.context, JacobianWrtVariable.kV, s.swing_tibia, s.foot, s.world, s.world
         )
         return a[[0, 2], 0]
 
@@ -568,7 +639,7 @@ class RabbitModel:
         qe = np.concatenate([q, zeros])
         s = self._set(self._floating, self.T_floating, qe)
         De = _congruence(self.T_floating, s.plant.CalcMassMatrix(s.context))
-        E2 = self._jacobian(s, s.swing_tibia, self._foot, self.T_floating)
+        E2 = self._jacobian(s, s.swing_tibia, s.foot, self.T_floating)
         return De, E2
 
     def floating_positions(self, q, stance_foot=(0.0, 0.0)) -> np.ndarray:

@@ -17,6 +17,13 @@ PARAMS_VERSION = 1
 PARAMS_SUFFIXES = (".json", ".urdf")
 RABBIT_TORQUE_LIMIT = 150.0  # N m, RABBIT's actuator limit (the paper's)
 RABBIT_FRICTION = 0.6  # the stance foot's friction coefficient: simulation, impacts, gait design
+# The parameters of the equations of motion: the RabbitParams fields of each link's mass, central inertia
+# and centre of mass, and "leg_link_length", the femur's and the tibia's length, which RabbitParams keeps
+# equal (theta = c q needs it) and which change together. The torso's length enters no equation (it only
+# draws the torso), nor does anything else but gravity.
+MODEL_PARAMETERS = tuple(f"{link}_{field}" for link in LINKS for field in ("mass", "inertia", "com")) + (
+    "leg_link_length",
+)
 
 
 class ParamsFileError(ValueError):
@@ -220,6 +227,20 @@ class RabbitParams:
     @property
     def leg_length(self) -> float:
         return self.femur_length + self.tibia_length
+
+    def parameter_value(self, name: str) -> float:
+        """The value of one of `MODEL_PARAMETERS` (kg, kg m^2 or m)."""
+        if name not in MODEL_PARAMETERS:
+            raise ValueError(f"unknown model parameter {name!r}; valid: {', '.join(MODEL_PARAMETERS)}")
+        return float(self.femur_length if name == "leg_link_length" else getattr(self, name))
+
+    def with_parameter(self, name: str, value: float) -> RabbitParams:
+        """A copy with one of `MODEL_PARAMETERS` set to `value` (leg_link_length: femur and tibia alike)."""
+        self.parameter_value(name)  # the name's check
+        fields = ("femur_length", "tibia_length") if name == "leg_link_length" else (name,)
+        return dataclasses.replace(
+            self, **{field: float(value) for field in fields}, name=f"{self.name}[{name}={value:.6g}]"
+        )
 
     def scaled(self, torso: float = 1.0, femur: float = 1.0, tibia: float = 1.0) -> RabbitParams:
         """A copy with mass and inertia of each link multiplied by the given factor."""

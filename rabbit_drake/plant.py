@@ -27,7 +27,7 @@ from .walking import (
     WalkStatus,
     declare_scratch,
     positive,
-    time_to_zero,
+    time_to_heel_strike,
     vector,
 )
 
@@ -422,21 +422,16 @@ class RabbitPlant(WalkerPorts, LimitsAsAttributes, LeafSystem):
 
     def _time_to_impact(self, context) -> float:
         """First positive root of p2v + p2v' t + p2v'' t^2 / 2 once heel strike is armed, else inf
-        (`walking.time_to_zero`).
-
-        Far from the ground (more than 0.1 s at the current speed) the linear estimate is enough.
-        """
+        (`walking.time_to_heel_strike`)."""
         kin = self._kinematics.Eval(context)
-        p2h, p2v = kin.swing_foot
-        rate = kin.swing_foot_rate[1]
-        if p2h < self.limits.min_step_length or p2v <= 0 or rate >= 0:
-            return float("inf")
-        linear = -p2v / rate
-        if linear > 0.1:
-            return float(linear)
-        support = self._support.Eval(context)
-        accel = support.model.swing_foot_acceleration(support.x, self._qdd_port.Eval(context))[1]
-        return time_to_zero(float(p2v), float(rate), float(accel))
+
+        def acceleration():
+            support = self._support.Eval(context)
+            return support.model.swing_foot_acceleration(support.x, self._qdd_port.Eval(context))[1]
+
+        return time_to_heel_strike(
+            kin.swing_foot, kin.swing_foot_rate, self.limits.min_step_length, acceleration
+        )
 
     # --------------------------------------------------------------- witnesses
     def DoGetWitnessFunctions(self, context):

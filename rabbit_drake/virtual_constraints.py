@@ -57,26 +57,31 @@ class Bezier:
         self._d1 = M * np.diff(self.alpha, axis=1)
         self._d2 = M * (M - 1) * np.diff(self.alpha, n=2, axis=1)
         if self.alpha.dtype != object:
-            k = np.arange(M + 1)
-            # Bernstein -> power basis: B_k^M(s) = sum_j C(M,k) C(M-k, j-k) (-1)^(j-k) s^j.
-            to_power = np.array(
-                [
-                    [math.comb(M, i) * math.comb(M - i, j - i) * (-1) ** (j - i) if j >= i else 0 for j in k]
-                    for i in k
-                ],
-                dtype=float,
-            )
-            P = self.alpha @ to_power
-            P1 = np.zeros_like(P)
-            P2 = np.zeros_like(P)
-            P1[:, :M] = P[:, 1:] * k[1:]
-            P2[:, : M - 1] = P[:, 2:] * k[2:] * (k[2:] - 1)
-            self._power = np.vstack([P, P1, P2])
-            self._exponents = k
+            self._power, self._exponents = self._to_power_basis()
+
+    def _to_power_basis(self) -> tuple[np.ndarray, np.ndarray]:
+        M = self.order
+        k = np.arange(M + 1)
+        # Bernstein -> power basis: B_k^M(s) = sum_j C(M,k) C(M-k, j-k) (-1)^(j-k) s^j.
+        to_power = np.array(
+            [
+                [math.comb(M, i) * math.comb(M - i, j - i) * (-1) ** (j - i) if j >= i else 0 for j in k]
+                for i in k
+            ],
+            dtype=float,
+        )
+        P = matmul(self.alpha, to_power)
+        P1 = np.zeros_like(P)
+        P2 = np.zeros_like(P)
+        P1[:, :M] = P[:, 1:] * k[1:]
+        P2[:, : M - 1] = P[:, 2:] * k[2:] * (k[2:] - 1)
+        return np.vstack([P, P1, P2]), k
 
     @property
     def power_basis(self) -> tuple[np.ndarray, np.ndarray]:
-        """(P, k) with [b; db/ds; d2b/ds2] = P @ s**k, for float alpha."""
+        """(P, k) with [b; db/ds; d2b/ds2] = P @ s**k (for AutoDiffXd alpha computed at each call)."""
+        if self.alpha.dtype == object:
+            return self._to_power_basis()
         return self._power, self._exponents
 
     def __call__(self, s):

@@ -276,6 +276,21 @@ def time_to_zero(value: float, rate: float, acceleration: float) -> float:
     return min(roots) if roots else math.inf
 
 
+def time_to_heel_strike(swing_foot, swing_foot_rate, min_step_length: float, acceleration) -> float:
+    """The predicted time until the swing foot (p2h, p2v), moving at `swing_foot_rate`, reaches the ground:
+    infinity while heel strike is not armed (p2h below `min_step_length`) or the foot is not coming down;
+    far from the ground (more than 0.1 s at the current speed) the linear estimate, else `time_to_zero`
+    with the foot's vertical acceleration, `acceleration()` (computed only then)."""
+    p2h, p2v = swing_foot
+    rate = swing_foot_rate[1]
+    if p2h < min_step_length or p2v <= 0 or rate >= 0:
+        return math.inf
+    linear = -p2v / rate
+    if linear > 0.1:
+        return float(linear)
+    return time_to_zero(float(p2v), float(rate), float(acceleration()))
+
+
 def declare_scratch(system, name: str, make):
     """A cache entry whose value `make()` allocates with each Context; it depends on nothing, so it is
     never recomputed: the per-Context, thread-safe place for a system's scratch (a value is
