@@ -1,16 +1,29 @@
-"""Wall time of `rabbit-drake analyze` (AutoDiffXd linearisation, sensitivities, gains, full-order Jacobian).
+"""Wall time of `rabbit-drake analyze`: the full-order Jacobian exact against finite differences, in one run.
 
-In one process, and with the full-order Jacobian's one-step runs on all cores (what the command
-does by default; the command itself adds Python's imports, about 0.6 s).
+For every stable shipped gait, in one process and one run, interleaved (medians of --repeats):
 
-python benchmarks/analyze_time.py
+- linearise and sensitivities: the reduced-order analysis both paths share;
+- analyze with --jacobian fd: central differences of 18 one-step runs on all cores (the reduced-order
+  analysis in this process while they compute), what `analyze` did before the exact Jacobian;
+- analyze with the exact Jacobian (the default): one variational step (`floquet`), in this process;
+- their ratio, and how far each Jacobian's multiplier is from delta_zero^2 and the two Jacobians apart.
+
+Then `analyze --parameter-sensitivity` for wgk2003-0.50 (on all cores). The command adds Python's
+imports, about 0.6 s, to each.
+
+python benchmarks/analyze_time.py [--repeats 3] [--gaits wgk2003-0.50,as_built-0.50]
 """
 
+import argparse
 import os
+import statistics
 import time
 
+import numpy as np
+
+from rabbit_drake.floquet import floquet_multipliers
 from rabbit_drake.gaits import STABLE, load_gait
-from rabbit_drake.step_map import analyze, linearise, sensitivities
+from rabbit_drake.step_map import analyze, full_order_jacobian, linearise, sensitivities
 
 
 def timed(f, *args, **kwargs):
@@ -20,19 +33,39 @@ def timed(f, *args, **kwargs):
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--gaits", default=",".join(STABLE), help="comma-separated gait names")
+    args = parser.parse_args()
     cores = os.cpu_count() or 1
     print(
-        f"{'gait':<16}{'linearise s':>12}{'sensitivity s':>14}{'analyze s':>11}"
-        f"{f'on {cores} cores s':>16}{'with --verify s':>16}"
+        f"{'gait':<16}{'linearise s':>12}{'sensitivity s':>14}{f'fd on {cores} cores s':>18}{'exact s':>9}"
+        f"{'exact/fd':>10}{'|mult-d0^2| fd':>16}{'exact':>10}{'max|J_ex-J_fd|':>16}"
     )
-    for name in STABLE:
+    for name in args.gaits.split(","):
         gait = load_gait(name)
-        _, t_lin = timed(linearise, gait)
-        _, t_sens = timed(sensitivities, gait)
-        _, t_all = timed(analyze, gait)
-        _, t_cores = timed(analyze, gait, workers=cores)
-        _, t_verify = timed(analyze, gait, verify=True)
-        print(f"{name:<16}{t_lin:>12.3f}{t_sens:>14.3f}{t_all:>11.2f}{t_cores:>16.2f}{t_verify:>16.2f}")
+        times = {"lin": [], "sens": [], "fd": [], "exact": []}
+        for _ in range(args.repeats):
+            times["lin"].append(timed(linearise, gait)[1])
+            times["sens"].append(timed(sensitivities, gait)[1])
+            fd, t = timed(analyze, gait, jacobian="fd", workers=cores)
+            times["fd"].append(t)
+            exact, t = timed(analyze, gait, jacobian="exact", workers=cores)
+            times["exact"].append(t)
+        med = {k: statistics.median(v) for k, v in times.items()}
+        apart = {k: r["zero_dynamics_multiplier"]["difference"] for k, r in (("fd", fd), ("exact", exact))}
+        # The two Jacobians themselves (analyze reports their multipliers), outside the timing.
+        J = {"fd": full_order_jacobian(gait, workers=cores), "exact": floquet_multipliers(gait).jacobian}
+        print(
+            f"{name:<16}{med['lin']:>12.3f}{med['sens']:>14.3f}{med['fd']:>18.2f}{med['exact']:>9.2f}"
+            f"{med['exact'] / med['fd']:>10.2f}{apart['fd']:>16.1e}{apart['exact']:>10.1e}"
+            f"{np.abs(J['exact'] - J['fd']).max():>16.1e}"
+        )
+    gait = load_gait("wgk2003-0.50")
+    _, t = timed(analyze, gait, parameter_sensitivity=True, workers=cores)
+    print(f"\nanalyze --parameter-sensitivity, wgk2003-0.50, on {cores} cores: {t:.2f} s")
 
 
 if __name__ == "__main__":

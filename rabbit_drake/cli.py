@@ -806,10 +806,14 @@ def failed(result) -> int:
 
 def cmd_analyze(args) -> int:
     from .gaits import load_gait
-    from .step_map import analyze, linearise
+    from .step_map import JACOBIANS, analyze, linearise
     from .supervisor import PiGains
 
     gains = _parsed("--gains", PiGains.parse, args.gains)
+    if args.jacobian is not None and args.jacobian not in JACOBIANS:
+        raise CliError(f"--jacobian must be one of {', '.join(JACOBIANS)}, got {args.jacobian!r}")
+    if args.jacobian is not None and args.no_full_order:
+        raise CliError("--jacobian chooses how the full-order map is differentiated: drop --no-full-order")
     if args.delta_alpha_figure is not None:
         check_figure_path("--delta-alpha-figure", args.delta_alpha_figure)
     if args.save_gait is not None:
@@ -830,7 +834,15 @@ def cmd_analyze(args) -> int:
         check_figure_path("--figure", args.figure)
     gait = load_gait(args.gait)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
-    result = analyze(gait, gains, full_order=not args.no_full_order, verify=args.verify, workers=workers)
+    result = analyze(
+        gait,
+        gains,
+        full_order=not args.no_full_order,
+        jacobian=args.jacobian or "exact",
+        parameter_sensitivity=args.parameter_sensitivity,
+        verify=args.verify,
+        workers=workers,
+    )
     if args.optimise_delta_alpha:
         from .delta_alpha import compare
 
@@ -894,9 +906,14 @@ def cmd_analyze(args) -> int:
             f"                           {s['i']}  {s['k']}  {s['drho']:>15.6g}  {s['dvbar']:>15.6g}   "
             f"{'yes' if s['satisfies_condition'] else 'no'}"
         )
-    if "full_order_eigenvalues" in result:
-        mags = ", ".join(f"{e['abs']:.3g}" for e in result["full_order_eigenvalues"])
-        print(f"  full-order Poincare map eigenvalue magnitudes: {mags}")
+    if "floquet_multipliers" in result:
+        how, zd = result["full_order_jacobian"], result["zero_dynamics_multiplier"]
+        mags = ", ".join(f"{e['abs']:.3g}" for e in result["floquet_multipliers"])
+        print(
+            f"  full-order Poincare map on S ({how['method']} Jacobian): Floquet multipliers {mags}; "
+            f"the zero dynamics' delta_zero^2 = {zd['delta_zero_sq']:.10f}, multiplier "
+            f"{zd['multiplier']['re']:.10f} ({zd['difference']:.1e} apart)"
+        )
     cl = result["closed_loop"]
     print(
         f"  PI Kp = {cl['Kp']:g}, KI = {cl['KI']:g}: closed-loop eigenvalues "
@@ -915,6 +932,13 @@ def cmd_analyze(args) -> int:
             + ", ".join(f"{k} {fd[k]['relative_error']:.1e}" for k in ("a11", "b1", "a21", "b2"))
             + f", sensitivities max {fd['sensitivity_max_relative_error']:.1e}"
         )
+    if "parameter_sensitivities" in result:
+        from .parameter_sensitivity import table_text
+
+        table = result["parameter_sensitivities"]
+        b1, b2 = table["b1"]["full_order"], table["b2"]["full_order"]
+        print(f"  exact b1 = {b1:.10g}, b2 = {b2:.10g} (full-order map)")
+        print("  " + table_text(table).replace("\n", "\n  "))
     if args.figure:
         print(f"  figure: {args.figure}")
     if "delta_alpha_comparison" in result:
@@ -1369,6 +1393,19 @@ def make_parser() -> argparse.ArgumentParser:
         help="also cross-check every derivative against finite differences of full simulations",
     )
     p.add_argument("--no-full-order", action="store_true", help="skip the full-order Poincare-map Jacobian")
+    p.add_argument(
+        "--jacobian",
+        metavar="exact|fd",
+        help="the full-order Jacobian: exact (variational equations, the default) or fd (central differences "
+        "of 18 one-step runs, for comparison)",
+    )
+    p.add_argument(
+        "--parameter-sensitivity",
+        action="store_true",
+        help="how the orbit's rate and dominant Floquet multiplier move with each mass, inertia, centre of "
+        "mass and the leg links' length: robot changed and correctly modelled, and the plant alone "
+        "(JSON key parameter_sensitivities; about 8 s)",
+    )
     p.add_argument(
         "--workers",
         type=int,

@@ -60,7 +60,7 @@ from .zero_dynamics import ZeroDynamics
 
 NXI = 2 * NQ - 1  # the section's dimension: (q31, q32, q41, q42, q')
 SECTION = np.r_[0:NU, NQ : 2 * NQ]  # Pi: the rows of x = (q, q') that are the section's coordinates
-ACCURACY = 1e-10  # of the variational integration (the multiplier delta_zero^2 to about 1e-10)
+ACCURACY = 1e-8  # of the variational integration: delta_zero^2 to 1e-10 on the shipped gaits
 JACOBIANS = ("exact", "fd")  # how `step_map.analyze` takes the full-order Jacobian
 
 
@@ -336,9 +336,9 @@ class FloquetMultipliers:
     multipliers: np.ndarray  # complex, by decreasing modulus
     delta_zero_sq: float  # the zero dynamics' multiplier
     zero_dynamics_index: int  # the multiplier nearest delta_zero^2
-    fixed_point_residual: float  # max |P(xi*) - xi*| (exact only; NaN for fd)
-    accuracy: float
-    derivative_evaluations: int  # of the variational integration (0 for fd)
+    accuracy: float  # of the integration (the variational step's, or each finite difference's runs)
+    fixed_point_residual: float | None = None  # max |P(xi*) - xi*| of the variational step (exact only)
+    derivative_evaluations: int = 0  # of the variational integration (exact only)
 
     @property
     def zero_dynamics_multiplier(self) -> complex:
@@ -350,21 +350,24 @@ class FloquetMultipliers:
         return np.delete(self.multipliers, self.zero_dynamics_index)
 
     def to_dict(self) -> dict:
-        """JSON-ready: `floquet_multipliers` (re, im, abs) and the zero dynamics' prediction."""
+        """JSON-ready (`analyze --json`): ``floquet_multipliers`` (re, im, abs), ``zero_dynamics_multiplier``
+        (which of them, its value, delta_zero^2 and their distance) and ``full_order_jacobian`` (how)."""
         predicted = self.zero_dynamics_multiplier
         return {
-            "jacobian": self.method,
             "floquet_multipliers": complex_list(self.multipliers),
             "zero_dynamics_multiplier": {
                 "index": self.zero_dynamics_index,
-                "multiplier": {"re": predicted.real, "im": predicted.imag, "abs": abs(predicted)},
+                "multiplier": complex_list([predicted])[0],
                 "delta_zero_sq": self.delta_zero_sq,
                 "difference": abs(predicted - self.delta_zero_sq),
             },
-            "largest_transverse_abs": float(np.abs(self.transverse).max()),
-            "fixed_point_residual": self.fixed_point_residual,
-            "accuracy": self.accuracy,
-            "derivative_evaluations": self.derivative_evaluations,
+            "full_order_jacobian": {
+                "method": self.method,
+                "accuracy": self.accuracy,
+                "largest_transverse_abs": float(np.abs(self.transverse).max()),
+                "fixed_point_residual": self.fixed_point_residual,
+                "derivative_evaluations": self.derivative_evaluations,
+            },
         }
 
 
@@ -379,24 +382,13 @@ def sorted_eigenvalues(J: np.ndarray) -> np.ndarray:
 
 
 def multipliers_of(
-    gait: str, method: str, J: np.ndarray, delta_zero_sq: float, **extra
+    gait: str, method: str, J: np.ndarray, delta_zero_sq: float, accuracy: float, **extra
 ) -> FloquetMultipliers:
-    """The Floquet multipliers of a Jacobian J on S, the one nearest delta_zero^2 identified."""
+    """The Floquet multipliers of a Jacobian J on S, the one nearest delta_zero^2 identified (`extra`: the
+    variational step's residual and evaluations)."""
     ev = sorted_eigenvalues(J)
-    return FloquetMultipliers(
-        gait=gait,
-        method=method,
-        jacobian=J,
-        multipliers=ev,
-        delta_zero_sq=float(delta_zero_sq),
-        zero_dynamics_index=int(np.argmin(np.abs(ev - delta_zero_sq))),
-        **{
-            "fixed_point_residual": float("nan"),
-            "accuracy": float("nan"),
-            "derivative_evaluations": 0,
-            **extra,
-        },
-    )
+    nearest = int(np.argmin(np.abs(ev - delta_zero_sq)))
+    return FloquetMultipliers(gait, method, J, ev, float(delta_zero_sq), nearest, float(accuracy), **extra)
 
 
 def floquet_multipliers(

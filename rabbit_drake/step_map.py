@@ -2,7 +2,9 @@
 
 Derivatives come from Drake's AutoDiffXd through the zero-dynamics code;
 `verify_linearisation` and `full_order_jacobian` obtain the same objects
-from central finite differences of full-model simulations instead.
+from central finite differences of full-model simulations instead. The
+full-order map's exact Jacobian and its Floquet multipliers are `floquet`'s,
+the robot's parameters' effect on the orbit `parameter_sensitivity`'s.
 """
 
 from __future__ import annotations
@@ -17,6 +19,14 @@ from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff
 from .autodiff import split
 from .closed_loop import build_closed_loop, pre_impact_states, walk
 from .controller import PD, FiniteTime
+from .floquet import (  # noqa: F401 - sorted_eigenvalues' home is floquet; importable from here as before
+    JACOBIANS,
+    complex_list,
+    floquet_multipliers,
+    multipliers_of,
+    require_differentiable,
+    sorted_eigenvalues,
+)
 from .impact import rigid_impact
 from .model import NQ, NU, RabbitModel
 from .speed_band import (  # noqa: F401 - their home is speed_band; importable from here as before
@@ -312,28 +322,34 @@ def full_order_jacobian(
     return np.column_stack(map_forked(column, range(2 * NQ - 1), workers, meanwhile))
 
 
-def sorted_eigenvalues(J: np.ndarray) -> np.ndarray:
-    ev = np.linalg.eigvals(J)
-    return ev[np.argsort(-np.abs(ev))]
-
-
-def _complex_list(values) -> list[dict]:
-    return [{"re": float(np.real(v)), "im": float(np.imag(v)), "abs": float(abs(v))} for v in values]
-
-
 def analyze(
     gait: Gait,
     gains: PiGains | None = None,
     *,
     full_order: bool = True,
+    jacobian: str = "exact",
+    parameter_sensitivity: bool = False,
     verify: bool = False,
     settings: FullModelSettings | None = None,
     workers: int = 1,
 ) -> dict:
-    """Everything `rabbit-drake analyze` reports, as a JSON-ready dict (`workers`: see
-    `full_order_jacobian`; the reduced-order analysis runs here while they compute)."""
+    """Everything `rabbit-drake analyze` reports, as a JSON-ready dict.
+
+    `full_order`: the full-order Poincare map's Floquet multipliers on S (`floquet_multipliers`, and
+    `full_order_eigenvalues`, the same, under its old name for one release), its Jacobian `jacobian`
+    "exact" (`floquet`: variational equations, the PD stabiliser only) or "fd" (`full_order_jacobian`,
+    central differences on `workers`, the reduced-order analysis here while they compute);
+    `parameter_sensitivity`: the robot's parameters' table (`parameter_sensitivity`, under
+    `parameter_sensitivities`; its second-derivative steps on `workers`).
+    """
     check_workers(workers)  # before the work
+    if jacobian not in JACOBIANS:
+        raise ValueError(f"jacobian must be one of {', '.join(JACOBIANS)}, got {jacobian!r}")
+    settings = settings or FullModelSettings()
+    if (full_order and jacobian == "exact") or parameter_sensitivity:
+        require_differentiable(settings.stabiliser)
     gains = gains if gains is not None else PiGains(5.0, 2.0)
+    zd = _zero_dynamics_with_fixed_point(gait, RabbitModel(gait.params))  # no orbit: one line, no work
     reduced = {}  # filled by reduced_order, here, while the workers compute the full-order map
 
     def reduced_order() -> None:
@@ -343,9 +359,19 @@ def analyze(
         eig = sorted_eigenvalues(closed_loop_matrix(lin, gains.Kp, gains.KI))
         reduced.update(lin=lin, table=table, gains=recommend_gains(lin), eig=eig)
 
-    if full_order:
-        J = full_order_jacobian(gait, settings, workers=workers, meanwhile=reduced_order)
-    else:
+    table_of_parameters = floquet = None
+    if parameter_sensitivity:
+        from .parameter_sensitivity import parameter_sensitivities
+
+        table_of_parameters = parameter_sensitivities(gait, workers=workers)
+        floquet = table_of_parameters.floquet if jacobian == "exact" else None
+    if full_order and floquet is None:
+        if jacobian == "exact":
+            floquet = floquet_multipliers(gait, settings.stabiliser)
+        else:
+            J = full_order_jacobian(gait, settings, workers=workers, meanwhile=reduced_order)
+            floquet = multipliers_of(gait.name, "fd", J, float(zd.delta_zero_sq), accuracy=settings.accuracy)
+    if not reduced:
         reduced_order()
     lin, table, eig = reduced["lin"], reduced["table"], reduced["eig"]
     out = {
@@ -356,13 +382,16 @@ def analyze(
         "closed_loop": {
             "Kp": gains.Kp,
             "KI": gains.KI,
-            "eigenvalues": _complex_list(eig),
+            "eigenvalues": complex_list(eig),
             "spectral_radius": float(np.abs(eig).max()),
         },
         "recommended_gains": reduced["gains"],
     }
     if full_order:
-        out["full_order_eigenvalues"] = _complex_list(sorted_eigenvalues(J))
+        out.update(floquet.to_dict())
+        out["full_order_eigenvalues"] = out["floquet_multipliers"]  # its name before 0.2, for one release
+    if table_of_parameters is not None:
+        out["parameter_sensitivities"] = table_of_parameters.to_dict()
     if verify:
         fd = verify_linearisation(gait, settings, workers=workers)
         out["finite_difference_check"] = {
