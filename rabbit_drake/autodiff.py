@@ -78,9 +78,10 @@ def powers(s, n: int) -> np.ndarray:
     return np.array(out)
 
 
-def solve(A, B):
-    """A^-1 B where A and/or B hold AutoDiffXd (B 1-D or 2-D): the value by LAPACK (LU), the gradient
-    from the same factors by dX = A^-1 (dB - dA X), for every derivative direction at once.
+def solve(A, B, left=None):
+    """A^-1 B where A and/or B hold AutoDiffXd (B 1-D or 2-D), or L A^-1 B for a float matrix `left` L:
+    the value by LAPACK (LU), the gradient from the same factors by dX = A^-1 (dB - dA X), for every
+    derivative direction at once.
 
     Elimination on object arrays would cost a Python operation per scalar product; this costs the
     gradient extractions, one LU factorisation and two small products. The gradient's products are
@@ -93,7 +94,8 @@ def solve(A, B):
         raise ValueError(f"solve needs a square A and a B with as many rows, got {A.shape} and {B.shape}")
     a_ad, b_ad = is_autodiff(A), is_autodiff(B)
     if not (a_ad or b_ad):
-        return np.linalg.solve(A, B)
+        X = np.linalg.solve(A, B)
+        return X if left is None else np.asarray(left) @ X
     a_val, a_grad = split(A) if a_ad else (A.astype(float), None)
     b_val, b_grad = split(B) if b_ad else (B.astype(float), None)
     lu, piv, info = lapack.dgetrf(a_val)
@@ -108,4 +110,7 @@ def solve(A, B):
         raise ValueError(f"A and B have different numbers of derivatives ({nd} and {rhs.shape[-1]})")
     if a_grad is not None:
         rhs = rhs - np.einsum("ikd,k...->i...d", a_grad, X)
+    if left is not None:
+        A_inv = np.asarray(left, dtype=float) @ A_inv
+        X = np.einsum("ij,j...->i...", A_inv, b_val)
     return join(X, np.einsum("ij,j...->i...", A_inv, rhs))

@@ -60,7 +60,7 @@ from .zero_dynamics import ZeroDynamics
 
 NXI = 2 * NQ - 1  # the section's dimension: (q31, q32, q41, q42, q')
 SECTION = np.r_[0:NU, NQ : 2 * NQ]  # Pi: the rows of x = (q, q') that are the section's coordinates
-ACCURACY = 1e-8  # of the variational integration: delta_zero^2 to 1e-10 on the shipped gaits
+ACCURACY = 1e-7  # of the variational integration (see `floquet_multipliers`)
 JACOBIANS = ("exact", "fd")  # how `step_map.analyze` takes the full-order Jacobian
 
 
@@ -113,8 +113,13 @@ class ClosedLoopField:
         xa = autodiff.join(x, S)
         X = self.controller.model.support_solve(xa)
         u = self.controller.law(xa, X, self._curves)
-        Xp = X if self._shared else self.plant_model.support_solve(xa)
-        qdd, dqdd = autodiff.split(Xp[:, :NU] @ u - Xp[:, NU])
+        if u.dtype != object:  # NaN: LgLfh singular
+            return np.full(x.shape, np.nan), np.full(S.shape, np.nan)
+        Xp, dXp = autodiff.split(X if self._shared else self.plant_model.support_solve(xa))
+        u, du = autodiff.split(u)
+        # q'' = X_B u - X_h and its derivative, on the value and gradient arrays.
+        qdd = Xp[:, :NU].dot(u) - Xp[:, NU]
+        dqdd = np.einsum("ijd,j->id", dXp[:, :NU], u) + Xp[:, :NU].dot(du) - dXp[:, NU]
         return np.concatenate([x[NQ:], qdd]), np.vstack([S[NQ:], dqdd])
 
 
@@ -395,7 +400,13 @@ def floquet_multipliers(
     gait: Gait, stabiliser: PD | None = None, accuracy: float = ACCURACY
 ) -> FloquetMultipliers:
     """The exact Floquet multipliers of the gait's periodic orbit under the PD stabiliser (module docstring);
-    a ValueError for the finite-time stabiliser (use `step_map.full_order_jacobian`) or without an orbit."""
+    a ValueError for the finite-time stabiliser (use `step_map.full_order_jacobian`) or without an orbit.
+
+    At the default accuracy 1e-7 the multiplier on Z is 3e-10 to 1.0e-9 from delta_zero^2 on the stable
+    shipped gaits (3e-11 to 1e-10 at 1e-8), the Jacobian within 1.4e-7 of accuracy 1e-10's, in 1300-3100
+    derivative evaluations (0.6-1.4 s); the errors scale with the accuracy, the cost by about 1.4x a
+    decade.
+    """
     require_differentiable(stabiliser if stabiliser is not None else PD())
     xi_star, zd = fixed_point(gait)
     step = step_derivatives(gait, xi_star, stabiliser=stabiliser, accuracy=accuracy)

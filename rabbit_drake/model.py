@@ -492,7 +492,7 @@ class RabbitModel:
                 ctx, JacobianWrtVariable.kV, s.torso, s.origin, s.world, s.world
             )
             columns.append(J[0:3:2].T)
-        return matmul(self._T_inv, autodiff.solve(plant.CalcMassMatrix(ctx), np.hstack(columns)))
+        return autodiff.solve(plant.CalcMassMatrix(ctx), np.hstack(columns), left=self._T_inv)
 
     def walking_kinematics(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Swing foot (p2h, p2v) and its velocity, hip position and velocity at x = (q, q')."""

@@ -18,7 +18,7 @@ Two questions, two answers:
   (v, w: right and left eigenvectors). Its second derivatives of P come from a central difference of
   exact first derivatives along v: w' [dP/dxi, dP/dp] at xi* + h v and xi* - h v is, over 2 h, the
   gradient of w' J v in (xi, p) (the Hessian of w' P is symmetric), so two variational steps give
-  the whole row; its error is O(h^2) plus the integration's over h, about 1e-7 relative (`MISMATCH_STEP`).
+  the whole row; its error is O(h^2) plus the integration's over h, about 2e-7 relative (`MISMATCH_STEP`).
 
 The exact b1 and b2 of eqs. (15)-(16) come from the same variational step, with a column for the
 controller's w: the full-order map's d zeta-/dw and d rate/dw at the fixed point (equal to the zero
@@ -40,9 +40,9 @@ from .sweep import map_forked
 from .virtual_constraints import Gait, complete_alpha
 from .zero_dynamics import ZeroDynamics
 
-# h along the unit right eigenvector v on S, for the mismatch multiplier. On wgk2003-0.50 its derivatives
-# moved by 5e-7 relative from h = 1e-3 to 3e-4 (the O(h^2) term), and by 2e-8 from integration accuracy
-# 1e-10 to 1e-8 at h = 1e-3 (the integration's error over h): at 3e-4 and 1e-8, about 1e-7.
+# h along the unit right eigenvector v on S, for the mismatch multiplier. Measured on wgk2003-0.50 against
+# h = 3e-4 at accuracy 1e-10: within 1.3e-7 relative at the default accuracy 1e-7 (1.1e-6 with h = 1e-3,
+# 5.2e-6 with 3e-3: the O(h^2) term; the integration's error over h grows below 3e-4).
 MISMATCH_STEP = 3e-4
 
 

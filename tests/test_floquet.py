@@ -78,19 +78,20 @@ def test_exact_jacobian_agrees_with_finite_differences(gait):
     assert np.abs(exact.jacobian - fd).max() < 1e-4
     assert np.abs(exact.jacobian).max() > 1  # the comparison is not of zeros
     tight = floquet.floquet_multipliers(gait, accuracy=1e-10)
-    assert np.abs(exact.jacobian - tight.jacobian).max() < 1e-7  # measured 4e-9
+    assert np.abs(exact.jacobian - tight.jacobian).max() < 1e-6  # measured 4e-8 at the default 1e-7
 
 
 @pytest.mark.parametrize("name", STABLE)
 def test_theorem_2_delta_zero_sq_is_a_floquet_multiplier(name):
-    # Measured 3e-11 to 1e-10 on every stable shipped gait at the default accuracy 1e-8 (central differences
-    # of the Poincare map: 4.7e-8 on wgk2003-0.50); the transverse multipliers 6e-8 to 4.4e-4 under PD.
+    # Measured 3e-10 to 1.0e-9 on every stable shipped gait at the default accuracy 1e-7 (3e-11 to 1e-10 at
+    # 1e-8; central differences of the Poincare map: 4.7e-8 on wgk2003-0.50, 5.1e-4 on as_built-0.20); the
+    # transverse multipliers 6e-8 to 4.4e-4 under PD.
     gait = load_gait(name)
     result = floquet.floquet_multipliers(gait)
     assert result.zero_dynamics_index == 0 and result.multipliers.size == 2 * NQ - 1
     assert abs(result.zero_dynamics_multiplier - result.delta_zero_sq) < 1e-8
     assert np.abs(result.transverse).max() < 1e-3
-    assert result.fixed_point_residual < 1e-9
+    assert result.fixed_point_residual < 1e-8  # measured 5e-11 to 9e-10
     data = result.to_dict()
     assert data["zero_dynamics_multiplier"]["difference"] == abs(
         result.zero_dynamics_multiplier - result.delta_zero_sq
@@ -119,9 +120,9 @@ def table(gait) -> ParameterSensitivities:
 
 def test_exact_b1_b2_are_the_zero_dynamics(gait, table):
     lin = linearise(gait)
-    assert table.b1 == pytest.approx(lin.b1, rel=1e-8)  # measured 1.1e-11
+    assert table.b1 == pytest.approx(lin.b1, rel=1e-8)  # measured 1.1e-10
     assert table.b2 == pytest.approx(lin.b2, rel=1e-8)
-    assert table.floquet.zero_dynamics_multiplier.real == pytest.approx(table.delta_zero_sq, abs=1e-9)
+    assert table.floquet.zero_dynamics_multiplier.real == pytest.approx(table.delta_zero_sq, abs=1e-8)
     assert [e.parameter for e in table.entries] == list(MODEL_PARAMETERS)
 
 
@@ -200,7 +201,7 @@ def test_cli_analyze_reports_the_floquet_multipliers(capsys, gait, table, monkey
     assert data["full_order_eigenvalues"] == data["floquet_multipliers"]  # the old name, for one release
     assert len(data["floquet_multipliers"]) == 9
     assert data["zero_dynamics_multiplier"]["index"] == 0
-    assert data["zero_dynamics_multiplier"]["difference"] < 1e-9
+    assert data["zero_dynamics_multiplier"]["difference"] < 1e-8
     assert "sensitivity" in data and "parameter_sensitivities" not in data
     # The table, from the API (computed once in this module) through the command.
     import rabbit_drake.parameter_sensitivity as module
