@@ -1404,7 +1404,7 @@ def make_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="how the orbit's rate and dominant Floquet multiplier move with each mass, inertia, centre of "
         "mass and the leg links' length: robot changed and correctly modelled, and the plant alone "
-        "(JSON key parameter_sensitivities; about 8 s)",
+        "(JSON key parameter_sensitivities; about 4 s on 2 cores)",
     )
     p.add_argument(
         "--workers",

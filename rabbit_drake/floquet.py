@@ -278,16 +278,18 @@ def step_derivatives(
         T = context.get_time()
         x, S = system.state(context)
         evaluations = simulator.get_integrator().get_num_derivative_evaluations()
-    finally:
-        release(system)
 
-    # The last of the event isolation: one Newton step along the flow to p2v = 0.
-    foot, foot_rate, _, _ = model.walking_kinematics(x)
-    f, fS = field.tangent(x, S)
-    dt = -foot[1] / foot_rate[1]
-    x, S, T = x + f * dt, S + fS * dt, T + dt
-    foot, foot_rate, _, _ = model.walking_kinematics(x)
-    f = field.value(x)
+        # The last of the event isolation: one Newton step along the flow to p2v = 0.
+        foot, foot_rate, _, _ = model.walking_kinematics(x)
+        f, fS = field.tangent(x, S)
+        dt = -foot[1] / foot_rate[1]
+        x, S, T = x + f * dt, S + fS * dt, T + dt
+        foot, foot_rate, _, _ = model.walking_kinematics(x)
+        f = field.value(x)
+    finally:
+        # Python systems outside a diagram keep themselves alive through what they declared (`lifetimes`).
+        release(system)
+        release(field.controller)
     dh_f = foot_rate[1]  # dh f: the swing foot's vertical velocity
     # dh S + dh/dsigma and dp2h S + dp2h/dsigma: the swing foot by AutoDiffXd, x seeded with S.
     _, dfoot = autodiff.split(model.swing_foot_position(autodiff.join(x[:NQ], S[:NQ])))

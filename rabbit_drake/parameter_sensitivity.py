@@ -153,6 +153,13 @@ def modelled_sensitivities(
     return grad[0], grad[1]
 
 
+def _left_row(item) -> np.ndarray:
+    """w' [dP/dxi, dP/dp] at a point xi of S: a work item of plain data, (gait, xi, parameters,
+    accuracy, w), for a module-level function (what a pool's workers can be given)."""
+    gait, xi, parameters, accuracy, w = item
+    return w @ step_derivatives(gait, xi, parameters=parameters, accuracy=accuracy).dxi_next
+
+
 def parameter_sensitivities(
     gait: Gait,
     *,
@@ -181,13 +188,8 @@ def parameter_sensitivities(
     v /= np.linalg.norm(v)
     w = np.real(left[:, k])
 
-    def row(sign: float) -> np.ndarray:
-        shifted = step_derivatives(
-            gait, xi_star + sign * mismatch_step * v, parameters=parameters, accuracy=accuracy
-        )
-        return w @ shifted.dxi_next
-
-    plus, minus = map_forked(row, (1.0, -1.0), workers)
+    items = [(gait, xi_star + sign * mismatch_step * v, parameters, accuracy, w) for sign in (1.0, -1.0)]
+    plus, minus = map_forked(_left_row, items, workers)
     g = (plus - minus) / (2 * mismatch_step)  # the gradient of w' J v in (xi, p)
     mismatch_multiplier = (g[:NXI] @ dxi + g[NXI:]) / (w @ v)
 
