@@ -18,6 +18,15 @@ from .autodiff import split
 from .closed_loop import build_closed_loop, pre_impact_states, walk
 from .controller import PD, FiniteTime
 from .errors import ArgumentError
+from .floquet import (  # noqa: F401 - sorted_eigenvalues' home is floquet; importable from here as before
+    JACOBIANS,
+    FloquetMultipliers,
+    complex_list,
+    floquet_multipliers,
+    multipliers_of,
+    require_differentiable,
+    sorted_eigenvalues,
+)
 from .impact import rigid_impact
 from .model import NQ, NU, RabbitModel
 from .parallel import Workers, workers_for
@@ -364,15 +373,6 @@ def full_order_jacobian(
             _BUILT.clear()
 
 
-def sorted_eigenvalues(J: np.ndarray) -> np.ndarray:
-    ev = np.linalg.eigvals(J)
-    return ev[np.argsort(-np.abs(ev))]
-
-
-def _complex_list(values) -> list[dict]:
-    return [{"re": float(np.real(v)), "im": float(np.imag(v)), "abs": float(abs(v))} for v in values]
-
-
 @dataclass(frozen=True)
 class Analysis:
     """What `analyze` found for one gait (`rabbit-drake analyze`; its --json is `to_json`): the step map
@@ -387,11 +387,17 @@ class Analysis:
     gains: PiGains
     eigenvalues: tuple[complex, ...]  # of the closed loop with `gains`, largest first
     recommended_gains: dict  # `recommend_gains`: Kp, KI, spectral_radius
-    full_order_eigenvalues: tuple[complex, ...] | None = None
+    floquet: FloquetMultipliers | None = None  # of the full-order Poincare map on S
+    parameter_sensitivities: object | None = None  # `parameter_sensitivity.ParameterSensitivities`
     finite_difference_check: dict | None = None
     delta_alpha_comparison: dict | None = None
     figure: str | None = None
     provenance: dict = field(default_factory=dict)
+
+    @property
+    def full_order_eigenvalues(self) -> tuple[complex, ...] | None:
+        """The Floquet multipliers, largest first (None without the full-order map)."""
+        return None if self.floquet is None else tuple(complex(v) for v in self.floquet.multipliers)
 
     @property
     def spectral_radius(self) -> float:
@@ -408,15 +414,18 @@ class Analysis:
             "closed_loop": {
                 "Kp": self.gains.Kp,
                 "KI": self.gains.KI,
-                "eigenvalues": _complex_list(self.eigenvalues),
+                "eigenvalues": complex_list(self.eigenvalues),
                 "spectral_radius": self.spectral_radius,
             },
             "recommended_gains": self.recommended_gains,
         }
+        if self.floquet is not None:
+            out.update(self.floquet.to_dict())
+            out["full_order_eigenvalues"] = out["floquet_multipliers"]  # its name before 0.2, for one release
         optional = {
-            "full_order_eigenvalues": None
-            if self.full_order_eigenvalues is None
-            else _complex_list(self.full_order_eigenvalues),
+            "parameter_sensitivities": None
+            if self.parameter_sensitivities is None
+            else self.parameter_sensitivities.to_dict(),
             "finite_difference_check": self.finite_difference_check,
             "delta_alpha_comparison": self.delta_alpha_comparison,
             "figure": self.figure,
@@ -431,21 +440,35 @@ def analyze(
     gains: PiGains | None = None,
     *,
     full_order: bool = True,
+    jacobian: str = "exact",
+    parameter_sensitivity: bool = False,
     verify: bool = False,
     delta_alpha: bool = False,
     experiment: bool = True,
     settings: FullModelSettings | None = None,
     workers: int | Workers = 1,
 ) -> Analysis:
-    """Everything `rabbit-drake analyze` reports (`workers`: see `full_order_jacobian`; the
-    reduced-order analysis runs here while they compute). `delta_alpha`: also compare the paper's
-    delta_alpha with the optimised one (`delta_alpha.compare`, with experiment A when `experiment`,
-    its walks on the same workers)."""
+    """Everything `rabbit-drake analyze` reports.
+
+    `full_order`: the full-order Poincare map's Floquet multipliers on S (`Analysis.floquet`), its
+    Jacobian `jacobian` "exact" (`floquet`: variational equations, the PD stabiliser only) or "fd"
+    (`full_order_jacobian`, central differences on `workers`, the reduced-order analysis here while
+    they compute); `parameter_sensitivity`: the robot's parameters' table (`parameter_sensitivity`,
+    its second-derivative steps on `workers`). `delta_alpha`: also compare the paper's delta_alpha
+    with the optimised one (`delta_alpha.compare`, with experiment A when `experiment`, its walks on
+    the same workers).
+    """
     gains = gains if gains is not None else PiGains(5.0, 2.0)
     if gains.K3:
         raise ArgumentError(
             "gains", "takes KP,KI here; Remark 5's K3 is reported by analysis/remark5_unstable_gait.py"
         )
+    if jacobian not in JACOBIANS:
+        raise ArgumentError("jacobian", f"must be one of {', '.join(JACOBIANS)}, got {jacobian!r}")
+    settings = settings or FullModelSettings()
+    if (full_order and jacobian == "exact") or parameter_sensitivity:
+        require_differentiable(settings.stabiliser)
+    zd = _zero_dynamics_with_fixed_point(gait, RabbitModel(gait.params))  # no orbit: one line, no work
     reduced = {}  # filled by reduced_order, here, while the workers compute the full-order map
 
     def reduced_order() -> None:
@@ -455,11 +478,22 @@ def analyze(
         eig = sorted_eigenvalues(closed_loop_matrix(lin, gains.Kp, gains.KI))
         reduced.update(lin=lin, table=table, gains=recommend_gains(lin), eig=eig)
 
-    J = fd = comparison = None
+    parameters = floquet = fd = comparison = None
     with workers_for(workers) as pool:
-        if full_order:
-            J = full_order_jacobian(gait, settings, workers=pool, meanwhile=reduced_order)
-        else:
+        if parameter_sensitivity:
+            from .parameter_sensitivity import parameter_sensitivities
+
+            parameters = parameter_sensitivities(gait, workers=pool)
+            floquet = parameters.floquet if jacobian == "exact" else None
+        if full_order and floquet is None:
+            if jacobian == "exact":
+                floquet = floquet_multipliers(gait, settings.stabiliser)
+            else:
+                J = full_order_jacobian(gait, settings, workers=pool, meanwhile=reduced_order)
+                floquet = multipliers_of(
+                    gait.name, "fd", J, float(zd.delta_zero_sq), accuracy=settings.accuracy
+                )
+        if not reduced:
             reduced_order()
         if verify:
             fd = verify_linearisation(gait, settings, workers=pool)
@@ -491,7 +525,8 @@ def analyze(
         gains=gains,
         eigenvalues=tuple(complex(v) for v in reduced["eig"]),
         recommended_gains=reduced["gains"],
-        full_order_eigenvalues=None if J is None else tuple(complex(v) for v in sorted_eigenvalues(J)),
+        floquet=floquet,
+        parameter_sensitivities=parameters,
         finite_difference_check=check,
         delta_alpha_comparison=comparison,
         provenance=provenance(),
@@ -502,7 +537,9 @@ __all__ = [
     "Analysis",
     "analyze",
     "FiniteTime",
+    "FloquetMultipliers",
     "FullModelSettings",
+    "JACOBIANS",
     "Sensitivity",
     "StepMapLinearisation",
     "ReachableRates",

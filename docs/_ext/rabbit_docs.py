@@ -48,7 +48,14 @@ GROUPS = {
         "delta_alpha",
         "family",
     ],
-    "Control and the step map": ["controller", "supervisor", "step_map", "autodiff"],
+    "Control and the step map": [
+        "controller",
+        "supervisor",
+        "step_map",
+        "floquet",
+        "parameter_sensitivity",
+        "autodiff",
+    ],
     "Drake systems and simulation": [
         "walking",
         "plant",
