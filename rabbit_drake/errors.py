@@ -14,4 +14,16 @@ class ArgumentError(ValueError):
         self.why = why
 
 
-__all__ = ["ArgumentError"]
+class RobotError(ArgumentError):
+    """A robot description that cannot be used (a `Biped`): ``argument`` names the part ("joint 'knee'",
+    "actuated", "phase"), ``why`` says what is wrong with it; the message, one line, is "ROBOT: ARGUMENT
+    WHY" ("five-link.urdf: joint 'knee' turns about (1, 0, 0), out of the sagittal plane (x-z)")."""
+
+    def __init__(self, robot: str, argument: str, why: str):
+        ValueError.__init__(self, f"{robot}: {argument} {why}")
+        self.robot = robot
+        self.argument = argument
+        self.why = why
+
+
+__all__ = ["ArgumentError", "RobotError"]

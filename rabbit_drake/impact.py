@@ -46,23 +46,36 @@ class ImpactResult(NamedTuple):
         ]
 
 
-def impact_velocity_map(model: RabbitModel, q_minus):
-    """The linear map q'- -> (q_e'+, F) of the impact, as a (9 x 5) matrix.
+def impact_map_of(De, E2, ad: bool):
+    """The linear map q'- -> (q_e'+, F) of the impact from D_e ((n+2) x (n+2), q_e = (q, stance foot x,
+    z)) and the swing foot's Jacobian E2 (2 x (n+2)), as an ((n+4) x n) matrix, for any n.
 
     Solves [D_e -E2'; E2 0] [q_e'+; F] = [D_e q_e'-; 0] with q_e'- = (q'-, 0, 0):
     the swing foot stops and the rest of the robot conserves momentum.
     """
-    De, E2 = model.floating_terms(q_minus)
-    ad = is_autodiff(q_minus)
-    A = np.zeros((NQ + 4, NQ + 4), dtype=object if ad else float)
-    A[: NQ + 2, : NQ + 2] = De
-    A[: NQ + 2, NQ + 2 :] = -E2.T
-    A[NQ + 2 :, : NQ + 2] = E2
-    rhs = np.zeros((NQ + 4, NQ), dtype=A.dtype)
-    rhs[: NQ + 2, :] = De[:, :NQ]
+    n = De.shape[0] - 2
+    A = np.zeros((n + 4, n + 4), dtype=object if ad else float)
+    A[: n + 2, : n + 2] = De
+    A[: n + 2, n + 2 :] = -E2.T
+    A[n + 2 :, : n + 2] = E2
+    rhs = np.zeros((n + 4, n), dtype=A.dtype)
+    rhs[: n + 2, :] = De[:, :n]
     if ad:
         return inv(A) @ rhs
     return np.linalg.solve(A, rhs)
+
+
+def impact_velocity_map(model: RabbitModel, q_minus):
+    """The linear map q'- -> (q_e'+, F) of RABBIT's impact, as a (9 x 5) matrix (`impact_map_of`)."""
+    De, E2 = model.floating_terms(q_minus)
+    return impact_map_of(De, E2, is_autodiff(q_minus))
+
+
+def impact_is_valid(impulse, liftoff, friction_coefficient: float) -> bool:
+    """F_N > 0, |F_T| <= mu F_N and the old stance foot lifts off (liftoff velocity > 0)."""
+    F_T, F_N = impulse
+    fn, ft, lo = float(value(F_N)), float(value(F_T)), float(value(liftoff))
+    return bool(fn > 0 and abs(ft) <= friction_coefficient * fn and lo > 0)
 
 
 def rigid_impact(model: RabbitModel, q, v, friction_coefficient: float = RABBIT_FRICTION) -> ImpactResult:
@@ -73,7 +86,5 @@ def rigid_impact(model: RabbitModel, q, v, friction_coefficient: float = RABBIT_
     ve_plus = sol[: NQ + 2]
     impulse = sol[NQ + 2 :]
     liftoff = ve_plus[NQ + 1]  # vertical velocity of the old stance foot
-    F_T, F_N = impulse
-    fn, ft, lo = float(value(F_N)), float(value(F_T)), float(value(liftoff))
-    valid = bool(fn > 0 and abs(ft) <= friction_coefficient * fn and lo > 0)
+    valid = impact_is_valid(impulse, liftoff, friction_coefficient)
     return ImpactResult(R @ q, R @ ve_plus[:NQ], impulse, valid, liftoff)
