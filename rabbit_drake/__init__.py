@@ -27,6 +27,7 @@ _EXPORTS = {
     "RabbitModel": "model",
     "RabbitParams": "params",
     "RabbitPlant": "plant",
+    "Biped": "robots",
     "WalkStatus": "plant",
     "RunResult": "scenario",
     "Scenario": "scenario",
@@ -56,6 +57,7 @@ def __dir__() -> list[str]:
 __version__ = "0.1.0"
 
 __all__ = [
+    "Biped",
     "RabbitParams",
     "RabbitModel",
     "RabbitPlant",

@@ -406,6 +406,16 @@ def test_bad_description_gets_one_line(changes, why):
     assert re.search(why, one_line(err)), str(err.value)
 
 
+def test_coordinates_the_swap_does_not_permute():
+    """The compass gait in its plant's own angles (the base's and the hip pin's): the legs' exchange is
+    (a1, a2) -> (a1 + a2, -a2), not a signed permutation."""
+    with pytest.raises(RobotError) as err:
+        compass_gait(coordinates=None, phase={ROOT_JOINT: 1}, nominal=None)
+    assert "leg swap in these coordinates is [[1.0, 1.0], [0.0, -1.0]], not a signed permutation" in one_line(
+        err
+    )
+
+
 def test_actuators_must_be_named_or_in_the_file():
     with pytest.raises(RobotError) as err:
         compass_gait(actuated=[])
@@ -413,3 +423,32 @@ def test_actuators_must_be_named_or_in_the_file():
     with pytest.raises(RobotError) as err:
         compass_gait(actuated=["ankle"])
     assert "names joint 'ankle', which the file does not have" in one_line(err)
+
+
+def sdf_three_link(path=DATA_DIR / "three_link.sdf") -> Biped:
+    feet = [{"link": side, "offset": [0, 0, -1]} for side in ("left_leg", "right_leg")]
+    return Biped.from_urdf(path, **three_link_args(feet=feet, actuated=["left_hip", "right_hip"]))
+
+
+def test_sdformat_is_the_same_robot():
+    """The three-link walker written in SDFormat (free root, actuators named) has the URDF's dynamics."""
+    sdf, urdf = sdf_three_link(), Biped.load("three-link")
+    assert np.array_equal(sdf.B, urdf.B) and np.array_equal(sdf.S, urdf.S)
+    a, b = sdf.model(), urdf.model()
+    for _ in range(3):
+        q, v = RNG.uniform(-1, 1, 3), RNG.normal(size=3)
+        assert np.abs(a.mass_matrix(q) - b.mass_matrix(q)).max() < 1e-12
+        assert np.abs(a.coriolis(q, v) - b.coriolis(q, v)).max() < 1e-12
+        assert np.abs(a.gravity(q) - b.gravity(q)).max() < 1e-12
+        assert np.abs(a.impact(q, v).impulse - b.impact(q, v).impulse).max() < 1e-12
+
+
+def test_ball_joint_is_out_of_plane(tmp_path):
+    text = (DATA_DIR / "three_link.sdf").read_text()
+    path = tmp_path / "ball.sdf"
+    path.write_text(
+        text.replace('<joint name="left_hip" type="revolute">', '<joint name="left_hip" type="ball">')
+    )
+    with pytest.raises(RobotError) as err:
+        sdf_three_link(path)
+    assert "joint 'left_hip' is a ball joint, which moves out of the plane" in one_line(err)

@@ -158,11 +158,7 @@ class Biped:
         S = np.array(self.swap)
         if S.shape != (n, n):
             self._fail("leg swap", f"must be {n} x {n}, got {S.shape}")
-        if not (
-            np.all(np.isin(S, (-1.0, 0.0, 1.0)))
-            and np.all(np.abs(S).sum(0) == 1)
-            and np.all(np.abs(S).sum(1) == 1)
-        ):
+        if not _is_signed_permutation(S):
             self._fail("leg swap", "must be a signed permutation (one +-1 in each row and column)")
         if not np.array_equal(S @ S, np.eye(n)):
             self._fail(
@@ -461,11 +457,11 @@ class Biped:
         P = leg_swap(plant, structure, (foot_pair[0].link, foot_pair[1].link), label)
         S_found = np.array(coords.T) @ P @ T_inv
         S_round = np.round(S_found)
-        if np.abs(S_found - S_round).max() > 1e-9:
+        if np.abs(S_found - S_round).max() > 1e-9 or not _is_signed_permutation(S_round):
             raise RobotError(
                 label,
                 "leg swap",
-                f"in these coordinates is {np.round(S_found, 4).tolist()}, not a signed permutation: "
+                f"in these coordinates is {(np.round(S_found, 4) + 0.0).tolist()}, not a signed permutation: "
                 "choose coordinates that the legs' exchange permutes (absolute angles, or angles "
                 "relative to the torso)",
             )
@@ -541,6 +537,12 @@ def robots() -> tuple[str, ...]:
     from .shipped import SHIPPED
 
     return tuple(SHIPPED)
+
+
+def _is_signed_permutation(S: np.ndarray) -> bool:
+    """One +-1 in each row and column, zeros elsewhere."""
+    A = np.abs(S)
+    return bool(np.all(np.isin(S, (-1.0, 0.0, 1.0))) and np.all(A.sum(0) == 1) and np.all(A.sum(1) == 1))
 
 
 # ------------------------------------------------------------------ parsing helpers

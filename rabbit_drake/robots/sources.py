@@ -33,6 +33,8 @@ class ModelFile:
     itself ignores it, with a warning) and Drake's ``drake:rotor_inertia`` as the motor inertia, and
     these pairs override both. Drake adds the reflected inertia rho^2 I_m of each actuator to the
     mass matrix (and to the inverse dynamics); the actuation input stays the joint's torque.
+    Drake's SDFormat parser gives every revolute joint whose effort limit is not zero an actuator, so
+    an SDFormat file's unactuated joints need ``<effort>0</effort>``.
     """
 
     path: str

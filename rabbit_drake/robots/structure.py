@@ -72,11 +72,28 @@ def _index(body) -> int:
     return int(body.index())
 
 
+_PLANAR_KINDS = ("weld", "revolute", "planar", "prismatic")
+
+
+def _refuse_kind(joint, robot: str) -> None:
+    kind = joint.type_name().removesuffix("_rpy")
+    raise RobotError(
+        robot,
+        f"joint {joint.name()!r}",
+        f"is a {kind} joint, which moves out of the plane; a planar biped has revolute joints about "
+        "the plane normal, welds, and a planar base",
+    )
+
+
 def hold_in_plane(plant: MultibodyPlant, robot: str) -> None:
-    """Before Finalize: refuses closed loops and welds to the world, and joins a free root to the world
-    with a planar joint (`ROOT_JOINT`), so that Drake does not float it in 3-D."""
+    """Before Finalize: refuses joints of kinds that leave the plane, closed loops and welds to the
+    world, and joins a free root to the world with a planar joint (`ROOT_JOINT`), so that Drake does
+    not float it in 3-D."""
     world = 0
     joints = _joints(plant)
+    for j in joints:
+        if j.type_name() not in _PLANAR_KINDS:
+            _refuse_kind(j, robot)
     group = {}  # union-find over body indices
 
     def find(b):
@@ -169,12 +186,7 @@ def planar_structure(plant: MultibodyPlant, robot: str) -> PlanarStructure:
                 )
             prismatic.append(j)
         else:
-            raise RobotError(
-                robot,
-                f"joint {j.name()!r}",
-                f"is a {kind} joint, which moves out of the plane; a planar biped has revolute joints about "
-                "the plane normal, welds, and a planar base",
-            )
+            _refuse_kind(j, robot)
     if prismatic:
         root = _prismatic_base(plant, prismatic, robot, root)
         translations = [j.position_start() for j in prismatic]
