@@ -452,3 +452,18 @@ def test_ball_joint_is_out_of_plane(tmp_path):
     with pytest.raises(RobotError) as err:
         sdf_three_link(path)
     assert "joint 'left_hip' is a ball joint, which moves out of the plane" in one_line(err)
+
+
+@pytest.mark.parametrize("name", ["three-link", "rabbit-as-built"])
+def test_plant_state_puts_the_stance_foot_where_asked(name):
+    biped = Biped.load(name)
+    model = biped.model()
+    plant = biped.build_plant()
+    context = plant.CreateDefaultContext()
+    q, v = RNG.uniform(-0.5, 0.5, biped.n), RNG.normal(size=biped.n)
+    plant.SetPositionsAndVelocities(context, model.plant_state(q, v, stance_foot=(1.5, 0.25)))
+    for foot, where in zip(biped.feet, ((1.5, 0.25), (1.5, 0.25) + model.swing_foot_position(q))):
+        frame = plant.GetBodyByName(foot.link).body_frame()
+        p = plant.CalcPointsPositions(context, frame, np.reshape(foot.offset, (3, 1)), plant.world_frame())
+        assert np.abs(p[[0, 2], 0] - where).max() < 1e-12
+    assert plant.CalcKineticEnergy(context) == pytest.approx(model.kinetic_energy(q, v), rel=1e-12)

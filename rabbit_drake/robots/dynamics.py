@@ -21,6 +21,7 @@ Every method takes float arrays or object arrays of AutoDiffXd and returns the s
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -120,7 +121,7 @@ class BipedModel:
         return self._scratch[key]
 
     # ------------------------------------------------------------- the pinned state
-    def _pin(self, q, v=None) -> tuple[_Scratch, np.ndarray]:
+    def _pin(self, q: np.ndarray, v: np.ndarray | None = None) -> tuple[_Scratch, np.ndarray]:
         """Sets the plant to (q, q') with the stance foot at the origin; returns it and Jq (nv x n)."""
         q = np.asarray(q)
         if q.shape != (self.n,):
@@ -147,12 +148,12 @@ class BipedModel:
         return s, Jq
 
     # ------------------------------------------------------------------ dynamics
-    def mass_matrix(self, q) -> np.ndarray:
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """D(q), n x n, symmetric positive definite."""
         s, Jq = self._pin(q)
         return matmul(matmul(Jq.T, s.plant.CalcMassMatrix(s.context)), Jq)
 
-    def bias(self, q, v) -> np.ndarray:
+    def bias(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """C(q, q') q': the Coriolis and centrifugal terms (zero gravity, zero acceleration)."""
         s, Jq = self._pin(q, v)
         M = s.plant.CalcMassMatrix(s.context)
@@ -160,7 +161,7 @@ class BipedModel:
         constraint = matmul(M, matmul(self._EtR, s.bias_acceleration(0)))
         return matmul(Jq.T, Cp - constraint)
 
-    def coriolis(self, q, v) -> np.ndarray:
+    def coriolis(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """C(q, q'), n x n, the Christoffel-symbol matrix C_ij = sum_k Gamma_ijk q'_k with
         Gamma_ijk = (dD_ij/dq_k + dD_ik/dq_j - dD_jk/dq_i) / 2 (the book's eq. 3.8; Spong's form), so that
         C(q, q') q' = `bias(q, q')` and D' - 2 C is skew-symmetric.
@@ -174,12 +175,12 @@ class BipedModel:
             [(self.bias(q, v + E[j]) - self.bias(q, v - E[j])) / 4.0 for j in range(self.n)]
         )
 
-    def gravity(self, q) -> np.ndarray:
+    def gravity(self, q: np.ndarray) -> np.ndarray:
         """G(q) = dV/dq."""
         s, Jq = self._pin(q)
         return -matmul(Jq.T, s.plant.CalcGravityGeneralizedForces(s.context))
 
-    def dynamics_terms(self, q, v) -> tuple[np.ndarray, np.ndarray]:
+    def dynamics_terms(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """D(q) and C(q, q') q' + G(q) from one plant update."""
         s, Jq = self._pin(q, v)
         plant, ctx = s.plant, s.context
@@ -188,25 +189,25 @@ class BipedModel:
         h = h - plant.CalcGravityGeneralizedForces(ctx)
         return matmul(matmul(Jq.T, M), Jq), matmul(Jq.T, h)
 
-    def forward_dynamics(self, q, v, u=None) -> np.ndarray:
+    def forward_dynamics(self, q: np.ndarray, v: np.ndarray, u: np.ndarray | None = None) -> np.ndarray:
         """q'' = D^-1 (B u - C q' - G) (u = 0 when None), float states."""
         D, h = self.dynamics_terms(q, v)
         rhs = -h if u is None else self.B @ np.asarray(u) - h
         return np.linalg.solve(D, rhs)
 
     # ------------------------------------------------------------------- impact
-    def extended_terms(self, q) -> tuple[np.ndarray, np.ndarray]:
+    def extended_terms(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """D_e ((n+2) x (n+2)) and the swing foot's Jacobian E2 (2 x (n+2)) in q_e = (q, stance foot)."""
         s, Jq = self._pin(q)
         Je = np.hstack([Jq, self._EtR.astype(Jq.dtype)])
         De = matmul(matmul(Je.T, s.plant.CalcMassMatrix(s.context)), Je)
         return De, matmul(s.jacobian(1), Je)
 
-    def swap(self, q) -> np.ndarray:
+    def swap(self, q: np.ndarray) -> np.ndarray:
         """q+ = S (q- - offset) + offset: the legs exchange their roles (the relabelling of WGK eq. 4)."""
         return matmul(self.S, np.asarray(q) - self.offset) + self.offset
 
-    def impact(self, q, v) -> ImpactResult:
+    def impact(self, q: np.ndarray, v: np.ndarray) -> ImpactResult:
         """Rigid impact of the swing foot with the ground (WGK eq. 4, reference notes section 3).
 
         Returns q_plus = swap(q), v_plus = S (q'+ of the extended model), impulse = (F_T, F_N) on the
@@ -223,36 +224,38 @@ class BipedModel:
         return ImpactResult(self.swap(q), matmul(self.S, ve_plus[:n]), impulse, valid, liftoff)
 
     # --------------------------------------------------------------- kinematics
-    def swing_foot_position(self, q) -> np.ndarray:
+    def swing_foot_position(self, q: np.ndarray) -> np.ndarray:
         """(p2h, p2v): the swing foot, stance foot at the origin."""
         s, _ = self._pin(q)
         return s.point(1)
 
-    def swing_foot_jacobian(self, q) -> np.ndarray:
+    def swing_foot_jacobian(self, q: np.ndarray) -> np.ndarray:
         """d(p2h, p2v)/dq, 2 x n."""
         s, Jq = self._pin(q)
         return matmul(s.jacobian(1), Jq)
 
-    def com_position(self, q) -> np.ndarray:
+    def com_position(self, q: np.ndarray) -> np.ndarray:
         s, _ = self._pin(q)
         return _rows_xz(s.plant.CalcCenterOfMassPositionInWorld(s.context))
 
-    def kinetic_energy(self, q, v):
+    def kinetic_energy(self, q: np.ndarray, v: np.ndarray) -> float:
         s, _ = self._pin(q, v)
         return s.plant.CalcKineticEnergy(s.context)
 
-    def potential_energy(self, q):
+    def potential_energy(self, q: np.ndarray) -> float:
         """V(q), zero at the stance foot's height."""
         s, _ = self._pin(q)
         return s.plant.CalcPotentialEnergy(s.context)
 
-    def angular_momentum_about(self, q, v, point) -> float:
+    def angular_momentum_about(self, q: np.ndarray, v: np.ndarray, point: Sequence[float]) -> float:
         """The angular momentum about a world point (x, z), about +y; stance foot at the origin."""
         s, _ = self._pin(q, v)
         p = np.array([point[0], 0.0, point[1]])
         return s.plant.CalcSpatialMomentumInWorldAboutPoint(s.context, p).rotational()[1]
 
-    def plant_state(self, q, v=None, stance_foot=(0.0, 0.0)) -> np.ndarray:
+    def plant_state(
+        self, q: np.ndarray, v: np.ndarray | None = None, stance_foot: Sequence[float] = (0.0, 0.0)
+    ) -> np.ndarray:
         """The plant's positions (and velocities, if v is given) for q (float) with the stance foot at
         `stance_foot`: what a visualiser or a full-order plant is given."""
         s, Jq = self._pin(np.asarray(q, dtype=float), None if v is None else np.asarray(v, dtype=float))
