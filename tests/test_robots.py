@@ -467,3 +467,15 @@ def test_plant_state_puts_the_stance_foot_where_asked(name):
         p = plant.CalcPointsPositions(context, frame, np.reshape(foot.offset, (3, 1)), plant.world_frame())
         assert np.abs(p[[0, 2], 0] - where).max() < 1e-12
     assert plant.CalcKineticEnergy(context) == pytest.approx(model.kinetic_energy(q, v), rel=1e-12)
+
+
+def test_unactuated_direction():
+    """b' B = 0: RABBIT's is e5 (the last row of D), the three-link walker's (1, 1, 1), whose b' D q' is
+    the angular momentum about the stance foot (clockwise, about +y)."""
+    assert np.array_equal(Biped.load("rabbit-wgk2003").unactuated, [0, 0, 0, 0, 1])
+    biped = Biped.load("three-link")
+    assert np.allclose(biped.unactuated, [1, 1, 1], rtol=0, atol=1e-15)
+    model = biped.model()
+    q, v = RNG.uniform(-1, 1, 3), RNG.normal(size=3)
+    xi2 = biped.unactuated @ model.mass_matrix(q) @ v
+    assert xi2 == pytest.approx(model.angular_momentum_about(q, v, (0.0, 0.0)), rel=1e-12)

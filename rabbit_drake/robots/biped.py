@@ -222,6 +222,18 @@ class Biped:
     def H0(self) -> np.ndarray:
         return _frozen(self.outputs)
 
+    @cached_property
+    def unactuated(self) -> np.ndarray:
+        """b with b' B = 0, its largest entry 1: the unactuated direction, so that xi2 = b' D(q) q' is the
+        momentum whose rate is free of the torques (WGK section IV: with B = [I; 0], b = e_n and xi2
+        the last row of D times q'; the three-link walker's b = (1, 1, 1), the angular momentum about
+        the stance foot)."""
+        u, _, _ = np.linalg.svd(self.B)
+        b = u[:, -1]
+        b = b / b[np.argmax(np.abs(b))]
+        b[np.abs(b) < 1e-12] = 0.0
+        return _frozen(b)
+
     @property
     def nominal_q(self) -> np.ndarray | None:
         return None if self.nominal is None else _frozen(self.nominal)
