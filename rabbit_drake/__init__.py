@@ -29,6 +29,7 @@ _EXPORTS = {
     "parameter_sensitivities": "parameter_sensitivity",
     "RabbitParams": "params",
     "RabbitPlant": "plant",
+    "Biped": "robots",
     "WalkStatus": "plant",
     "RunResult": "scenario",
     "Scenario": "scenario",
@@ -58,6 +59,7 @@ def __dir__() -> list[str]:
 __version__ = "0.1.0"
 
 __all__ = [
+    "Biped",
     "RabbitParams",
     "RabbitModel",
     "RabbitPlant",
