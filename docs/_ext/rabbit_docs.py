@@ -37,7 +37,7 @@ ROOT = DOCS.parent
 
 # The modules by concept, in reading order (README's "what is in the box").
 GROUPS = {
-    "The robot and its model": ["params", "model", "impact", "contact", "urdf"],
+    "The robot and its model": ["robots", "params", "model", "impact", "contact", "urdf"],
     "Gaits and hybrid zero dynamics": [
         "virtual_constraints",
         "zero_dynamics",
