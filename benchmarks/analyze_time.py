@@ -21,9 +21,8 @@ import time
 
 import numpy as np
 
-from rabbit_drake.floquet import floquet_multipliers
 from rabbit_drake.gaits import STABLE, load_gait
-from rabbit_drake.step_map import analyze, full_order_jacobian, linearise, sensitivities
+from rabbit_drake.step_map import analyze, linearise, sensitivities
 
 
 def timed(f, *args, **kwargs):
@@ -55,9 +54,11 @@ def main() -> None:
             exact, t = timed(analyze, gait, jacobian="exact", workers=cores)
             times["exact"].append(t)
         med = {k: statistics.median(v) for k, v in times.items()}
-        apart = {k: r["zero_dynamics_multiplier"]["difference"] for k, r in (("fd", fd), ("exact", exact))}
-        # The two Jacobians themselves (analyze reports their multipliers), outside the timing.
-        J = {"fd": full_order_jacobian(gait, workers=cores), "exact": floquet_multipliers(gait).jacobian}
+        apart = {
+            k: abs(r.floquet.zero_dynamics_multiplier - r.floquet.delta_zero_sq)
+            for k, r in (("fd", fd), ("exact", exact))
+        }
+        J = {"fd": fd.floquet.jacobian, "exact": exact.floquet.jacobian}
         print(
             f"{name:<16}{med['lin']:>12.3f}{med['sens']:>14.3f}{med['fd']:>18.2f}{med['exact']:>9.2f}"
             f"{med['exact'] / med['fd']:>10.2f}{apart['fd']:>16.1e}{apart['exact']:>10.1e}"
