@@ -84,16 +84,10 @@ def check_output_file(option: str, path) -> Path:
         raise CliError(f"{option} {p}: {parent} is not a directory")
     if not parent.is_dir():
         raise CliError(f"{option} {p}: directory {parent} does not exist")
-    try:
-        if p.exists():
-            with p.open("a"):
-                pass
-        else:
-            fd, probe = tempfile.mkstemp(dir=parent, prefix=".rabbit-drake-")
-            os.close(fd)
-            os.unlink(probe)
-    except OSError as err:
-        raise CliError(f"{option} {p}: cannot write there ({err.strerror})") from None
+    if p.exists():
+        _probe(option, p, lambda: p.open("a").close())
+    else:
+        _probe(option, p, lambda: _write_probe(parent))
     return p
 
 
@@ -102,14 +96,23 @@ def check_output_dir(option: str, path) -> Path:
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise CliError(f"{option} {p} exists and is not a directory")
+    _probe(option, p, lambda: (p.mkdir(parents=True, exist_ok=True), _write_probe(p)))
+    return p
+
+
+def _write_probe(directory: Path) -> None:
+    """Create and remove a scratch file in `directory` (OSError if files cannot be written there)."""
+    fd, probe = tempfile.mkstemp(dir=directory, prefix=".rabbit-drake-")
+    os.close(fd)
+    os.unlink(probe)
+
+
+def _probe(option: str, p: Path, attempt) -> None:
+    """`attempt()`, its OSError as a CliError naming `option` and `p`."""
     try:
-        p.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=p, prefix=".rabbit-drake-")
-        os.close(fd)
-        os.unlink(probe)
+        attempt()
     except OSError as err:
         raise CliError(f"{option} {p}: cannot write there ({err.strerror})") from None
-    return p
 
 
 def check_figure_path(option: str, path) -> Path:
