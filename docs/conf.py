@@ -45,7 +45,8 @@ nitpick_ignore_regex = [
     (r"py:.*", r"(numpy|np|scipy|matplotlib|pydrake|pandas|pyarrow|dask|distributed|tqdm|PIL)(\..*)?"),
     (r"py:.*", r"(argparse|collections|concurrent|dataclasses|enum|io|os|pathlib|typing|types)\..*"),
     (r"py:.*", r"(Path|Callable|Iterable|Iterator|Sequence|Mapping|Any|Self|TextIO|NamedTuple)"),
-    (r"py:.*", r"(NDArray|ArrayLike|AutoDiffXd|Meshcat|Diagram|Context|LeafSystem|Simulator|MultibodyPlant|SceneGraph)"),
+    (r"py:.*", r"(NDArray|ArrayLike|AutoDiffXd|Meshcat|Diagram|Context|LeafSystem|Simulator)"),
+    (r"py:.*", r"(MultibodyPlant|SceneGraph)"),
 ]
 
 # "--out" stays two hyphens (in the help texts and the docstrings), quotes stay straight.
